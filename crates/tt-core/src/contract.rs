@@ -1,0 +1,241 @@
+//! The rendering kernel: the coefficient-vector contraction d = T ×₂ lᵀ ×₃ vᵀ (eq. 8), per texel (eq. 9).
+//!
+//! For the basis layout of [`Basis`] (texel-major), contracting every factor mode with a coefficient vector is one
+//! dot product per texel with the Kronecker product w = c_1 ⊗ … ⊗ c_N (for a BTF, w = l ⊗ v). Precomputing w once
+//! turns eq. (8) into a single memory-bound pass over the basis; contracting mode after mode would read the basis and
+//! then a large intermediate.
+
+use half::f16;
+use rayon::prelude::*;
+
+use crate::error::{Result, TtError};
+use crate::model::{Basis, BasisValues};
+
+/// The Kronecker product w = c_1 ⊗ … ⊗ c_N, row-major (the last vector varies fastest), matching the basis layout.
+pub fn kron(vectors: &[&[f32]]) -> Vec<f32> {
+    let mut w = vec![1.0f32];
+    for v in vectors {
+        let mut next = Vec::with_capacity(w.len() * v.len());
+        for &a in &w {
+            next.extend(v.iter().map(|&b| a * b));
+        }
+        w = next;
+    }
+    w
+}
+
+fn check_weights(basis: &Basis, w: &[f32]) -> Result<()> {
+    if w.len() != basis.per_texel() {
+        return Err(TtError::Shape {
+            arg: "weights",
+            detail: format!("{} weights for a basis with {} vectors per texel", w.len(), basis.per_texel()),
+        });
+    }
+    Ok(())
+}
+
+/// Checks that one coefficient vector per mode is given, each of that mode's rank, and returns their Kronecker
+/// product.
+pub fn weights(basis: &Basis, coeffs: &[&[f32]]) -> Result<Vec<f32>> {
+    if coeffs.len() != basis.ranks().len() {
+        return Err(TtError::Shape {
+            arg: "coeffs",
+            detail: format!("{} coefficient vectors for {} factor modes", coeffs.len(), basis.ranks().len()),
+        });
+    }
+    for (n, (c, &r)) in coeffs.iter().zip(basis.ranks()).enumerate() {
+        if c.len() != r {
+            return Err(TtError::Shape {
+                arg: "coeffs",
+                detail: format!("coefficient vector {n} has length {} but the mode's rank is {r}", c.len()),
+            });
+        }
+    }
+    Ok(kron(coeffs))
+}
+
+/// Eq. (8): `out[t] = Σ_r T[t, r] · w[r]` for every texel, with w from [`weights`] or [`kron`]. Parallel over texel
+/// blocks.
+pub fn contract_weights(basis: &Basis, w: &[f32], out: &mut [f32]) -> Result<()> {
+    check_weights(basis, w)?;
+    if out.len() != basis.texels() {
+        return Err(TtError::Shape {
+            arg: "out",
+            detail: format!("output has {} values for {} texels", out.len(), basis.texels()),
+        });
+    }
+    let p = w.len();
+    // About 256 KiB of basis per task: large enough to amortise scheduling, small enough to balance 2+ threads.
+    let block = (65536 / p).clamp(16, 1 << 14);
+    match basis.values() {
+        BasisValues::F32(s) => {
+            let vals: &[f32] = s.as_ref().as_ref();
+            out.par_chunks_mut(block).enumerate().for_each(|(b, o)| {
+                let base = b * block;
+                for (k, y) in o.iter_mut().enumerate() {
+                    let t = base + k;
+                    *y = dot_f32(&vals[t * p..(t + 1) * p], w);
+                }
+            });
+        }
+        BasisValues::F16(s) => {
+            let vals: &[f16] = s.as_ref().as_ref();
+            out.par_chunks_mut(block).enumerate().for_each(|(b, o)| {
+                let base = b * block;
+                let mut buf = vec![0f32; p];
+                for (k, y) in o.iter_mut().enumerate() {
+                    let t = base + k;
+                    *y = dot_f16(&vals[t * p..(t + 1) * p], w, &mut buf);
+                }
+            });
+        }
+    }
+    Ok(())
+}
+
+/// Eq. (8) with one coefficient vector per factor mode (for a BTF: `[l, v]`).
+pub fn contract(basis: &Basis, coeffs: &[&[f32]], out: &mut [f32]) -> Result<()> {
+    let w = weights(basis, coeffs)?;
+    contract_weights(basis, &w, out)
+}
+
+/// Eq. (9) for one texel: `Σ_r T[t, r] · w[r]`. `w` must have [`Basis::per_texel`] entries and `t < texels`
+/// (checked by debug assertions only: this is the inner loop of curved-surface rendering). `scratch` is reused for
+/// f16 conversion and must hold `per_texel` values.
+pub fn texel_value(basis: &Basis, t: usize, w: &[f32], scratch: &mut [f32]) -> f32 {
+    let p = w.len();
+    debug_assert_eq!(p, basis.per_texel());
+    match basis.values() {
+        BasisValues::F32(s) => dot_f32(&s.as_ref().as_ref()[t * p..(t + 1) * p], w),
+        BasisValues::F16(s) => dot_f16(&s.as_ref().as_ref()[t * p..(t + 1) * p], w, scratch),
+    }
+}
+
+/// Dot product with independent accumulators, so the loop vectorises and is bound by memory, not by the add
+/// latency chain.
+#[inline(always)]
+fn dot_body(a: &[f32], b: &[f32]) -> f32 {
+    const L: usize = 32;
+    let mut acc = [0f32; L];
+    let (ca, ra) = (a.chunks_exact(L), a.len() % L);
+    let cb = b.chunks_exact(L);
+    for (x, y) in ca.zip(cb) {
+        for k in 0..L {
+            acc[k] = x[k].mul_add(y[k], acc[k]);
+        }
+    }
+    let n = a.len() - ra;
+    let mut tail = 0f32;
+    for k in n..a.len() {
+        tail += a[k] * b[k];
+    }
+    let mut s = [0f32; 8];
+    for k in 0..L {
+        s[k % 8] += acc[k];
+    }
+    (s[0] + s[4]) + (s[1] + s[5]) + ((s[2] + s[6]) + (s[3] + s[7])) + tail
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn dot_avx2(a: &[f32], b: &[f32]) -> f32 {
+    dot_body(a, b)
+}
+
+#[inline(always)]
+fn dot_plain(a: &[f32], b: &[f32]) -> f32 {
+    // Without FMA hardware `mul_add` is a libm call; use a separate multiply and add.
+    const L: usize = 32;
+    let mut acc = [0f32; L];
+    let ra = a.len() % L;
+    for (x, y) in a.chunks_exact(L).zip(b.chunks_exact(L)) {
+        for k in 0..L {
+            acc[k] += x[k] * y[k];
+        }
+    }
+    let n = a.len() - ra;
+    let mut tail = 0f32;
+    for k in n..a.len() {
+        tail += a[k] * b[k];
+    }
+    acc.iter().sum::<f32>() + tail
+}
+
+fn has_avx2_fma() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::sync::OnceLock;
+        static F: OnceLock<bool> = OnceLock::new();
+        *F.get_or_init(|| is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma"))
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
+/// `Σ a[k]·b[k]` with a vectorised kernel chosen at run time.
+#[inline]
+pub fn dot_f32(a: &[f32], b: &[f32]) -> f32 {
+    debug_assert_eq!(a.len(), b.len());
+    #[cfg(target_arch = "x86_64")]
+    if has_avx2_fma() {
+        // SAFETY: the CPU supports AVX2 and FMA (checked above).
+        return unsafe { dot_avx2(a, b) };
+    }
+    dot_plain(a, b)
+}
+
+/// `Σ a[k]·b[k]` for an f16 `a`, converted through `scratch` (F16C where the CPU has it).
+#[inline]
+pub fn dot_f16(a: &[f16], b: &[f32], scratch: &mut [f32]) -> f32 {
+    use half::slice::HalfFloatSliceExt;
+    let s = &mut scratch[..a.len()];
+    a.convert_to_f32_slice(s);
+    dot_f32(s, b)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn dot_matches_f64_reference() {
+        for n in [0usize, 1, 7, 31, 32, 33, 100, 1647] {
+            let a: Vec<f32> = (0..n).map(|i| ((i * 37 % 101) as f32 - 50.0) / 17.0).collect();
+            let b: Vec<f32> = (0..n).map(|i| ((i * 53 % 89) as f32 - 44.0) / 13.0).collect();
+            let r: f64 = a.iter().zip(&b).map(|(&x, &y)| f64::from(x) * f64::from(y)).sum();
+            let norm: f64 = a.iter().zip(&b).map(|(&x, &y)| (f64::from(x) * f64::from(y)).abs()).sum();
+            assert!((f64::from(dot_f32(&a, &b)) - r).abs() <= 1e-6 * norm.max(1.0), "n={n}");
+            assert!((f64::from(dot_plain(&a, &b)) - r).abs() <= 1e-6 * norm.max(1.0), "n={n}");
+        }
+    }
+
+    #[test]
+    fn contraction_equals_explicit_sum() {
+        let (t, r1, r2) = (50, 3, 4);
+        let vals: Vec<f32> = (0..t * r1 * r2).map(|i| (i as f32 * 0.37).sin()).collect();
+        let basis = Basis::from_f32(t, vec![r1, r2], vals.clone()).unwrap();
+        let l = [0.2f32, -0.5, 0.9];
+        let v = [1.0f32, 0.1, -0.3, 0.4];
+        let mut out = vec![0.0; t];
+        contract(&basis, &[&l, &v], &mut out).unwrap();
+        for tt in 0..t {
+            let mut s = 0f64;
+            for i in 0..r1 {
+                for j in 0..r2 {
+                    s += f64::from(vals[tt * r1 * r2 + i * r2 + j]) * f64::from(l[i]) * f64::from(v[j]);
+                }
+            }
+            assert!((f64::from(out[tt]) - s).abs() < 1e-5);
+        }
+        let mut out16 = vec![0.0; t];
+        contract(&basis.to_f16(), &[&l, &v], &mut out16).unwrap();
+        for (a, b) in out.iter().zip(&out16) {
+            assert!((a - b).abs() < 1e-2);
+        }
+        assert!(contract(&basis, &[&l], &mut out).is_err());
+        assert!(contract(&basis, &[&l, &l], &mut out).is_err());
+        assert!(contract(&basis, &[&l, &v], &mut out[..3]).is_err());
+    }
+}

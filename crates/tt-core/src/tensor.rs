@@ -1,0 +1,209 @@
+//! The data tensor D (texels × factor modes) and its memory layout.
+//!
+//! The paper writes D ∈ ℝ^{T×I×V} (texels × illuminations × views, §3). Here the factor modes may be any number
+//! (the paper's future work adds exposure or time), and the layout is chosen for the Gram and basis loops:
+//! **the factor modes are outer, row-major, and the texel index is innermost**, so every sample image is one
+//! contiguous run of `T` values:
+//!
+//! ```text
+//! D[t, i_1, …, i_N]  is stored at  (i_1·s_1 + … + i_N·s_N)·T + t,   s_N = 1, s_n = s_{n+1}·I_{n+1}
+//! ```
+//!
+//! With that layout every mode-n unfolding D_(n) is a sum of strided matrices with unit column stride (see
+//! [`crate::unfold`]), which is what a GEMM wants, and decoding an image writes one contiguous slice. A texel is one
+//! channel of one pixel: `t = (row·width + col)·channels + c`, with row 0 at the top of the image.
+
+use crate::error::{Result, TtError};
+
+/// The data tensor D: `texels` rows of values under each combination of factor-mode indices.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DataTensor {
+    data: Vec<f32>,
+    texels: usize,
+    factor_dims: Vec<usize>,
+}
+
+/// Row-major strides of the factor modes (`s_N = 1`).
+pub fn factor_strides(factor_dims: &[usize]) -> Vec<usize> {
+    let mut s = vec![1usize; factor_dims.len()];
+    for n in (0..factor_dims.len().saturating_sub(1)).rev() {
+        s[n] = s[n + 1] * factor_dims[n + 1];
+    }
+    s
+}
+
+/// Flat (row-major) index of a multi-index over the factor modes.
+pub fn flat_index(factor_dims: &[usize], idx: &[usize]) -> usize {
+    debug_assert_eq!(factor_dims.len(), idx.len());
+    idx.iter().zip(factor_dims).fold(0, |acc, (&i, &d)| acc * d + i)
+}
+
+/// The multi-index of a flat (row-major) index over the factor modes.
+pub fn multi_index(factor_dims: &[usize], mut flat: usize) -> Vec<usize> {
+    let mut idx = vec![0; factor_dims.len()];
+    for n in (0..factor_dims.len()).rev() {
+        idx[n] = flat % factor_dims[n];
+        flat /= factor_dims[n];
+    }
+    idx
+}
+
+pub(crate) fn check_dims(texels: usize, factor_dims: &[usize], arg: &'static str) -> Result<usize> {
+    if texels == 0 {
+        return Err(TtError::EmptyMode { arg, detail: "the texel mode has size 0".into() });
+    }
+    if factor_dims.is_empty() {
+        return Err(TtError::EmptyMode { arg, detail: "a data tensor needs at least one factor mode".into() });
+    }
+    if let Some(n) = factor_dims.iter().position(|&d| d == 0) {
+        return Err(TtError::EmptyMode { arg, detail: format!("factor mode {n} has size 0") });
+    }
+    let images = factor_dims
+        .iter()
+        .try_fold(1usize, |a, &d| a.checked_mul(d))
+        .and_then(|f| f.checked_mul(texels).map(|_| f))
+        .ok_or_else(|| TtError::Shape { arg, detail: "tensor size overflows usize".into() })?;
+    Ok(images)
+}
+
+impl DataTensor {
+    /// A zero tensor with `texels` texels and the given factor-mode sizes.
+    pub fn zeros(texels: usize, factor_dims: &[usize]) -> Result<Self> {
+        let images = check_dims(texels, factor_dims, "factor_dims")?;
+        Ok(Self { data: vec![0.0; images * texels], texels, factor_dims: factor_dims.to_vec() })
+    }
+
+    /// Wraps values already in the crate's layout (see the module docs).
+    pub fn from_vec(data: Vec<f32>, texels: usize, factor_dims: &[usize]) -> Result<Self> {
+        let images = check_dims(texels, factor_dims, "factor_dims")?;
+        if data.len() != images * texels {
+            return Err(TtError::Shape {
+                arg: "data",
+                detail: format!(
+                    "{} values given, {} texels × {:?} needs {}",
+                    data.len(),
+                    texels,
+                    factor_dims,
+                    images * texels
+                ),
+            });
+        }
+        Ok(Self { data, texels, factor_dims: factor_dims.to_vec() })
+    }
+
+    /// Builds a tensor from a function of `(texel, factor multi-index)`.
+    pub fn from_fn(texels: usize, factor_dims: &[usize], mut f: impl FnMut(usize, &[usize]) -> f32) -> Result<Self> {
+        let mut d = Self::zeros(texels, factor_dims)?;
+        for img in 0..d.images() {
+            let idx = multi_index(factor_dims, img);
+            for (t, v) in d.image_mut(img).iter_mut().enumerate() {
+                *v = f(t, &idx);
+            }
+        }
+        Ok(d)
+    }
+
+    /// Number of texels T (pixels × channels).
+    pub fn texels(&self) -> usize {
+        self.texels
+    }
+
+    /// Sizes of the factor modes (for the paper's case `[illuminations, views]`).
+    pub fn factor_dims(&self) -> &[usize] {
+        &self.factor_dims
+    }
+
+    /// Number of factor modes N.
+    pub fn order(&self) -> usize {
+        self.factor_dims.len()
+    }
+
+    /// Number of sample images, the product of the factor-mode sizes.
+    pub fn images(&self) -> usize {
+        self.data.len() / self.texels
+    }
+
+    /// All values, in the crate's layout.
+    pub fn as_slice(&self) -> &[f32] {
+        &self.data
+    }
+
+    /// All values, mutable, in the crate's layout.
+    pub fn as_mut_slice(&mut self) -> &mut [f32] {
+        &mut self.data
+    }
+
+    /// Consumes the tensor, returning its values.
+    pub fn into_vec(self) -> Vec<f32> {
+        self.data
+    }
+
+    /// The sample image at a flat factor index (see [`flat_index`]).
+    pub fn image(&self, flat: usize) -> &[f32] {
+        &self.data[flat * self.texels..(flat + 1) * self.texels]
+    }
+
+    /// The sample image at a flat factor index, mutable.
+    pub fn image_mut(&mut self, flat: usize) -> &mut [f32] {
+        let t = self.texels;
+        &mut self.data[flat * t..(flat + 1) * t]
+    }
+
+    /// One entry `D[t, idx…]`.
+    pub fn get(&self, t: usize, idx: &[usize]) -> f32 {
+        self.data[flat_index(&self.factor_dims, idx) * self.texels + t]
+    }
+
+    /// The squared Frobenius norm ‖D‖², accumulated in f64.
+    pub fn norm_sq(&self) -> f64 {
+        use rayon::prelude::*;
+        // Fixed chunks summed in order: the result does not depend on the thread count.
+        let parts: Vec<f64> = self
+            .data
+            .par_chunks(1 << 16)
+            .map(|c| c.iter().map(|&x| f64::from(x) * f64::from(x)).sum::<f64>())
+            .collect();
+        parts.iter().sum()
+    }
+
+    /// Errors with [`TtError::NonFinite`] when any entry is NaN or ±Inf.
+    pub fn check_finite(&self) -> Result<()> {
+        check_finite(&self.data, "tensor")
+    }
+}
+
+/// Errors with [`TtError::NonFinite`] when any entry of `data` is NaN or ±Inf.
+pub fn check_finite(data: &[f32], arg: &'static str) -> Result<()> {
+    use rayon::prelude::*;
+    let count = data.par_iter().filter(|x| !x.is_finite()).count();
+    if count == 0 {
+        return Ok(());
+    }
+    let first = data.iter().position(|x| !x.is_finite()).unwrap_or(0);
+    Err(TtError::NonFinite { arg, count, first })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn layout_is_factor_major_texel_minor() {
+        let d = DataTensor::from_fn(3, &[2, 4], |t, i| (t * 100 + i[0] * 10 + i[1]) as f32).unwrap();
+        assert_eq!(d.get(2, &[1, 3]), 213.0);
+        assert_eq!(d.as_slice()[(4 + 3) * 3 + 2], 213.0);
+        assert_eq!(multi_index(&[2, 4], 7), vec![1, 3]);
+        assert_eq!(factor_strides(&[2, 4, 5]), vec![20, 5, 1]);
+    }
+
+    #[test]
+    fn rejects_bad_shapes() {
+        assert!(matches!(DataTensor::zeros(0, &[2]), Err(TtError::EmptyMode { .. })));
+        assert!(matches!(DataTensor::zeros(2, &[]), Err(TtError::EmptyMode { .. })));
+        assert!(matches!(DataTensor::zeros(2, &[3, 0]), Err(TtError::EmptyMode { .. })));
+        assert!(matches!(DataTensor::from_vec(vec![0.0; 5], 2, &[3]), Err(TtError::Shape { .. })));
+        let mut d = DataTensor::zeros(2, &[2]).unwrap();
+        d.as_mut_slice()[3] = f32::NAN;
+        assert!(matches!(d.check_finite(), Err(TtError::NonFinite { count: 1, first: 3, .. })));
+    }
+}
