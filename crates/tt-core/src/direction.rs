@@ -110,7 +110,7 @@ mod tests {
 
     #[test]
     fn phi_is_counter_clockwise_from_x() {
-        let d = Direction::from_degrees(90.0 - 1e-9, 90.0);
+        let d = Direction::from_degrees(90.0, 90.0);
         assert!(d.is_err());
         let d = Direction::from_degrees(45.0, 90.0).unwrap().to_unit();
         assert!(d[0].abs() < 1e-12 && d[1] > 0.5);
