@@ -30,10 +30,7 @@ impl Direction {
         if !(0.0..std::f64::consts::FRAC_PI_2).contains(&theta) {
             return Err(TtError::Invalid {
                 arg: "direction",
-                detail: format!(
-                    "θ must be in [0°, 90°), got {:.4}°",
-                    theta.to_degrees()
-                ),
+                detail: format!("θ must be in [0°, 90°), got {:.4}°", theta.to_degrees()),
             });
         }
         Ok(Self::new_unchecked(theta, phi))
