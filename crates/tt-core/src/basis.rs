@@ -1,0 +1,92 @@
+//! The TensorTextures basis T = D ×₂ Û_illumᵀ ×₃ Û_viewᵀ (eq. 7), computed from D and the small mode matrices,
+//! never through U_texel (eq. 6).
+
+use nalgebra::DMatrix;
+use rayon::prelude::*;
+
+use crate::block;
+use crate::error::{Result, TtError};
+use crate::gram::{order_projections, project, scratch_per_texel, Projection};
+use crate::model::Basis;
+use crate::source::{transpose_into, Source};
+
+/// Computes the basis T = D ×₂ Û_2ᵀ ⋯ ×_N Û_Nᵀ (eq. 7) for mode matrices `u[n]` (`I_n × R_n`), in texel-major
+/// layout, and its squared norm ‖T‖² = ‖Z‖² (accumulated in f64).
+///
+/// The products are streamed over texel chunks in parallel, with the strongest reduction first; each chunk is
+/// transposed into its slice of the output, so the only large allocation is the basis itself.
+pub fn tensortextures_basis(src: Source<'_>, u: &[DMatrix<f64>]) -> Result<(Basis, f64)> {
+    let dims = src.factor_dims();
+    if u.len() != dims.len() {
+        return Err(TtError::Shape { arg: "u", detail: format!("{} mode matrices for {} modes", u.len(), dims.len()) });
+    }
+    for (m, (um, &d)) in u.iter().zip(dims).enumerate() {
+        if um.nrows() != d || um.ncols() == 0 || um.ncols() > d {
+            return Err(TtError::Shape {
+                arg: "u",
+                detail: format!("mode matrix {m} is {}×{} for a mode of size {d}", um.nrows(), um.ncols()),
+            });
+        }
+    }
+    let ranks: Vec<usize> = u.iter().map(|m| m.ncols()).collect();
+    let p: usize = ranks.iter().product();
+    let proj = order_projections(u.iter().enumerate().map(|(m, um)| Projection::new(m, um)).collect());
+    let chunk = block::chunk_size(scratch_per_texel(&src, &proj) + p);
+    let texels = src.texels();
+    let mut values = vec![0f32; texels * p];
+    let norms: Vec<f64> = values
+        .par_chunks_mut(chunk * p)
+        .enumerate()
+        .map(|(k, out)| {
+            let t0 = k * chunk;
+            let t1 = (t0 + chunk).min(texels);
+            src.with_block(t0, t1, |b| {
+                // `proj` holds every mode, so the projection always exists.
+                let z = project(b, &proj).map(|blk| {
+                    let c = t1 - t0;
+                    // blk is `p × c` (factor-major); the basis wants `c × p` (texel-major).
+                    transpose_into(&blk.data, p, c, out, |x| x);
+                    block::norm_sq(&blk.as_ref())
+                });
+                z.unwrap_or(0.0)
+            })
+        })
+        .collect();
+    let norm_sq = norms.iter().sum();
+    Ok((Basis::from_f32(texels, ranks, values)?, norm_sq))
+}
+
+/// The basis as a data tensor (factor dims = ranks), e.g. to check D = T ×₂ U_illum ×₃ U_view at full rank with
+/// [`crate::unfold::multi_mode_dot`].
+pub fn basis_to_tensor(b: &Basis) -> Result<crate::tensor::DataTensor> {
+    let p = b.per_texel();
+    let mut out = vec![0f32; p * b.texels()];
+    let vals = b.to_f32_vec();
+    transpose_into(&vals, b.texels(), p, &mut out, |x| x);
+    crate::tensor::DataTensor::from_vec(out, b.texels(), b.ranks())
+}
+
+/// Reconstructs the sample image at factor indices `idx` (for a BTF `[illum, view]`): eq. (8) with the rows of Û_n
+/// at those indices as coefficient vectors, d = T ×₂ Û_illum[i,:] ×₃ Û_view[v,:].
+pub fn reconstruct(b: &Basis, u: &[DMatrix<f64>], idx: &[usize]) -> Result<Vec<f32>> {
+    if u.len() != b.ranks().len() || idx.len() != u.len() {
+        return Err(TtError::Shape {
+            arg: "idx",
+            detail: format!("{} indices and {} mode matrices for {} modes", idx.len(), u.len(), b.ranks().len()),
+        });
+    }
+    let mut rows = Vec::with_capacity(u.len());
+    for (n, (um, &i)) in u.iter().zip(idx).enumerate() {
+        if i >= um.nrows() {
+            return Err(TtError::Invalid {
+                arg: "idx",
+                detail: format!("index {i} out of range for mode {n} with {} samples", um.nrows()),
+            });
+        }
+        rows.push(um.row(i).iter().map(|&x| x as f32).collect::<Vec<f32>>());
+    }
+    let refs: Vec<&[f32]> = rows.iter().map(|r| r.as_slice()).collect();
+    let mut out = vec![0f32; b.texels()];
+    crate::contract::contract(b, &refs, &mut out)?;
+    Ok(out)
+}

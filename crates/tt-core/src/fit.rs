@@ -1,0 +1,196 @@
+//! The whole offline stage (§3): Gram matrices, N-mode SVD, truncation with HOOI, and the basis (eq. 7).
+
+use std::time::Instant;
+
+use nalgebra::DMatrix;
+
+use crate::basis::tensortextures_basis;
+use crate::direction::Direction;
+use crate::error::{Result, TtError};
+use crate::hooi::{check_ranks, hooi, HooiOptions};
+use crate::hosvd::{nmode_svd, NModeSvd};
+use crate::model::{FactorMode, FitStats, ImageFormat, TensorTexture};
+use crate::source::Source;
+use crate::tensor::DataTensor;
+
+/// What to fit.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FitOptions {
+    /// Per-factor-mode ranks R_n; `None` keeps every mode at full rank (no truncation, no error).
+    pub ranks: Option<Vec<usize>>,
+    /// At most this many HOOI sweeps.
+    pub max_iter: usize,
+    /// HOOI stops when the relative change of the error falls below this.
+    pub tol: f64,
+}
+
+impl Default for FitOptions {
+    fn default() -> Self {
+        let h = HooiOptions::default();
+        Self { ranks: None, max_iter: h.max_iter, tol: h.tol }
+    }
+}
+
+/// Progress events of a fit, for progress bars.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum FitStage {
+    /// The Gram matrices and the N-mode SVD are done.
+    NModeSvd,
+    /// The truncation (and HOOI, if it ran) is done: iterations and final ‖D − D̂‖².
+    Truncated {
+        /// HOOI sweeps run.
+        iterations: usize,
+        /// Final squared error (eq. 3).
+        error_sq: f64,
+    },
+    /// The basis (eq. 7) is done.
+    Basis,
+}
+
+/// Wall-clock seconds of the stages of a fit.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Timings {
+    /// Grams, N-mode SVD and HOOI.
+    pub decompose: f64,
+    /// The basis product (eq. 7).
+    pub basis: f64,
+}
+
+/// The result of a fit: the truncated mode matrices, the basis, and the error figures.
+#[derive(Debug, Clone)]
+pub struct Fit {
+    /// The full N-mode SVD (before truncation).
+    pub svd: NModeSvd,
+    /// The (truncated, HOOI-refined) mode matrices Û_n.
+    pub u: Vec<DMatrix<f64>>,
+    /// The basis T (eq. 7).
+    pub basis: crate::model::Basis,
+    /// ‖D‖², eq. (3) error and eq. (4) bound, HOOI iterations.
+    pub stats: FitStats,
+    /// ‖D − D̂‖² of the truncated N-mode SVD and after each HOOI sweep.
+    pub errors: Vec<f64>,
+    /// ‖T‖² as computed from the stored basis (a cross-check of eq. 3: ‖D‖² − ‖T‖² ≈ error).
+    pub basis_norm_sq: f64,
+    /// Stage timings.
+    pub timings: Timings,
+}
+
+impl Fit {
+    /// Packages the fit as a [`TensorTexture`], naming each factor mode and giving its sampled directions.
+    pub fn into_model(self, format: ImageFormat, modes: Vec<(String, Vec<Direction>)>) -> Result<TensorTexture> {
+        if modes.len() != self.u.len() {
+            return Err(TtError::Shape {
+                arg: "modes",
+                detail: format!("{} named modes for a fit with {} factor modes", modes.len(), self.u.len()),
+            });
+        }
+        let modes = modes
+            .into_iter()
+            .zip(self.u)
+            .zip(self.svd.sigma)
+            .map(|(((name, directions), u), sigma)| FactorMode { name, directions, u, sigma })
+            .collect();
+        let model = TensorTexture { format, modes, basis: self.basis, stats: self.stats };
+        model.validate()?;
+        Ok(model)
+    }
+}
+
+/// Fits a TensorTexture to the data tensor D: N-mode SVD through the Grams (footnote 3), truncation to
+/// `opts.ranks` refined by HOOI, and the basis T (eq. 7).
+pub fn fit(d: &DataTensor, opts: &FitOptions) -> Result<Fit> {
+    d.check_finite()?;
+    fit_source(Source::Data(d), opts, &|_| {})
+}
+
+/// [`fit`] on any [`Source`], reporting progress. The source must be finite (checked by [`fit`] and by model
+/// loading).
+pub fn fit_source(src: Source<'_>, opts: &FitOptions, progress: &(dyn Fn(FitStage) + Sync)) -> Result<Fit> {
+    let dims = src.factor_dims().to_vec();
+    let ranks = opts.ranks.clone().unwrap_or_else(|| dims.clone());
+    check_ranks(&dims, &ranks)?;
+    let start = Instant::now();
+    let svd = nmode_svd(src)?;
+    progress(FitStage::NModeSvd);
+    let tr = hooi(src, &svd, &ranks, &HooiOptions { max_iter: opts.max_iter, tol: opts.tol })?;
+    progress(FitStage::Truncated { iterations: tr.iterations, error_sq: tr.error_sq });
+    let decompose = start.elapsed().as_secs_f64();
+    let start = Instant::now();
+    let (basis, basis_norm_sq) = tensortextures_basis(src, &tr.u)?;
+    progress(FitStage::Basis);
+    let stats = FitStats {
+        data_norm_sq: svd.norm_sq,
+        error_sq: tr.error_sq,
+        error_bound_sq: svd.error_bound_sq(&ranks),
+        iterations: tr.iterations,
+    };
+    Ok(Fit {
+        u: tr.u,
+        basis,
+        stats,
+        errors: tr.errors,
+        basis_norm_sq,
+        svd,
+        timings: Timings { decompose, basis: start.elapsed().as_secs_f64() },
+    })
+}
+
+/// Reduces the ranks of a stored model without the original images (`tt compress`).
+///
+/// HOOI runs on the model's basis T, which is D in the coordinates of the model's orthonormal mode matrices. For a
+/// full-rank model this is exactly a fit of D at the new ranks; in general the new model is U_old·Û' with basis
+/// T ×_n Û'ᵀ, and by orthogonality its error is the old error plus the error of truncating T (eq. 3 on T).
+pub fn compress(
+    model: &TensorTexture,
+    ranks: &[usize],
+    hooi_opts: &HooiOptions,
+    progress: &(dyn Fn(FitStage) + Sync),
+) -> Result<TensorTexture> {
+    model.validate()?;
+    let dims: Vec<usize> = model.modes.iter().map(|m| m.samples()).collect();
+    check_ranks(&dims, ranks)?;
+    for (n, (&r, m)) in ranks.iter().zip(&model.modes).enumerate() {
+        if r > m.rank() {
+            return Err(TtError::Rank { mode: n, name: m.name.clone(), rank: r, max: m.rank() });
+        }
+    }
+    let src = Source::Basis(&model.basis);
+    let svd = nmode_svd(src)?;
+    progress(FitStage::NModeSvd);
+    let tr = hooi(src, &svd, ranks, hooi_opts)?;
+    progress(FitStage::Truncated { iterations: tr.iterations, error_sq: tr.error_sq });
+    // New mode matrices U_old·Û' with the canonical signs; the same column flips applied to Û' keep the basis
+    // consistent with them.
+    let mut rot = tr.u;
+    let modes = model
+        .modes
+        .iter()
+        .zip(rot.iter_mut())
+        .map(|(m, up)| {
+            let mut u = &m.u * &*up;
+            for (c, flipped) in crate::eig::canonical_signs(&mut u).into_iter().enumerate() {
+                if flipped {
+                    up.column_mut(c).neg_mut();
+                }
+            }
+            FactorMode { name: m.name.clone(), directions: m.directions.clone(), u, sigma: m.sigma.clone() }
+        })
+        .collect::<Vec<_>>();
+    let (basis, _) = tensortextures_basis(src, &rot)?;
+    progress(FitStage::Basis);
+    let full_rank = model.modes.iter().all(|m| m.rank() == m.samples());
+    let error_bound_sq = if full_rank {
+        model.modes.iter().zip(ranks).map(|(m, &r)| m.sigma.iter().skip(r).map(|s| s * s).sum::<f64>()).sum()
+    } else {
+        model.stats.error_sq + svd.error_bound_sq(ranks)
+    };
+    let stats = FitStats {
+        data_norm_sq: model.stats.data_norm_sq,
+        error_sq: model.stats.error_sq + tr.error_sq,
+        error_bound_sq,
+        iterations: tr.iterations,
+    };
+    let out = TensorTexture { format: model.format, modes, basis, stats };
+    out.validate()?;
+    Ok(out)
+}

@@ -1,0 +1,163 @@
+//! Gram matrices G_n = D_(n) D_(n)ᵀ of the factor-mode unfoldings (footnote 3).
+//!
+//! The N-mode SVD needs only the left singular vectors of each unfolding D_(n) ∈ ℝ^{I_n × (T·∏_{m≠n} I_m)}, and
+//! footnote 3 gets them from the small I_n × I_n matrix D_(n) D_(n)ᵀ = U S² Uᵀ. The huge texel mode is never
+//! decomposed. The Gram is streamed over fixed texel chunks in parallel (rayon); each chunk is a sum of f32 GEMMs
+//! whose results are accumulated in f64, and the chunk partials are summed in chunk order, so the result is
+//! accurate to f64 accumulation and identical bit for bit whatever the thread count.
+
+use faer::Mat;
+use nalgebra::DMatrix;
+use rayon::prelude::*;
+
+use crate::block::{self, Block, BlockRef};
+use crate::error::{Result, TtError};
+use crate::source::Source;
+
+/// A mode matrix to project a mode with before taking Grams: `Ûᵀ` as f32, `R × I`.
+pub(crate) struct Projection {
+    pub mode: usize,
+    pub ut: Mat<f32>,
+}
+
+impl Projection {
+    /// `Ûᵀ` of a `I × R` mode matrix.
+    pub fn new(mode: usize, u: &DMatrix<f64>) -> Self {
+        Self { mode, ut: Mat::from_fn(u.ncols(), u.nrows(), |r, i| u[(i, r)] as f32) }
+    }
+}
+
+/// Orders projections so that the mode with the strongest reduction R/I goes first (the cheapest sequence).
+pub(crate) fn order_projections(mut p: Vec<Projection>) -> Vec<Projection> {
+    p.sort_by(|a, b| {
+        let ra = a.ut.nrows() as f64 / a.ut.ncols() as f64;
+        let rb = b.ut.nrows() as f64 / b.ut.ncols() as f64;
+        ra.total_cmp(&rb).then(a.mode.cmp(&b.mode))
+    });
+    p
+}
+
+/// Applies `b ×_m Û_mᵀ` for every projection, in the given order; `None` when there is none.
+pub(crate) fn project(b: BlockRef<'_>, proj: &[Projection]) -> Option<Block> {
+    let mut cur: Option<Block> = None;
+    for p in proj {
+        let next = match &cur {
+            None => block::mode_dot(&b, p.mode, p.ut.as_ref()),
+            Some(c) => block::mode_dot(&c.as_ref(), p.mode, p.ut.as_ref()),
+        };
+        cur = Some(next);
+    }
+    cur
+}
+
+/// Floats of per-texel scratch for streaming `src` with `proj` applied.
+pub(crate) fn scratch_per_texel(src: &Source<'_>, proj: &[Projection]) -> usize {
+    let mut dims = src.factor_dims().to_vec();
+    let mut total = match src {
+        Source::Data(_) => 0,
+        Source::Basis(_) => dims.iter().product(),
+    };
+    for p in proj {
+        dims[p.mode] = p.ut.nrows();
+        total += dims.iter().product::<usize>();
+    }
+    total
+}
+
+pub(crate) fn check_mode(src: &Source<'_>, n: usize) -> Result<()> {
+    if n >= src.factor_dims().len() {
+        return Err(TtError::Invalid {
+            arg: "mode",
+            detail: format!("factor mode {n} does not exist (the tensor has {})", src.factor_dims().len()),
+        });
+    }
+    Ok(())
+}
+
+/// Grams of the modes in `modes` of `src ×_m Û_mᵀ` (for every projection), in one streaming pass.
+pub(crate) fn stream_grams(src: Source<'_>, modes: &[usize], proj: &[Projection]) -> Vec<DMatrix<f64>> {
+    let dims = src.factor_dims();
+    let mut pdims = dims.to_vec();
+    for p in proj {
+        pdims[p.mode] = p.ut.nrows();
+    }
+    let spt = scratch_per_texel(&src, proj);
+    let chunk = if spt == 0 { 16384 } else { block::chunk_size(spt) };
+    let parts: Vec<Vec<Vec<f64>>> = block::chunks(src.texels(), chunk)
+        .into_par_iter()
+        .map(|(t0, t1)| {
+            src.with_block(t0, t1, |b| {
+                let projected = project(b, proj);
+                let b = projected.as_ref().map_or(b, |p| p.as_ref());
+                let mut scratch = Vec::new();
+                modes
+                    .iter()
+                    .map(|&n| {
+                        let mut acc = vec![0f64; pdims[n] * pdims[n]];
+                        block::gram_acc(&b, n, &mut acc, &mut scratch);
+                        acc
+                    })
+                    .collect()
+            })
+        })
+        .collect();
+    modes
+        .iter()
+        .enumerate()
+        .map(|(k, &n)| {
+            let mut g = vec![0f64; pdims[n] * pdims[n]];
+            for p in &parts {
+                for (a, b) in g.iter_mut().zip(&p[k]) {
+                    *a += b;
+                }
+            }
+            // Symmetrise exactly (the two triangles come from the same products but in different kernel paths).
+            let mut m = DMatrix::from_row_slice(pdims[n], pdims[n], &g);
+            for i in 0..pdims[n] {
+                for j in 0..i {
+                    let s = 0.5 * (m[(i, j)] + m[(j, i)]);
+                    m[(i, j)] = s;
+                    m[(j, i)] = s;
+                }
+            }
+            m
+        })
+        .collect()
+}
+
+/// The Gram matrix G_n = D_(n) D_(n)ᵀ of factor mode `n` (0 = the first factor mode, illumination for a BTF).
+pub fn gram(src: Source<'_>, n: usize) -> Result<DMatrix<f64>> {
+    check_mode(&src, n)?;
+    Ok(stream_grams(src, &[n], &[]).remove(0))
+}
+
+/// The Gram matrices of every factor mode, from one streaming pass.
+pub fn grams(src: Source<'_>) -> Vec<DMatrix<f64>> {
+    let modes: Vec<usize> = (0..src.factor_dims().len()).collect();
+    stream_grams(src, &modes, &[])
+}
+
+/// The Gram of mode `n` of `D ×_m Û_mᵀ` for every `m` with `u[m] = Some(Û_m)` (the HOOI step, De Lathauwer et al.
+/// 2000). The projected tensor is streamed in texel chunks, never stored whole.
+pub fn projected_gram(src: Source<'_>, n: usize, u: &[Option<&DMatrix<f64>>]) -> Result<DMatrix<f64>> {
+    check_mode(&src, n)?;
+    let dims = src.factor_dims();
+    if u.len() != dims.len() {
+        return Err(TtError::Shape { arg: "u", detail: format!("{} mode matrices for {} modes", u.len(), dims.len()) });
+    }
+    let mut proj = Vec::new();
+    for (m, um) in u.iter().enumerate() {
+        if let Some(um) = um {
+            if um.nrows() != dims[m] || um.ncols() == 0 || um.ncols() > dims[m] {
+                return Err(TtError::Shape {
+                    arg: "u",
+                    detail: format!("mode matrix {m} is {}×{} for a mode of size {}", um.nrows(), um.ncols(), dims[m]),
+                });
+            }
+            if m != n {
+                proj.push(Projection::new(m, um));
+            }
+        }
+    }
+    Ok(stream_grams(src, &[n], &order_projections(proj)).remove(0))
+}

@@ -1,0 +1,126 @@
+//! Dimensionality reduction: truncation of the N-mode SVD refined by alternating least squares (HOOI, De Lathauwer,
+//! De Moor & Vandewalle 2000), as the paper prescribes for Û_view and Û_illum (§3).
+
+use nalgebra::DMatrix;
+
+use crate::eig::sym_eig;
+use crate::error::{Result, TtError};
+use crate::gram::projected_gram;
+use crate::hosvd::NModeSvd;
+use crate::source::Source;
+
+/// Stopping rule of the ALS iterations.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct HooiOptions {
+    /// At most this many sweeps over the truncated modes.
+    pub max_iter: usize,
+    /// Stop when the relative change of the error ‖D − D̂‖² between sweeps falls below this.
+    pub tol: f64,
+}
+
+impl Default for HooiOptions {
+    fn default() -> Self {
+        Self { max_iter: 25, tol: 1e-6 }
+    }
+}
+
+/// The truncated mode matrices and their error history.
+#[derive(Debug, Clone)]
+pub struct Truncation {
+    /// Û_n, `I_n × R_n`, orthonormal columns.
+    pub u: Vec<DMatrix<f64>>,
+    /// ‖D − D̂‖² (eq. 3) of the truncated N-mode SVD (entry 0) and after each ALS sweep.
+    pub errors: Vec<f64>,
+    /// ALS sweeps run; 0 when the truncated N-mode SVD is already optimal (at most one mode truncated).
+    pub iterations: usize,
+    /// The final ‖D − D̂‖² (eq. 3).
+    pub error_sq: f64,
+    /// ‖Z‖², the squared norm of the truncated core (= ‖D̂‖²).
+    pub core_norm_sq: f64,
+}
+
+/// Checks per-mode ranks against the mode sizes.
+pub fn check_ranks(dims: &[usize], ranks: &[usize]) -> Result<()> {
+    if ranks.len() != dims.len() {
+        return Err(TtError::Shape {
+            arg: "ranks",
+            detail: format!("{} ranks for {} factor modes", ranks.len(), dims.len()),
+        });
+    }
+    for (n, (&r, &d)) in ranks.iter().zip(dims).enumerate() {
+        if r == 0 || r > d {
+            return Err(TtError::Rank { mode: n, name: format!("factor mode {n}"), rank: r, max: d });
+        }
+    }
+    Ok(())
+}
+
+fn leading(u: &DMatrix<f64>, r: usize) -> DMatrix<f64> {
+    u.columns(0, r).into_owned()
+}
+
+/// Truncates the N-mode SVD `svd` of `src` to `ranks` and refines it with HOOI.
+///
+/// Each sweep updates every truncated mode n in turn to the R_n leading eigenvectors of the Gram of
+/// D ×_{m≠n} Û_mᵀ, which maximises ‖Z‖² given the other modes, so the error never increases. Modes kept at full rank
+/// are orthogonal rotations and are left out of the projections (they change no Gram). When at most one mode is
+/// truncated the truncated N-mode SVD is already optimal (it is the SVD of that unfolding), so no sweep runs.
+pub fn hooi(src: Source<'_>, svd: &NModeSvd, ranks: &[usize], opts: &HooiOptions) -> Result<Truncation> {
+    let dims = src.factor_dims();
+    check_ranks(dims, ranks)?;
+    if svd.u.len() != dims.len() || svd.u.iter().zip(dims).any(|(u, &d)| u.nrows() != d) {
+        return Err(TtError::Shape { arg: "svd", detail: "the N-mode SVD does not belong to this tensor".into() });
+    }
+    if !(opts.tol >= 0.0) {
+        return Err(TtError::Invalid {
+            arg: "tol",
+            detail: format!("must be a non-negative number, got {}", opts.tol),
+        });
+    }
+    let norm_sq = svd.norm_sq;
+    let mut u: Vec<DMatrix<f64>> = svd.u.iter().zip(ranks).map(|(u, &r)| leading(u, r)).collect();
+    let truncated: Vec<usize> = (0..dims.len()).filter(|&n| ranks[n] < dims[n]).collect();
+    if truncated.len() <= 1 {
+        // Optimal already: eq. (3) reduces to the discarded eigenvalues of the one truncated mode (no cancellation).
+        let error_sq = svd.error_bound_sq(ranks);
+        return Ok(Truncation { u, errors: vec![error_sq], iterations: 0, error_sq, core_norm_sq: norm_sq - error_sq });
+    }
+    let mut errors = Vec::new();
+    let mut iterations = 0;
+    let mut core = 0.0;
+    for it in 0..=opts.max_iter {
+        for (k, &n) in truncated.iter().enumerate() {
+            let others: Vec<Option<&DMatrix<f64>>> =
+                (0..dims.len()).map(|m| if m != n && ranks[m] < dims[m] { Some(&u[m]) } else { None }).collect();
+            let g = projected_gram(src, n, &others)?;
+            if it == 0 && k == 0 {
+                // The truncated N-mode SVD's own error: ‖Z‖² = tr(Û_nᵀ G̃_n Û_n) with the initial Û_n.
+                let un = &u[n];
+                let z = (un.transpose() * &g * un).trace();
+                errors.push((norm_sq - z).max(0.0));
+                if opts.max_iter == 0 {
+                    core = z;
+                    break;
+                }
+            }
+            let e = sym_eig(&g)?;
+            u[n] = leading(&e.vectors, ranks[n]);
+            core = e.values.iter().take(ranks[n]).sum::<f64>();
+        }
+        if opts.max_iter == 0 {
+            break;
+        }
+        iterations = it + 1;
+        let err = (norm_sq - core).max(0.0);
+        let prev = *errors.last().unwrap_or(&err);
+        errors.push(err);
+        if iterations >= opts.max_iter || (prev - err).abs() <= opts.tol * prev.max(f64::MIN_POSITIVE) {
+            break;
+        }
+    }
+    let error_sq = *errors.last().unwrap_or(&0.0);
+    for un in &mut u {
+        crate::eig::canonical_signs(un);
+    }
+    Ok(Truncation { u, errors, iterations, error_sq, core_norm_sq: core })
+}
