@@ -1,0 +1,311 @@
+//! Properties of the N-mode SVD, HOOI, the basis and PCA, checked against independent dense references
+//! (nalgebra's SVD of explicitly built unfoldings, explicit reconstructions in f64).
+
+use nalgebra::DMatrix;
+use tt_core::basis::{basis_to_tensor, reconstruct, tensortextures_basis};
+use tt_core::fit::{compress, fit, FitOptions};
+use tt_core::gram::gram;
+use tt_core::hooi::{hooi, HooiOptions};
+use tt_core::hosvd::nmode_svd;
+use tt_core::pca::pca;
+use tt_core::unfold::{multi_mode_dot, unfold};
+use tt_core::{DataTensor, Source, TtError};
+
+/// A deterministic pseudo-random generator (SplitMix64), so the tests need no extra crate.
+struct Rng(u64);
+impl Rng {
+    fn next_f32(&mut self) -> f32 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^= z >> 31;
+        ((z >> 40) as f32 / (1u64 << 24) as f32) * 2.0 - 1.0
+    }
+}
+
+fn random_tensor(texels: usize, dims: &[usize], seed: u64) -> DataTensor {
+    let mut r = Rng(seed);
+    let n = texels * dims.iter().product::<usize>();
+    DataTensor::from_vec((0..n).map(|_| r.next_f32()).collect(), texels, dims).unwrap()
+}
+
+/// A random orthonormal `n × r` matrix (QR of a random matrix).
+fn random_orthonormal(n: usize, r: usize, rng: &mut Rng) -> DMatrix<f64> {
+    let a = DMatrix::<f64>::from_fn(n, r, |_, _| f64::from(rng.next_f32()));
+    a.qr().q().columns(0, r).into_owned()
+}
+
+/// The largest principal angle between the column spaces of two orthonormal matrices.
+fn largest_principal_angle(a: &DMatrix<f64>, b: &DMatrix<f64>) -> f64 {
+    let s = (a.transpose() * b).svd(false, false).singular_values;
+    s.iter().fold(f64::INFINITY, |m, &x| m.min(x)).clamp(-1.0, 1.0).acos()
+}
+
+fn rel_diff(a: &[f32], b: &[f32]) -> f64 {
+    let num: f64 = a.iter().zip(b).map(|(&x, &y)| (f64::from(x) - f64::from(y)).powi(2)).sum();
+    let den: f64 = b.iter().map(|&y| f64::from(y).powi(2)).sum();
+    (num / den).sqrt()
+}
+
+/// D̂ = T ×₂ Û_2 ⋯ ×_N Û_N, rebuilt explicitly from the basis.
+fn reconstruct_tensor(f: &tt_core::fit::Fit) -> DataTensor {
+    let t = basis_to_tensor(&f.basis).unwrap();
+    let prods: Vec<(usize, &DMatrix<f64>)> = f.u.iter().enumerate().map(|(n, u)| (n + 1, u)).collect();
+    multi_mode_dot(&t, &prods).unwrap()
+}
+
+#[test]
+fn mode_matrices_match_dense_svd_of_explicit_unfoldings() {
+    let d = random_tensor(60, &[5, 7], 1);
+    let svd = nmode_svd(Source::Data(&d)).unwrap();
+    for n in 0..2 {
+        let dense = unfold(&d, n + 1).unwrap().svd(true, false);
+        let mut sv: Vec<(f64, usize)> = dense.singular_values.iter().copied().zip(0..).collect();
+        sv.sort_by(|a, b| b.0.total_cmp(&a.0));
+        let u_dense = dense.u.unwrap();
+        for (k, &(s, col)) in sv.iter().enumerate() {
+            let ours = svd.sigma[n][k];
+            assert!((ours - s).abs() <= 1e-5 * s, "mode {n} σ_{k}: {ours} vs {s}");
+            // Each singular vector spans the same line (random data: distinct singular values).
+            let a = svd.u[n].columns(k, 1).into_owned();
+            let b = u_dense.columns(col, 1).into_owned();
+            assert!(largest_principal_angle(&a, &b) < 1e-4, "mode {n} vector {k}");
+        }
+        // Leading subspaces of every size agree too.
+        for r in 1..=svd.u[n].ncols() {
+            let idx: Vec<usize> = sv.iter().take(r).map(|&(_, c)| c).collect();
+            let b = u_dense.select_columns(&idx);
+            assert!(largest_principal_angle(&svd.u[n].columns(0, r).into_owned(), &b) < 1e-4);
+        }
+        // Orthonormal, with the deterministic sign convention.
+        let u = &svd.u[n];
+        assert!((u.transpose() * u - DMatrix::<f64>::identity(u.ncols(), u.ncols())).norm() < 1e-10);
+        for c in 0..u.ncols() {
+            assert!(u[(u.column(c).iamax(), c)] > 0.0);
+        }
+    }
+}
+
+#[test]
+fn full_rank_basis_reproduces_the_data() {
+    // D = T ×₂ U_illum ×₃ U_view at full rank (eqs. 5–7).
+    let d = random_tensor(300, &[6, 9], 2);
+    let f = fit(&d, &FitOptions::default()).unwrap();
+    assert_eq!(f.basis.ranks(), &[6, 9]);
+    let dh = reconstruct_tensor(&f);
+    assert!(rel_diff(dh.as_slice(), d.as_slice()) < 1e-6);
+    assert_eq!(f.stats.error_sq, 0.0);
+    // Every sample image is reproduced through the eq. 8 kernel with its own coefficient rows.
+    for (i, v) in [(0, 0), (5, 8), (3, 2)] {
+        let img = reconstruct(&f.basis, &f.u, &[i, v]).unwrap();
+        assert!(rel_diff(&img, d.image(i * 9 + v)) < 1e-6);
+    }
+}
+
+#[test]
+fn eq3_error_is_exact_and_within_eq4_bound() {
+    let d = random_tensor(200, &[6, 8], 3);
+    for ranks in [vec![3, 8], vec![6, 4], vec![2, 3], vec![5, 7], vec![1, 1]] {
+        let f = fit(&d, &FitOptions { ranks: Some(ranks.clone()), ..Default::default() }).unwrap();
+        let dh = reconstruct_tensor(&f);
+        let explicit: f64 =
+            d.as_slice().iter().zip(dh.as_slice()).map(|(&a, &b)| (f64::from(a) - f64::from(b)).powi(2)).sum();
+        let eq3 = f.stats.error_sq;
+        assert!(
+            (eq3.sqrt() - explicit.sqrt()).abs() <= 1e-5 * explicit.sqrt(),
+            "ranks {ranks:?}: eq. 3 gives {eq3}, explicit {explicit}"
+        );
+        assert!(eq3 <= f.stats.error_bound_sq * (1.0 + 1e-9), "ranks {ranks:?}: eq. 4 bound violated");
+        // ‖D‖² − ‖T‖² (from the stored basis) agrees as well.
+        assert!(((f.stats.data_norm_sq - f.basis_norm_sq) - eq3).abs() <= 1e-4 * f.stats.data_norm_sq);
+    }
+}
+
+#[test]
+fn hooi_error_never_increases_and_improves_on_truncated_nmode_svd() {
+    // A tensor with decaying but coupled spectra, where HOOI has something to improve.
+    let d = random_tensor(150, &[8, 10], 4);
+    let svd = nmode_svd(Source::Data(&d)).unwrap();
+    let t = hooi(Source::Data(&d), &svd, &[3, 4], &HooiOptions { max_iter: 30, tol: 0.0 }).unwrap();
+    assert!(t.iterations >= 1);
+    assert_eq!(t.errors.len(), t.iterations + 1);
+    // Monotone up to the f32 rounding floor of the Grams (1e-7 of ‖D‖²); the early sweeps decrease clearly.
+    for w in t.errors.windows(2) {
+        assert!(w[1] <= w[0] + 1e-7 * svd.norm_sq, "error increased: {:?}", t.errors);
+    }
+    assert!(t.errors[0] - t.errors[3] > 1e-3 * t.errors[0], "HOOI did not improve: {:?}", t.errors);
+    assert!(t.error_sq <= t.errors[0]);
+    // The truncated N-mode SVD's error (entry 0) computed independently from an explicit reconstruction.
+    let u0: Vec<DMatrix<f64>> = svd.u.iter().zip([3, 4]).map(|(u, r)| u.columns(0, r).into_owned()).collect();
+    let (b, _) = tensortextures_basis(Source::Data(&d), &u0).unwrap();
+    let tt = basis_to_tensor(&b).unwrap();
+    let dh = multi_mode_dot(&tt, &[(1, &u0[0]), (2, &u0[1])]).unwrap();
+    let explicit: f64 =
+        d.as_slice().iter().zip(dh.as_slice()).map(|(&a, &b)| (f64::from(a) - f64::from(b)).powi(2)).sum();
+    assert!((t.errors[0] - explicit).abs() <= 1e-5 * explicit);
+    // Orthonormal columns after refinement.
+    for u in &t.u {
+        assert!((u.transpose() * u - DMatrix::<f64>::identity(u.ncols(), u.ncols())).norm() < 1e-9);
+    }
+}
+
+#[test]
+fn one_truncated_mode_skips_iterations() {
+    let d = random_tensor(100, &[5, 6], 5);
+    let f = fit(&d, &FitOptions { ranks: Some(vec![2, 6]), ..Default::default() }).unwrap();
+    assert_eq!(f.stats.iterations, 0);
+    // Optimal: equals the discarded eigenvalues of G_illum, which is also the eq. 4 bound.
+    assert!((f.stats.error_sq - f.stats.error_bound_sq).abs() <= 1e-12 * f.stats.data_norm_sq);
+}
+
+#[test]
+fn exact_multilinear_rank_is_recovered_exactly() {
+    let mut rng = Rng(6);
+    let (t, i, v, r1, r2) = (120, 7, 9, 3, 2);
+    let ui = random_orthonormal(i, r1, &mut rng);
+    let uv = random_orthonormal(v, r2, &mut rng);
+    // Core with full texel mode: C[t, a, b] random, D = C ×₂ U_i ×₃ U_v.
+    let c = random_tensor(t, &[r1, r2], 7);
+    let d = multi_mode_dot(&c, &[(1, &ui), (2, &uv)]).unwrap();
+    let f = fit(&d, &FitOptions { ranks: Some(vec![r1, r2]), ..Default::default() }).unwrap();
+    let dh = reconstruct_tensor(&f);
+    assert!(rel_diff(dh.as_slice(), d.as_slice()) < 1e-5);
+    assert!(f.stats.rel_error() < 1e-3, "rel error {}", f.stats.rel_error());
+    assert!(largest_principal_angle(&f.u[0], &ui) < 1e-4);
+    assert!(largest_principal_angle(&f.u[1], &uv) < 1e-4);
+}
+
+#[test]
+fn results_are_bit_identical_across_runs_and_thread_counts() {
+    let d = random_tensor(40_000, &[4, 5], 8);
+    let opts = FitOptions { ranks: Some(vec![2, 3]), ..Default::default() };
+    let a = fit(&d, &opts).unwrap();
+    let b = fit(&d, &opts).unwrap();
+    let one = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
+    let c = one.install(|| fit(&d, &opts).unwrap());
+    for other in [&b, &c] {
+        assert_eq!(a.u, other.u);
+        assert_eq!(a.basis.to_f32_vec(), other.basis.to_f32_vec());
+        assert_eq!(a.stats, other.stats);
+        assert_eq!(a.errors, other.errors);
+    }
+}
+
+#[test]
+fn four_mode_tensor_works() {
+    // texel × illum × view × exposure (the paper's future work).
+    let d = random_tensor(80, &[4, 5, 3], 9);
+    let svd = nmode_svd(Source::Data(&d)).unwrap();
+    for n in 0..3 {
+        let dense = unfold(&d, n + 1).unwrap().svd(false, false).singular_values;
+        let mut s: Vec<f64> = dense.iter().copied().collect();
+        s.sort_by(|a, b| b.total_cmp(a));
+        for (k, &x) in s.iter().enumerate() {
+            assert!((svd.sigma[n][k] - x).abs() <= 1e-5 * x);
+        }
+    }
+    let full = fit(&d, &FitOptions::default()).unwrap();
+    assert!(rel_diff(reconstruct_tensor(&full).as_slice(), d.as_slice()) < 1e-6);
+    let f = fit(&d, &FitOptions { ranks: Some(vec![2, 3, 2]), ..Default::default() }).unwrap();
+    let dh = reconstruct_tensor(&f);
+    let explicit: f64 =
+        d.as_slice().iter().zip(dh.as_slice()).map(|(&a, &b)| (f64::from(a) - f64::from(b)).powi(2)).sum();
+    assert!((f.stats.error_sq.sqrt() - explicit.sqrt()).abs() <= 1e-5 * explicit.sqrt());
+    assert!(f.stats.error_sq <= f.stats.error_bound_sq);
+    let img = reconstruct(&f.basis, &f.u, &[1, 2, 0]).unwrap();
+    assert!(rel_diff(&img, dh.image(5 * 3 + 2 * 3)) < 1e-5);
+}
+
+#[test]
+fn gram_matches_f64_reference_on_a_million_texels() {
+    let d = random_tensor(1 << 20, &[3, 4], 10);
+    for n in 0..2 {
+        let g = gram(Source::Data(&d), n).unwrap();
+        // f64 reference straight from the definition: G[a, b] = Σ_{t, other} D[t, a, ·] D[t, b, ·].
+        let dims = [3usize, 4];
+        let mut r = DMatrix::<f64>::zeros(dims[n], dims[n]);
+        let other = dims[1 - n];
+        for a in 0..dims[n] {
+            for b in 0..dims[n] {
+                let mut s = 0f64;
+                for o in 0..other {
+                    let (fa, fb) = if n == 0 { (a * 4 + o, b * 4 + o) } else { (o * 4 + a, o * 4 + b) };
+                    s += d.image(fa).iter().zip(d.image(fb)).map(|(&x, &y)| f64::from(x) * f64::from(y)).sum::<f64>();
+                }
+                r[(a, b)] = s;
+            }
+        }
+        let rel = (&g - &r).norm() / r.norm();
+        assert!(rel <= 1e-6, "mode {n}: relative error {rel}");
+    }
+}
+
+#[test]
+fn pca_matches_dense_svd_and_its_error() {
+    let d = random_tensor(500, &[3, 4], 11);
+    let p = pca(&d).unwrap();
+    let dense = unfold(&d, 0).unwrap().svd(false, false).singular_values;
+    let mut s: Vec<f64> = dense.iter().map(|x| x * x).collect();
+    s.sort_by(|a, b| b.total_cmp(a));
+    for (k, &x) in s.iter().enumerate() {
+        assert!((p.eigenvalues[k] - x).abs() <= 1e-5 * s[0]);
+    }
+    // Reconstruction error of every image at k equals the sum of the discarded eigenvalues.
+    let k = 5;
+    let mut err = 0f64;
+    for j in 0..12 {
+        let r = p.reconstruct(&d, j, k).unwrap();
+        err += r.iter().zip(d.image(j)).map(|(&a, &b)| (f64::from(a) - f64::from(b)).powi(2)).sum::<f64>();
+    }
+    assert!((err - p.error_sq(k)).abs() <= 1e-4 * p.error_sq(k));
+    // PCA with k = R_illum·R_view basis images is at least as good as TensorTextures (Eckart–Young).
+    let f = fit(&d, &FitOptions { ranks: Some(vec![2, 3]), ..Default::default() }).unwrap();
+    assert!(p.error_sq(6) <= f.stats.error_sq * (1.0 + 1e-9));
+}
+
+#[test]
+fn compress_equals_fit_at_the_same_ranks() {
+    let d = random_tensor(400, &[6, 7], 12);
+    let dirs = |n: usize| -> Vec<tt_core::Direction> {
+        (0..n).map(|k| tt_core::Direction::from_degrees(10.0 + k as f64, 0.0).unwrap()).collect()
+    };
+    let fmt = tt_core::ImageFormat {
+        width: 400,
+        height: 1,
+        channels: 1,
+        encoding: tt_core::ValueEncoding::Float,
+        linearized: false,
+    };
+    let names = || vec![("illum".to_string(), dirs(6)), ("view".to_string(), dirs(7))];
+    let full = fit(&d, &FitOptions::default()).unwrap().into_model(fmt, names()).unwrap();
+    for ranks in [vec![3, 7], vec![4, 3]] {
+        let opts = FitOptions { ranks: Some(ranks.clone()), max_iter: 50, tol: 1e-12 };
+        let direct = fit(&d, &opts).unwrap().into_model(fmt, names()).unwrap();
+        let c = compress(&full, &ranks, &HooiOptions { max_iter: 50, tol: 1e-12 }, &|_| {}).unwrap();
+        assert!((c.stats.error_sq - direct.stats.error_sq).abs() <= 1e-5 * direct.stats.error_sq);
+        for (a, b) in c.modes.iter().zip(&direct.modes) {
+            assert!((&a.u - &b.u).norm() < 1e-3, "mode {}", a.name);
+        }
+        assert!(rel_diff(&c.basis.to_f32_vec(), &direct.basis.to_f32_vec()) < 1e-3);
+    }
+}
+
+#[test]
+fn bad_input_gives_typed_errors() {
+    let d = random_tensor(10, &[3, 4], 13);
+    let r = |ranks: Vec<usize>| fit(&d, &FitOptions { ranks: Some(ranks), ..Default::default() });
+    assert!(matches!(r(vec![0, 2]), Err(TtError::Rank { mode: 0, rank: 0, max: 3, .. })));
+    assert!(matches!(r(vec![2, 5]), Err(TtError::Rank { mode: 1, rank: 5, max: 4, .. })));
+    assert!(matches!(r(vec![2]), Err(TtError::Shape { arg: "ranks", .. })));
+    let mut bad = d.clone();
+    bad.as_mut_slice()[7] = f32::NAN;
+    bad.as_mut_slice()[9] = f32::INFINITY;
+    assert!(matches!(fit(&bad, &FitOptions::default()), Err(TtError::NonFinite { count: 2, first: 7, .. })));
+    assert!(matches!(gram(Source::Data(&d), 2), Err(TtError::Invalid { arg: "mode", .. })));
+    let f = fit(&d, &FitOptions::default()).unwrap();
+    assert!(reconstruct(&f.basis, &f.u, &[3, 0]).is_err());
+    assert!(tensortextures_basis(Source::Data(&d), &f.u[..1]).is_err());
+    let msg = r(vec![2, 5]).unwrap_err().to_string();
+    assert!(msg.contains("rank") && msg.contains('5') && msg.contains('4'), "{msg}");
+}
