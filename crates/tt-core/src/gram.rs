@@ -82,7 +82,7 @@ pub(crate) fn stream_grams(src: Source<'_>, modes: &[usize], proj: &[Projection]
         pdims[p.mode] = p.ut.nrows();
     }
     let spt = scratch_per_texel(&src, proj);
-    let chunk = if spt == 0 { 16384 } else { block::chunk_size(spt) };
+    let chunk = if spt == 0 { gram_chunk() } else { block::chunk_size(spt) };
     let parts: Vec<Vec<Vec<f64>>> = block::chunks(src.texels(), chunk)
         .into_par_iter()
         .map(|(t0, t1)| {
@@ -160,4 +160,8 @@ pub fn projected_gram(src: Source<'_>, n: usize, u: &[Option<&DMatrix<f64>>]) ->
         }
     }
     Ok(stream_grams(src, &[n], &order_projections(proj)).remove(0))
+}
+
+fn gram_chunk() -> usize {
+    std::env::var("TT_GRAM_CHUNK").ok().and_then(|s| s.parse().ok()).unwrap_or(16384)
 }
