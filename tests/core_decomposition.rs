@@ -309,3 +309,25 @@ fn bad_input_gives_typed_errors() {
     let msg = r(vec![2, 5]).unwrap_err().to_string();
     assert!(msg.contains("rank") && msg.contains('5') && msg.contains('4'), "{msg}");
 }
+
+#[test]
+fn pca_of_a_full_rank_basis_is_the_pca_of_the_images() {
+    let d = random_tensor(300, &[3, 4], 14);
+    let p = pca(&d).unwrap();
+    let f = fit(&d, &FitOptions::default()).unwrap();
+    let pb = tt_core::pca::pca_of_basis(&f.basis).unwrap();
+    for (a, b) in p.eigenvalues.iter().zip(&pb.eigenvalues) {
+        assert!((a - b).abs() <= 1e-5 * p.eigenvalues[0]);
+    }
+    // Reconstructing image (i, v) at k through the basis equals the direct PCA reconstruction.
+    let (i, v, k) = (2, 1, 4);
+    let x = tt_core::contract::kron(&[
+        &f.u[0].row(i).iter().map(|&a| a as f32).collect::<Vec<_>>(),
+        &f.u[1].row(v).iter().map(|&a| a as f32).collect::<Vec<_>>(),
+    ]);
+    let w = pb.weights(&x, k).unwrap();
+    let mut via_basis = vec![0f32; 300];
+    tt_core::contract::contract_weights(&f.basis, &w, &mut via_basis).unwrap();
+    let direct = p.reconstruct(&d, i * 4 + v, k).unwrap();
+    assert!(rel_diff(&via_basis, &direct) < 1e-4);
+}

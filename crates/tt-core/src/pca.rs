@@ -12,6 +12,7 @@ use rayon::prelude::*;
 
 use crate::eig::sym_eig;
 use crate::error::{Result, TtError};
+use crate::model::{Basis, BasisValues};
 use crate::tensor::DataTensor;
 
 /// The PCA of the sample images.
@@ -54,6 +55,54 @@ pub fn image_gram(d: &DataTensor) -> DMatrix<f64> {
     m
 }
 
+/// The image Gram `TᵀT` (`P × P`) of a texel-major basis T (`texels × P`), accumulated in f64 over texel chunks.
+///
+/// For a full-rank model, T_(texel) = D_(texel) (U_2 ⊗ ⋯ ⊗ U_N) with an orthogonal Kronecker factor, so this Gram
+/// has the eigenvalues of the data's image Gram: PCA of the images, without the images.
+pub fn basis_image_gram(b: &Basis) -> DMatrix<f64> {
+    let (t, p) = (b.texels(), b.per_texel());
+    let chunk = (16384 * 64 / p.max(1)).clamp(256, 16384);
+    let mut acc = vec![0f64; p * p];
+    let mut g = Mat::<f32>::zeros(p, p);
+    let mut buf = Vec::new();
+    for t0 in (0..t).step_by(chunk) {
+        let c = chunk.min(t - t0);
+        let rows: &[f32] = match b.values() {
+            BasisValues::F32(s) => &s.as_ref().as_ref()[t0 * p..(t0 + c) * p],
+            BasisValues::F16(s) => {
+                buf.clear();
+                buf.extend(s.as_ref().as_ref()[t0 * p..(t0 + c) * p].iter().map(|h| h.to_f32()));
+                &buf
+            }
+        };
+        let y = MatRef::from_row_major_slice(rows, c, p);
+        matmul(g.as_mut(), Accum::Replace, y.transpose(), y, 1.0, Par::rayon(0));
+        acc.par_chunks_mut(p).enumerate().for_each(|(i, row)| {
+            for (j, a) in row.iter_mut().enumerate() {
+                *a += f64::from(g[(i, j)]);
+            }
+        });
+    }
+    let mut m = DMatrix::from_row_slice(p, p, &acc);
+    for i in 0..p {
+        for j in 0..i {
+            let s = 0.5 * (m[(i, j)] + m[(j, i)]);
+            m[(i, j)] = s;
+            m[(j, i)] = s;
+        }
+    }
+    m
+}
+
+/// PCA of the images a model represents, from its basis (exact for a full-rank model; see [`basis_image_gram`]).
+/// The eigenvectors are in the basis' coordinates: use [`Pca::weights`] to reconstruct through the basis.
+pub fn pca_of_basis(b: &Basis) -> Result<Pca> {
+    let g = basis_image_gram(b);
+    let norm_sq = g.trace();
+    let e = sym_eig(&g)?;
+    Ok(Pca { eigenvalues: e.values, vectors: e.vectors, norm_sq })
+}
+
 /// Computes the PCA of the sample images of `d`.
 pub fn pca(d: &DataTensor) -> Result<Pca> {
     d.check_finite()?;
@@ -67,6 +116,23 @@ impl Pca {
     /// ‖D − D̂_k‖² of the rank-k PCA reconstruction: the sum of the discarded eigenvalues (Eckart–Young).
     pub fn error_sq(&self, k: usize) -> f64 {
         self.eigenvalues.iter().skip(k).map(|&l| l.max(0.0)).sum()
+    }
+
+    /// Contraction weights of the k-term PCA reconstruction of the image whose coordinates are `x`: `V_k V_kᵀ x`.
+    /// With [`pca_of_basis`], `x` is the image's coefficient vector `l ⊗ v` (rows of Û_illum and Û_view), and
+    /// `tt_core::contract::contract_weights(basis, &w, out)` renders the PCA reconstruction.
+    pub fn weights(&self, x: &[f32], k: usize) -> Result<Vec<f32>> {
+        let f = self.vectors.nrows();
+        if x.len() != f || k == 0 || k > f {
+            return Err(TtError::Invalid {
+                arg: "pca",
+                detail: format!("{} coordinates / k = {k} for a PCA of {f} images", x.len()),
+            });
+        }
+        let vk = self.vectors.columns(0, k);
+        let xv = nalgebra::DVector::from_iterator(f, x.iter().map(|&a| f64::from(a)));
+        let c = vk.transpose() * xv;
+        Ok((vk * c).iter().map(|&a| a as f32).collect())
     }
 
     /// The k-eigentexture reconstruction of sample image `j` (flat factor index): D_(texel) V_k V_kᵀ e_j.
