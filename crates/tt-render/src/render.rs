@@ -1,0 +1,155 @@
+//! Planar rendering (eq. 8): d = T ×₂ lᵀ ×₃ vᵀ with l, v the interpolated representation vectors of the light and
+//! view directions.
+
+use tt_core::contract::{contract_weights, kron};
+use tt_core::{Direction, FactorMode, TensorTexture};
+
+use crate::error::{RenderError, Result};
+use crate::hemisphere::{representation_into, Hemisphere, Hint, Interp, Weights};
+
+/// A renderer for a two-mode (`illum`, `view`) TensorTexture: both hemispheres are triangulated once.
+#[derive(Debug, Clone)]
+pub struct Renderer<'a> {
+    model: &'a TensorTexture,
+    interp: Interp,
+    illum: usize,
+    view: usize,
+    light_hemi: Hemisphere,
+    view_hemi: Hemisphere,
+}
+
+fn find_mode(model: &TensorTexture, name: &'static str) -> Result<usize> {
+    model.mode_index(name).ok_or_else(|| RenderError::MissingMode {
+        name,
+        available: model.modes.iter().map(|m| m.name.as_str()).collect::<Vec<_>>().join(", "),
+    })
+}
+
+fn hemisphere(mode: &FactorMode) -> Result<Hemisphere> {
+    Hemisphere::new(&mode.directions).map_err(|source| RenderError::Hemisphere { mode: mode.name.clone(), source })
+}
+
+impl<'a> Renderer<'a> {
+    /// Validates the model, finds the modes named `illum` and `view` and triangulates their sampled directions.
+    ///
+    /// Errors when the model is inconsistent, lacks either mode, has a number of factor modes other than 2 (use
+    /// `tt_core::contract::contract` with explicit coefficient vectors for those), or a mode's directions cannot be
+    /// triangulated.
+    pub fn new(model: &'a TensorTexture, interp: Interp) -> Result<Self> {
+        model.validate()?;
+        let illum = find_mode(model, "illum")?;
+        let view = find_mode(model, "view")?;
+        if model.modes.len() != 2 {
+            return Err(RenderError::UnsupportedModes { count: model.modes.len() });
+        }
+        let light_hemi = hemisphere(&model.modes[illum])?;
+        let view_hemi = hemisphere(&model.modes[view])?;
+        Ok(Self { model, interp, illum, view, light_hemi, view_hemi })
+    }
+
+    /// The model rendered.
+    pub fn model(&self) -> &'a TensorTexture {
+        self.model
+    }
+
+    /// The interpolant used by [`Renderer::render_plane`].
+    pub fn interp(&self) -> Interp {
+        self.interp
+    }
+
+    /// The illumination mode.
+    pub fn illum_mode(&self) -> &FactorMode {
+        &self.model.modes[self.illum]
+    }
+
+    /// The view mode.
+    pub fn view_mode(&self) -> &FactorMode {
+        &self.model.modes[self.view]
+    }
+
+    /// The hemisphere of the sampled light directions.
+    pub fn light_hemisphere(&self) -> &Hemisphere {
+        &self.light_hemi
+    }
+
+    /// The hemisphere of the sampled view directions.
+    pub fn view_hemisphere(&self) -> &Hemisphere {
+        &self.view_hemi
+    }
+
+    /// The interpolation weights of a (view, light) pair: `(view weights, light weights)`.
+    pub fn lookup(&self, view: Direction, light: Direction, interp: Interp) -> (Weights, Weights) {
+        (self.view_hemi.weights(view, interp), self.light_hemi.weights(light, interp))
+    }
+
+    /// The representation vectors `(v, l)` of a (view, light) pair (rows of Û_view and Û_illum blended with the
+    /// interpolation weights, paper §4).
+    pub fn coefficients(&self, view: Direction, light: Direction, interp: Interp) -> (Vec<f32>, Vec<f32>) {
+        let (wv, wl) = self.lookup(view, light, interp);
+        (self.view_hemi.representation(self.view_mode(), &wv), self.light_hemi.representation(self.illum_mode(), &wl))
+    }
+
+    /// The contraction weights w = l ⊗ v of eq. (8) (in the model's mode order) for a (view, light) pair.
+    pub fn contraction_weights(&self, view: Direction, light: Direction, interp: Interp) -> Vec<f32> {
+        let (v, l) = self.coefficients(view, light, interp);
+        if self.illum < self.view {
+            kron(&[&l, &v])
+        } else {
+            kron(&[&v, &l])
+        }
+    }
+
+    /// Eq. (8): the planar texture (`width · height · channels` values, the input images' layout) seen from `view`
+    /// under `light`, with the renderer's interpolant.
+    pub fn render_plane(&self, view: Direction, light: Direction) -> Result<Vec<f32>> {
+        let mut out = vec![0.0f32; self.model.basis.texels()];
+        self.render_plane_into(view, light, &mut out)?;
+        Ok(out)
+    }
+
+    /// [`Renderer::render_plane`] into `out`, which must hold exactly `width · height · channels` values.
+    pub fn render_plane_into(&self, view: Direction, light: Direction, out: &mut [f32]) -> Result<()> {
+        let w = self.contraction_weights(view, light, self.interp);
+        contract_weights(&self.model.basis, &w, out)?;
+        Ok(())
+    }
+
+    /// Per-row scratch state for many lookups in a row (curved surfaces): hints plus representation buffers.
+    pub(crate) fn scratch(&self) -> Scratch {
+        let ri = self.illum_mode().rank();
+        let rv = self.view_mode().rank();
+        Scratch {
+            view_hint: Hint::default(),
+            light_hint: Hint::default(),
+            l: vec![0.0; ri],
+            v: vec![0.0; rv],
+            w: vec![0.0; ri * rv],
+            texel: vec![0.0; ri * rv],
+        }
+    }
+
+    /// Fills `s.w` with the eq. (8) weights of a (view, light) pair, reusing the hints of `s`.
+    pub(crate) fn weights_into(&self, view: Direction, light: Direction, interp: Interp, s: &mut Scratch) {
+        let wv = self.view_hemi.weights_with_hint(view, interp, &mut s.view_hint);
+        let wl = self.light_hemi.weights_with_hint(light, interp, &mut s.light_hint);
+        representation_into(self.view_mode(), &wv, &mut s.v);
+        representation_into(self.illum_mode(), &wl, &mut s.l);
+        let (first, second) = if self.illum < self.view { (&s.l, &s.v) } else { (&s.v, &s.l) };
+        let n2 = second.len();
+        for (a, &x) in first.iter().enumerate() {
+            for (b, &y) in second.iter().enumerate() {
+                s.w[a * n2 + b] = x * y;
+            }
+        }
+    }
+}
+
+/// Reusable per-row buffers for curved-surface rendering.
+pub(crate) struct Scratch {
+    pub(crate) view_hint: Hint,
+    pub(crate) light_hint: Hint,
+    pub(crate) l: Vec<f32>,
+    pub(crate) v: Vec<f32>,
+    pub(crate) w: Vec<f32>,
+    pub(crate) texel: Vec<f32>,
+}

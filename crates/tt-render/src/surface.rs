@@ -1,0 +1,400 @@
+//! Curved-surface rendering (eq. 9): every pixel looks its own local view and light directions up and contracts
+//! the basis at its own texel.
+//!
+//! # Scene
+//! - **World frame**: +z up. For [`Surface::Plane`] the world frame *is* the texture's surface frame, so a plane
+//!   render is the planar render of eq. (8) resampled.
+//! - **Camera**: orthographic, looking along −`view` (`view` is a direction in world coordinates, θ ∈ [0°, 90°)).
+//!   The image's up axis is world +y projected onto the image plane and its right axis is `up × view`: seen from the
+//!   top (θ = 0) the image right is world +x and image up is world +y, so the texture appears upright. The
+//!   projection of world +y never vanishes for θ < 90°, so orbits are continuous.
+//! - **Light**: directional, from world direction `light` (any θ: a sphere can be lit from below).
+//! - **Framing**: the image is centred on the origin; the frame's half-size is the largest extent of the object's
+//!   bounding box along the image axes, fitted to the shorter image side (pixels are square).
+//! - **Objects** (all of size 2, so they fill the frame when seen from the top):
+//!   - `Plane`: the square [−1, 1]² in z = 0. UV = `tile · ((x+1)/2, (y+1)/2)`; tangent +x, bitangent +y, normal +z.
+//!   - `Sphere`: radius 1 at the origin, poles on the world **y** axis (so the top view shows the equator, with no
+//!     pole in the visible interior). Longitude λ = atan2(x, z) ∈ (−π, π], latitude β = asin(y).
+//!     UV = `tile · (λ/π + ½, β/π + ½)`: seen from the top the visible hemisphere shows one copy of the texture,
+//!     texels are square on the equator, and the seam at λ = ±π wraps for integer `tile`.
+//!     Tangent ∂p/∂λ ∝ (cos λ, 0, −sin λ), bitangent ∂p/∂β = (−sin λ sin β, cos β, −cos λ sin β), normal p.
+//!   - `Cylinder`: radius 1, axis along world **y**, y ∈ [−1, 1], an open tube whose inside is not drawn (rays that
+//!     enter through an open end show background). λ = atan2(x, z); UV = `tile · (λ/π + ½, (y+1)/2)`;
+//!     tangent (cos λ, 0, −sin λ), bitangent +y, normal (sin λ, 0, cos λ).
+//!
+//! UV → texel: texture coordinate `(u, v)` (in repeats of the texture) is the continuous point
+//! `(x, y) = (frac(u)·W, frac(v)·H)` with texel (col, row) centred at `(col + ½, H − row − ½)` (texture +y points up
+//! the image, row 0 at the top). Texel filtering is bilinear over the 4 nearest texel centres, wrapping at the
+//! borders (the texture tiles). Each texel value is eq. (9)'s `T_j ×₂ l_jᵀ ×₃ v_jᵀ` with the pixel's own w.
+//!
+//! Per pixel: a light below the local horizon (n·l ≤ 0) gives colour 0 (alpha 1). A view direction below the
+//! local horizon (only at a silhouette, by rounding) is clamped by the hemisphere lookup. Background pixels have
+//! alpha 0 and colour 0.
+
+use std::f64::consts::PI;
+use std::str::FromStr;
+
+use rayon::prelude::*;
+use tt_core::contract::texel_value;
+use tt_core::{Direction, TensorTexture};
+
+use crate::error::{RenderError, Result};
+use crate::hemisphere::Interp;
+use crate::render::{Renderer, Scratch};
+
+/// The largest output side accepted, in pixels.
+pub const MAX_SIDE: usize = 16384;
+
+/// The shape the texture is mapped onto.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
+pub enum Surface {
+    /// The square [−1, 1]² in the z = 0 plane.
+    #[default]
+    Plane,
+    /// The unit sphere, poles on the world y axis.
+    Sphere,
+    /// The unit-radius open tube along the world y axis, y ∈ [−1, 1].
+    Cylinder,
+}
+
+impl Surface {
+    /// The canonical name (`plane`, `sphere`, `cylinder`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Surface::Plane => "plane",
+            Surface::Sphere => "sphere",
+            Surface::Cylinder => "cylinder",
+        }
+    }
+}
+
+impl std::fmt::Display for Surface {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl FromStr for Surface {
+    type Err = RenderError;
+
+    /// Accepts `plane`, `sphere`, `cylinder`, case-insensitive.
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s.trim().to_ascii_lowercase().as_str() {
+            "plane" | "flat" => Ok(Surface::Plane),
+            "sphere" => Ok(Surface::Sphere),
+            "cylinder" => Ok(Surface::Cylinder),
+            _ => Err(RenderError::UnknownName {
+                what: "surface",
+                value: s.to_string(),
+                expected: "plane, sphere, cylinder",
+            }),
+        }
+    }
+}
+
+/// What to render onto a curved surface (see the module docs for the scene conventions).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SurfaceRender {
+    /// The object.
+    pub surface: Surface,
+    /// The camera direction in world coordinates (from the object towards the camera), θ ∈ [0°, 90°).
+    pub view: Direction,
+    /// The light direction in world coordinates (from the object towards the light); any finite angles.
+    pub light: Direction,
+    /// Output width in pixels (1..=[`MAX_SIDE`]).
+    pub width: usize,
+    /// Output height in pixels (1..=[`MAX_SIDE`]).
+    pub height: usize,
+    /// Texture repeats (see the UV conventions); finite, in (0, 1e6].
+    pub tile: f64,
+    /// The hemisphere interpolant.
+    pub interp: Interp,
+}
+
+impl SurfaceRender {
+    /// A render with `tile = 1` and the default interpolant.
+    pub fn new(surface: Surface, view: Direction, light: Direction, width: usize, height: usize) -> Self {
+        Self { surface, view, light, width, height, tile: 1.0, interp: Interp::default() }
+    }
+
+    fn validate(&self) -> Result<()> {
+        for (arg, n) in [("width", self.width), ("height", self.height)] {
+            if n == 0 || n > MAX_SIDE {
+                return Err(RenderError::Invalid { arg, detail: format!("{n} pixels (must be 1..={MAX_SIDE})") });
+            }
+        }
+        if !(self.tile.is_finite() && self.tile > 0.0 && self.tile <= 1e6) {
+            return Err(RenderError::Invalid { arg: "tile", detail: format!("{} (must be in (0, 1e6])", self.tile) });
+        }
+        let v = self.view;
+        if !v.theta.is_finite() || !v.phi.is_finite() || !(0.0..std::f64::consts::FRAC_PI_2).contains(&v.theta) {
+            return Err(RenderError::Invalid {
+                arg: "view",
+                detail: format!("θ={}°, φ={}° (θ must be in [0°, 90°))", v.theta.to_degrees(), v.phi.to_degrees()),
+            });
+        }
+        if !self.light.theta.is_finite() || !self.light.phi.is_finite() {
+            return Err(RenderError::Invalid { arg: "light", detail: "angles must be finite".into() });
+        }
+        Ok(())
+    }
+}
+
+/// A rendered image with an alpha channel: `channels` = model channels + 1, row-major, row 0 at the top,
+/// interleaved channels with alpha last.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RenderImage {
+    /// Width in pixels.
+    pub width: usize,
+    /// Height in pixels.
+    pub height: usize,
+    /// Channels per pixel, alpha included (last).
+    pub channels: usize,
+    /// `width · height · channels` values.
+    pub data: Vec<f32>,
+}
+
+impl RenderImage {
+    /// The values of pixel (col, row), alpha last; `None` outside the image.
+    pub fn pixel(&self, col: usize, row: usize) -> Option<&[f32]> {
+        if col >= self.width || row >= self.height {
+            return None;
+        }
+        let i = (row * self.width + col) * self.channels;
+        self.data.get(i..i + self.channels)
+    }
+}
+
+type V3 = [f64; 3];
+
+fn dot(a: V3, b: V3) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+
+fn cross3(a: V3, b: V3) -> V3 {
+    [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+}
+
+fn add_scaled(a: V3, b: V3, s: f64) -> V3 {
+    [a[0] + s * b[0], a[1] + s * b[1], a[2] + s * b[2]]
+}
+
+fn normalize(a: V3) -> V3 {
+    let n = dot(a, a).sqrt();
+    if n > 0.0 {
+        [a[0] / n, a[1] / n, a[2] / n]
+    } else {
+        a
+    }
+}
+
+/// The orthographic camera of the module docs: `(right, up, view)`, a right-handed orthonormal frame.
+pub fn camera_frame(view: Direction) -> [V3; 3] {
+    let v = view.to_unit();
+    let y = [0.0, 1.0, 0.0];
+    let up = normalize(add_scaled(y, v, -dot(y, v)));
+    let right = cross3(up, v);
+    [right, up, v]
+}
+
+/// A surface point: texture coordinates (in repeats, before tiling) and its tangent frame (tangent, bitangent,
+/// normal).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SurfacePoint {
+    /// Texture coordinate along the tangent (texture +x), in texture repeats for `tile = 1`.
+    pub u: f64,
+    /// Texture coordinate along the bitangent (texture +y, up the image).
+    pub v: f64,
+    /// Unit tangent ∂p/∂u.
+    pub tangent: V3,
+    /// Unit bitangent ∂p/∂v.
+    pub bitangent: V3,
+    /// Unit outward normal.
+    pub normal: V3,
+}
+
+/// The surface point hit by the ray `origin + s·dir` (s > 0, first front-facing hit), per the module docs.
+pub fn intersect(surface: Surface, origin: V3, dir: V3) -> Option<SurfacePoint> {
+    match surface {
+        Surface::Plane => {
+            if dir[2].is_nan() || dir[2].abs() <= 1e-12 {
+                return None;
+            }
+            let s = -origin[2] / dir[2];
+            let p = add_scaled(origin, dir, s);
+            if s <= 0.0 || p[0].abs() > 1.0 || p[1].abs() > 1.0 {
+                return None;
+            }
+            Some(SurfacePoint {
+                u: (p[0] + 1.0) / 2.0,
+                v: (p[1] + 1.0) / 2.0,
+                tangent: [1.0, 0.0, 0.0],
+                bitangent: [0.0, 1.0, 0.0],
+                normal: [0.0, 0.0, 1.0],
+            })
+        }
+        Surface::Sphere => {
+            let a = dot(dir, dir);
+            let b = dot(origin, dir);
+            let c = dot(origin, origin) - 1.0;
+            let disc = b * b - a * c;
+            if a.is_nan() || a <= 0.0 || disc.is_nan() || disc < 0.0 {
+                return None;
+            }
+            let s = (-b - disc.sqrt()) / a;
+            if s <= 0.0 {
+                return None;
+            }
+            let n = normalize(add_scaled(origin, dir, s));
+            let lambda = n[0].atan2(n[2]);
+            let beta = n[1].clamp(-1.0, 1.0).asin();
+            let (sl, cl) = lambda.sin_cos();
+            let (sb, cb) = beta.sin_cos();
+            Some(SurfacePoint {
+                u: lambda / PI + 0.5,
+                v: beta / PI + 0.5,
+                tangent: [cl, 0.0, -sl],
+                bitangent: [-sl * sb, cb, -cl * sb],
+                normal: n,
+            })
+        }
+        Surface::Cylinder => {
+            let a = dir[0] * dir[0] + dir[2] * dir[2];
+            let b = origin[0] * dir[0] + origin[2] * dir[2];
+            let c = origin[0] * origin[0] + origin[2] * origin[2] - 1.0;
+            let disc = b * b - a * c;
+            if a.is_nan() || a <= 1e-12 || disc.is_nan() || disc < 0.0 {
+                return None;
+            }
+            let s = (-b - disc.sqrt()) / a;
+            let p = add_scaled(origin, dir, s);
+            if s <= 0.0 || p[1].abs() > 1.0 {
+                return None;
+            }
+            let lambda = p[0].atan2(p[2]);
+            let (sl, cl) = lambda.sin_cos();
+            Some(SurfacePoint {
+                u: lambda / PI + 0.5,
+                v: (p[1] + 1.0) / 2.0,
+                tangent: [cl, 0.0, -sl],
+                bitangent: [0.0, 1.0, 0.0],
+                normal: [sl, 0.0, cl],
+            })
+        }
+    }
+}
+
+/// The half-size of the square frame that holds the object (see the module docs).
+fn frame_half_size(surface: Surface, cam: &[V3; 3]) -> f64 {
+    let corners: Vec<V3> = match surface {
+        Surface::Sphere => return 1.0,
+        Surface::Plane => vec![[1.0, 1.0, 0.0], [1.0, -1.0, 0.0], [-1.0, 1.0, 0.0], [-1.0, -1.0, 0.0]],
+        Surface::Cylinder => {
+            let mut c = Vec::new();
+            for x in [-1.0, 1.0] {
+                for y in [-1.0, 1.0] {
+                    for z in [-1.0, 1.0] {
+                        c.push([x, y, z]);
+                    }
+                }
+            }
+            c
+        }
+    };
+    corners.iter().map(|&c| dot(c, cam[0]).abs().max(dot(c, cam[1]).abs())).fold(0.0, f64::max).max(1e-9)
+}
+
+/// The camera ray of pixel (col, row): `(origin, direction)`.
+pub fn pixel_ray(opts: &SurfaceRender, col: usize, row: usize) -> (V3, V3) {
+    let cam = camera_frame(opts.view);
+    let h = frame_half_size(opts.surface, &cam);
+    pixel_ray_with(&cam, h, opts.width, opts.height, col, row)
+}
+
+fn pixel_ray_with(cam: &[V3; 3], h: f64, width: usize, height: usize, col: usize, row: usize) -> (V3, V3) {
+    let px = 2.0 * h / width.min(height) as f64;
+    let a = (col as f64 + 0.5 - width as f64 / 2.0) * px;
+    let b = (height as f64 / 2.0 - row as f64 - 0.5) * px;
+    let o = add_scaled(add_scaled(add_scaled([0.0; 3], cam[0], a), cam[1], b), cam[2], 4.0 + 2.0 * h);
+    (o, [-cam[2][0], -cam[2][1], -cam[2][2]])
+}
+
+/// The 4 bilinear taps `(col, row, weight)` of texture coordinate `(u, v)` (in repeats) on a `w × h` texture,
+/// wrapping at the borders. Taps of weight 0 are kept (callers may skip them).
+pub fn bilinear_taps(u: f64, v: f64, w: usize, h: usize) -> [(usize, usize, f64); 4] {
+    let x = u.rem_euclid(1.0) * w as f64 - 0.5;
+    let y = v.rem_euclid(1.0) * h as f64 - 0.5;
+    let (x0, y0) = (x.floor(), y.floor());
+    let (ax, ay) = (x - x0, y - y0);
+    let wi = w as i64;
+    let hi = h as i64;
+    let col = |k: i64| ((x0 as i64 + k).rem_euclid(wi)) as usize;
+    // j counts texel centres up from the bottom; rows count down from the top.
+    let row = |k: i64| (h - 1) - ((y0 as i64 + k).rem_euclid(hi)) as usize;
+    [
+        (col(0), row(0), (1.0 - ax) * (1.0 - ay)),
+        (col(1), row(0), ax * (1.0 - ay)),
+        (col(0), row(1), (1.0 - ax) * ay),
+        (col(1), row(1), ax * ay),
+    ]
+}
+
+impl Renderer<'_> {
+    /// Eq. (9) on a curved surface: see the module docs for the scene, UV and frame conventions. Rows are rendered
+    /// in parallel; within a row each lookup starts from the previous pixel's triangle.
+    pub fn render_surface(&self, opts: &SurfaceRender) -> Result<RenderImage> {
+        opts.validate()?;
+        let model = self.model();
+        let fmt = model.format;
+        let (tw, th, tc) = (fmt.width, fmt.height, fmt.channels);
+        let oc = tc + 1;
+        let len = opts
+            .width
+            .checked_mul(opts.height)
+            .and_then(|n| n.checked_mul(oc))
+            .ok_or_else(|| RenderError::Invalid { arg: "width", detail: "image size overflows".into() })?;
+        let mut data = vec![0.0f32; len];
+        let cam = camera_frame(opts.view);
+        let half = frame_half_size(opts.surface, &cam);
+        let view_w = opts.view.to_unit();
+        let light_w = opts.light.to_unit();
+        let basis = &model.basis;
+        data.par_chunks_mut(opts.width * oc).enumerate().for_each(|(row, out_row)| {
+            let mut s: Scratch = self.scratch();
+            for (col, px) in out_row.chunks_exact_mut(oc).enumerate() {
+                let (o, d) = pixel_ray_with(&cam, half, opts.width, opts.height, col, row);
+                let Some(sp) = intersect(opts.surface, o, d) else {
+                    continue;
+                };
+                px[tc] = 1.0;
+                let local = |w: V3| [dot(w, sp.tangent), dot(w, sp.bitangent), dot(w, sp.normal)];
+                let l_loc = local(light_w);
+                if l_loc[2].is_nan() || l_loc[2] <= 0.0 {
+                    continue;
+                }
+                let v_loc = local(view_w);
+                let (Some(vd), Some(ld)) = (Direction::from_vector(v_loc), Direction::from_vector(l_loc)) else {
+                    continue;
+                };
+                self.weights_into(vd, ld, opts.interp, &mut s);
+                let taps = bilinear_taps(sp.u * opts.tile, sp.v * opts.tile, tw, th);
+                for (ch, value) in px[..tc].iter_mut().enumerate() {
+                    let mut acc = 0.0f64;
+                    for &(c, r, bw) in &taps {
+                        if bw != 0.0 {
+                            let t = (r * tw + c) * tc + ch;
+                            acc += bw * f64::from(texel_value(basis, t, &s.w, &mut s.texel));
+                        }
+                    }
+                    *value = acc as f32;
+                }
+            }
+        });
+        Ok(RenderImage { width: opts.width, height: opts.height, channels: oc, data })
+    }
+}
+
+/// Builds a [`Renderer`] for `model` and renders one curved-surface image (see [`Renderer::render_surface`]).
+pub fn render_surface(model: &TensorTexture, opts: &SurfaceRender) -> Result<RenderImage> {
+    Renderer::new(model, opts.interp)?.render_surface(opts)
+}

@@ -1,0 +1,204 @@
+//! Curved surfaces (eq. 9): every pixel's local frame is recomputed analytically here and compared against the
+//! planar renderer at that pixel's local directions, bilinearly sampled.
+
+mod common;
+
+use std::f64::consts::PI;
+
+use common::{deg, model};
+use tt_core::Direction;
+use tt_render::surface::pixel_ray;
+use tt_render::{Interp, RenderError, RenderImage, Renderer, Surface, SurfaceRender};
+
+/// Bilinear sample of a planar render (w × h × c, row 0 on top) at texture coordinate (u, v), wrapping; texel
+/// (col, row) is centred at (col + 0.5, h - row - 0.5).
+fn bilinear(img: &[f32], w: usize, h: usize, c: usize, u: f64, v: f64, ch: usize) -> f64 {
+    let x = (u - u.floor()) * w as f64 - 0.5;
+    let y = (v - v.floor()) * h as f64 - 0.5;
+    let (x0, y0) = (x.floor(), y.floor());
+    let (fx, fy) = (x - x0, y - y0);
+    let at = |i: f64, j: f64| {
+        let col = (i as i64).rem_euclid(w as i64) as usize;
+        let row = h - 1 - (j as i64).rem_euclid(h as i64) as usize;
+        f64::from(img[(row * w + col) * c + ch])
+    };
+    (1.0 - fx) * (1.0 - fy) * at(x0, y0)
+        + fx * (1.0 - fy) * at(x0 + 1.0, y0)
+        + (1.0 - fx) * fy * at(x0, y0 + 1.0)
+        + fx * fy * at(x0 + 1.0, y0 + 1.0)
+}
+
+/// What a pixel should show: texture coordinates, local view and local light.
+type Expected = Option<(f64, f64, [f64; 3], [f64; 3])>;
+
+fn dir_of(v: [f64; 3]) -> Direction {
+    Direction::from_vector(v).unwrap()
+}
+
+/// Checks every pixel against `expect(origin) -> None (background) | Some((u, v, local view, local light))`.
+fn check(r: &Renderer, opts: &SurfaceRender, img: &RenderImage, expect: impl Fn([f64; 3]) -> Expected) -> usize {
+    let f = r.model().format;
+    let c = f.channels;
+    assert_eq!(img.channels, c + 1);
+    let mut hits = 0;
+    for row in 0..opts.height {
+        for col in 0..opts.width {
+            let (o, _) = pixel_ray(opts, col, row);
+            let px = img.pixel(col, row).unwrap();
+            match expect(o) {
+                None => assert!(px.iter().all(|&x| x == 0.0), "background at ({col}, {row}): {px:?}"),
+                Some((u, v, lv, ll)) => {
+                    hits += 1;
+                    assert_eq!(px[c], 1.0);
+                    if ll[2] <= 0.0 {
+                        assert!(px[..c].iter().all(|&x| x == 0.0));
+                        continue;
+                    }
+                    let planar = r.render_plane(dir_of(lv), dir_of(ll)).unwrap();
+                    let max = planar.iter().fold(0f64, |m, &x| m.max(f64::from(x).abs()));
+                    for (ch, &got) in px[..c].iter().enumerate() {
+                        let want = bilinear(&planar, f.width, f.height, c, u * opts.tile, v * opts.tile, ch);
+                        assert!((f64::from(got) - want).abs() <= 1e-4 * max, "({col}, {row}) ch {ch}: {got} vs {want}");
+                    }
+                }
+            }
+        }
+    }
+    hits
+}
+
+fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+
+#[test]
+fn plane_seen_from_the_top_is_the_planar_render() {
+    let (m, _) = model(4, 4, 2);
+    let r = Renderer::new(&m, Interp::ThinPlate).unwrap();
+    let (view, light) = (deg(0.0, 0.0), deg(30.0, 40.0));
+    let mut opts = SurfaceRender::new(Surface::Plane, view, light, 4, 4);
+    opts.interp = Interp::ThinPlate;
+    let img = r.render_surface(&opts).unwrap();
+    let planar = r.render_plane(view, light).unwrap();
+    for p in 0..16 {
+        assert_eq!(img.data[p * 3 + 2], 1.0);
+        for ch in 0..2 {
+            assert!((img.data[p * 3 + ch] - planar[p * 2 + ch]).abs() < 1e-5);
+        }
+    }
+}
+
+#[test]
+fn tilted_plane_is_the_planar_render_resampled() {
+    let (m, _) = model(4, 3, 2);
+    let r = Renderer::new(&m, Interp::Barycentric).unwrap();
+    let (view, light) = (deg(50.0, 120.0), deg(30.0, 40.0));
+    let mut opts = SurfaceRender::new(Surface::Plane, view, light, 17, 13);
+    opts.interp = Interp::Barycentric;
+    opts.tile = 1.5;
+    let img = r.render_surface(&opts).unwrap();
+    let v = view.to_unit();
+    let hits = check(&r, &opts, &img, |o| {
+        let s = o[2] / v[2];
+        let p = [o[0] - s * v[0], o[1] - s * v[1]];
+        (p[0].abs() <= 1.0 && p[1].abs() <= 1.0).then(|| ((p[0] + 1.0) / 2.0, (p[1] + 1.0) / 2.0, v, light.to_unit()))
+    });
+    assert!(hits > 50 && hits < 17 * 13, "{hits}");
+}
+
+fn sphere_expect(view: [f64; 3], light: [f64; 3]) -> impl Fn([f64; 3]) -> Expected {
+    // The camera looks straight down (-z): the hit is above the origin's (x, y).
+    move |o: [f64; 3]| {
+        let r2 = o[0] * o[0] + o[1] * o[1];
+        if r2 > 1.0 {
+            return None;
+        }
+        let p = [o[0], o[1], (1.0 - r2).sqrt()];
+        let (lam, beta) = (p[0].atan2(p[2]), p[1].asin());
+        let t = [lam.cos(), 0.0, -lam.sin()];
+        let b = [-lam.sin() * beta.sin(), beta.cos(), -lam.cos() * beta.sin()];
+        let local = |w: [f64; 3]| [dot(w, t), dot(w, b), dot(w, p)];
+        Some((lam / PI + 0.5, beta / PI + 0.5, local(view), local(light)))
+    }
+}
+
+#[test]
+fn sphere_from_the_top_matches_analytic_local_frames() {
+    let (m, _) = model(4, 4, 1);
+    for interp in [Interp::Barycentric, Interp::ThinPlate] {
+        let r = Renderer::new(&m, interp).unwrap();
+        let (view, light) = (deg(0.0, 0.0), deg(0.0, 0.0));
+        let mut opts = SurfaceRender::new(Surface::Sphere, view, light, 14, 14);
+        opts.interp = interp;
+        let img = r.render_surface(&opts).unwrap();
+        let hits = check(&r, &opts, &img, sphere_expect(view.to_unit(), light.to_unit()));
+        assert!(hits > 100 && hits < 196, "{hits}");
+    }
+}
+
+#[test]
+fn light_below_the_local_horizon_is_black() {
+    let (m, _) = model(4, 4, 1);
+    let r = Renderer::new(&m, Interp::ThinPlate).unwrap();
+    let light = Direction::new_unchecked(120f64.to_radians(), 0.0);
+    let opts = SurfaceRender::new(Surface::Sphere, deg(0.0, 0.0), light, 16, 16);
+    let img = r.render_surface(&opts).unwrap();
+    let lit = img.data.chunks(2).filter(|p| p[1] == 1.0 && p[0] != 0.0).count();
+    let dark = img.data.chunks(2).filter(|p| p[1] == 1.0 && p[0] == 0.0).count();
+    assert!(lit > 20 && dark > 20, "lit {lit}, dark {dark}");
+    check(&r, &opts, &img, sphere_expect([0.0, 0.0, 1.0], light.to_unit()));
+}
+
+#[test]
+fn cylinder_from_the_top_matches_analytic_local_frames() {
+    let (m, _) = model(5, 3, 2);
+    let r = Renderer::new(&m, Interp::NaturalNeighbor).unwrap();
+    let (view, light) = (deg(0.0, 0.0), deg(40.0, 200.0));
+    let mut opts = SurfaceRender::new(Surface::Cylinder, view, light, 13, 11);
+    opts.interp = Interp::NaturalNeighbor;
+    opts.tile = 2.0;
+    let img = r.render_surface(&opts).unwrap();
+    let (vw, lw) = (view.to_unit(), light.to_unit());
+    let hits = check(&r, &opts, &img, |o| {
+        if o[0].abs() > 1.0 || o[1].abs() > 1.0 {
+            return None;
+        }
+        let lam = o[0].atan2((1.0 - o[0] * o[0]).sqrt());
+        let t = [lam.cos(), 0.0, -lam.sin()];
+        let n = [lam.sin(), 0.0, lam.cos()];
+        let local = |w: [f64; 3]| [dot(w, t), w[1], dot(w, n)];
+        Some((lam / PI + 0.5, (o[1] + 1.0) / 2.0, local(vw), local(lw)))
+    });
+    assert!(hits > 50, "{hits}");
+}
+
+#[test]
+fn oblique_views_render_every_surface() {
+    let (m, _) = model(4, 4, 1);
+    let r = Renderer::new(&m, Interp::ThinPlate).unwrap();
+    for s in [Surface::Plane, Surface::Sphere, Surface::Cylinder] {
+        let opts = SurfaceRender::new(s, deg(60.0, 250.0), deg(30.0, 0.0), 24, 20);
+        let img = r.render_surface(&opts).unwrap();
+        let covered = img.data.chunks(2).filter(|p| p[1] == 1.0).count();
+        assert!(covered > 40 && img.data.iter().all(|x| x.is_finite()), "{s}: {covered}");
+    }
+}
+
+#[test]
+fn bad_surface_options_are_errors() {
+    let (m, _) = model(2, 2, 1);
+    let r = Renderer::new(&m, Interp::ThinPlate).unwrap();
+    let ok = SurfaceRender::new(Surface::Sphere, deg(0.0, 0.0), deg(0.0, 0.0), 4, 4);
+    assert!(r.render_surface(&ok).is_ok());
+    for bad in [
+        SurfaceRender { width: 0, ..ok },
+        SurfaceRender { tile: f64::NAN, ..ok },
+        SurfaceRender { tile: 0.0, ..ok },
+        SurfaceRender { view: Direction::new_unchecked(2.0, 0.0), ..ok },
+        SurfaceRender { light: Direction { theta: f64::INFINITY, phi: 0.0 }, ..ok },
+    ] {
+        assert!(matches!(r.render_surface(&bad), Err(RenderError::Invalid { .. })), "{bad:?}");
+    }
+    assert_eq!("Sphere".parse::<Surface>().unwrap(), Surface::Sphere);
+    assert!("torus".parse::<Surface>().is_err());
+}
