@@ -57,7 +57,8 @@ fn schedstat() -> std::collections::HashMap<String, (u64, u64)> {
 
 fn measure(dir: &Path, label: &str) {
     const REPS: usize = 5;
-    let n = (VIEWS * LIGHTS * REPS) as f64;
+    let images = tt_io::dataset::scan(dir).unwrap().samples.len();
+    let n = (images * REPS) as f64;
     let mut base = (0.0, 0.0);
     for threads in [1, 2] {
         let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
@@ -66,7 +67,7 @@ fn measure(dir: &Path, label: &str) {
         let t = Instant::now();
         for _ in 0..REPS {
             let ds = pool.install(|| load(dir, &LoadOptions::default())).unwrap();
-            assert_eq!(ds.tensor.images(), VIEWS * LIGHTS);
+            assert_eq!(ds.tensor.images(), images);
         }
         let wall = t.elapsed().as_secs_f64();
         let after = schedstat();
@@ -113,6 +114,19 @@ fn load_throughput_png_and_jpeg() {
         write_set(tmp.path(), ext);
         measure(tmp.path(), &format!("{} {}x{} RGB {ext}", VIEWS * LIGHTS, SIDE, SIDE));
     }
+}
+
+/// The same report for an existing folder, e.g. one written by `tt synth coins DIR --format jpg --no-manifest`:
+/// `TT_SPEED_DIR=DIR cargo test --release -p tt-io --test dataset_speed -- --ignored --nocapture folder`.
+#[test]
+#[ignore = "throughput report; run with --ignored --nocapture and TT_SPEED_DIR set"]
+fn load_throughput_folder() {
+    let Some(dir) = std::env::var_os("TT_SPEED_DIR") else {
+        println!("TT_SPEED_DIR not set; nothing measured");
+        return;
+    };
+    let dir = std::path::PathBuf::from(dir);
+    measure(&dir, &dir.display().to_string());
 }
 
 /// Where the time goes: the serial part (discovery, grid) against the parallel parts (header probe, decode).
