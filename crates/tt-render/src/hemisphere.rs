@@ -232,8 +232,8 @@ struct Tps {
     /// Polynomial terms, as coefficients over (1, x, y, z); the constant is always kept, linear terms that are
     /// dependent on the samples (for example z on a single ring) are dropped.
     poly: Vec<[f64; 4]>,
-    /// The first n rows of A⁻¹, n × (n + k).
-    inv: DMatrix<f64>,
+    /// The first n rows of A⁻¹, n × (n + k), row-major (each cardinal function's coefficients contiguous).
+    inv: Vec<f64>,
 }
 
 fn tps_kernel(r: f64) -> f64 {
@@ -300,7 +300,11 @@ impl Tps {
         if inv.iter().any(|x| !x.is_finite()) {
             return Err(HemisphereError::Singular { count: n });
         }
-        Ok(Self { units: units.to_vec(), poly, inv: inv.rows(0, n).into_owned() })
+        let mut rows = Vec::with_capacity(n * m);
+        for i in 0..n {
+            rows.extend(inv.row(i).iter());
+        }
+        Ok(Self { units: units.to_vec(), poly, inv: rows })
     }
 
     fn weights(&self, u: [f64; 3]) -> Weights {
@@ -308,13 +312,14 @@ impl Tps {
         let mut b = Vec::with_capacity(n + self.poly.len());
         b.extend(self.units.iter().map(|&s| tps_kernel(dist3(u, s))));
         b.extend(self.poly.iter().map(|c| poly_eval(c, u)));
-        let mut w = Vec::with_capacity(n);
-        for i in 0..n {
-            let row = self.inv.row(i);
-            let s: f64 = row.iter().zip(&b).map(|(a, b)| a * b).sum();
-            w.push((i, s));
-        }
-        Weights(w)
+        let m = b.len();
+        Weights(
+            self.inv
+                .chunks_exact(m)
+                .enumerate()
+                .map(|(i, row)| (i, row.iter().zip(&b).map(|(a, b)| a * b).sum()))
+                .collect(),
+        )
     }
 }
 

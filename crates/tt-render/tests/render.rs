@@ -151,3 +151,22 @@ fn bad_models_and_buffers_are_errors() {
     inconsistent.modes[0].directions.pop();
     assert!(matches!(Renderer::new(&inconsistent, Interp::default()), Err(RenderError::Core(_))));
 }
+
+#[test]
+fn models_with_other_than_two_modes_are_refused() {
+    use nalgebra::DMatrix;
+    use tt_core::{Basis, FactorMode};
+    let (m, _) = model(2, 2, 1);
+    let mut m3 = m.clone();
+    let time = FactorMode {
+        name: "time".into(),
+        directions: vec![deg(0.0, 0.0), deg(10.0, 0.0)],
+        u: DMatrix::identity(2, 2),
+        sigma: vec![1.0; 2],
+    };
+    m3.modes.push(time);
+    let ranks = vec![m.modes[0].rank(), m.modes[1].rank(), 2];
+    let per: usize = ranks.iter().product();
+    m3.basis = Basis::from_f32(4, ranks, vec![0.5; 4 * per]).unwrap();
+    assert!(matches!(Renderer::new(&m3, Interp::default()), Err(RenderError::UnsupportedModes { count: 3 })));
+}
