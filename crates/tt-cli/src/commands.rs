@@ -215,7 +215,7 @@ fn stage_message(s: FitStage) -> String {
 /// `tt fit`: returns the fitted model's summary.
 pub fn fit(a: &FitArgs, p: Progress) -> Result<Json> {
     check_output_parent(&a.output, "-o")?;
-    if !(a.tol >= 0.0) {
+    if a.tol.is_nan() || a.tol < 0.0 {
         bail!("must be a non-negative number (--tol {})", a.tol);
     }
     let start = Instant::now();

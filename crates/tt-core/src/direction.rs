@@ -66,7 +66,7 @@ impl Direction {
     /// The direction of a (not necessarily normalised) vector in the surface frame; `None` for the zero vector.
     pub fn from_vector(v: [f64; 3]) -> Option<Self> {
         let n = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
-        if !(n > 0.0) || !n.is_finite() {
+        if !n.is_finite() || n <= 0.0 {
             return None;
         }
         let z = (v[2] / n).clamp(-1.0, 1.0);

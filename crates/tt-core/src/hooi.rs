@@ -71,7 +71,7 @@ pub fn hooi(src: Source<'_>, svd: &NModeSvd, ranks: &[usize], opts: &HooiOptions
     if svd.u.len() != dims.len() || svd.u.iter().zip(dims).any(|(u, &d)| u.nrows() != d) {
         return Err(TtError::Shape { arg: "svd", detail: "the N-mode SVD does not belong to this tensor".into() });
     }
-    if !(opts.tol >= 0.0) {
+    if opts.tol.is_nan() || opts.tol < 0.0 {
         return Err(TtError::Invalid {
             arg: "tol",
             detail: format!("must be a non-negative number, got {}", opts.tol),
