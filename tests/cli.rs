@@ -86,7 +86,20 @@ fn fit_compress_render_eval_pipeline() {
     let img = image::open(&out).unwrap();
     assert_eq!((img.width(), img.height()), (12, 12));
     let sphere = t.path().join("sphere.exr");
-    ok(&["render", s(&small), "--view", "0,0", "--light", "0,0", "--surface", "sphere", "--size", "32x24", "-o", s(&sphere)]);
+    ok(&[
+        "render",
+        s(&small),
+        "--view",
+        "0,0",
+        "--light",
+        "0,0",
+        "--surface",
+        "sphere",
+        "--size",
+        "32x24",
+        "-o",
+        s(&sphere),
+    ]);
     assert!(sphere.is_file());
     let orbit = t.path().join("orbit.png");
     ok(&["render", s(&small), "--view", "0,0", "--light", "45,0", "--orbit-light", "3", "-o", s(&orbit), "-q"]);
@@ -108,9 +121,22 @@ fn compress_equals_fit_at_the_same_ranks() {
     let full = t.path().join("full.safetensors");
     ok(&["fit", s(&set), "-o", s(&full), "-q"]);
     let direct = t.path().join("direct.safetensors");
-    let jd = ok(&["fit", s(&set), "-o", s(&direct), "--illum-rank", "6", "--view-rank", "9", "--tol", "1e-10", "--json"]);
+    let jd =
+        ok(&["fit", s(&set), "-o", s(&direct), "--illum-rank", "6", "--view-rank", "9", "--tol", "1e-10", "--json"]);
     let comp = t.path().join("comp.safetensors");
-    let jc = ok(&["compress", s(&full), "-o", s(&comp), "--illum-rank", "6", "--view-rank", "9", "--tol", "1e-10", "--json"]);
+    let jc = ok(&[
+        "compress",
+        s(&full),
+        "-o",
+        s(&comp),
+        "--illum-rank",
+        "6",
+        "--view-rank",
+        "9",
+        "--tol",
+        "1e-10",
+        "--json",
+    ]);
     let (a, b) = (json_num(&jd, "rel_error"), json_num(&jc, "rel_error"));
     assert!((a - b).abs() <= 1e-4 * a, "fit {a} vs compress {b}");
     let (ra, rb) = (t.path().join("a.png"), t.path().join("b.png"));
