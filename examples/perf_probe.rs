@@ -1,25 +1,137 @@
-//! Quick throughput probe (not a benchmark; `cargo bench` holds the criterion benches).
+//! Throughput probe printing the performance ratios of the core (criterion benches: `cargo bench --bench core`).
+//!
+//! ```text
+//! perf_probe gram T I V        Gram rate (2 threads) / faer 1-thread 1024³ GEMM rate, plus the 1-thread Gram rate
+//! perf_probe fit T I V RI RV   fit time / (GEMM flops ÷ in-run Gram rate); peak RSS / data size
+//! perf_probe contract T RI RV  eq. 8 GB/s / parallel read-sum GB/s, f16 speed-up over f32
+//! perf_probe kernel            SYRK kernel on cache-resident data (Gram of 81 × 2·2048)
+//! ```
+//! Every ratio is against a reference measured in the same process; peak RSS is VmHWM, so run one `fit` per
+//! process.
+#[path = "../benches/support/mod.rs"]
+mod support;
+
 use std::time::Instant;
-use tt_core::{gram::grams, DataTensor, Source};
+use tt_core::fit::{fit, FitOptions};
+use tt_core::gram::{gram, grams};
+use tt_core::{contract, Source};
+
+fn vm_hwm_bytes() -> f64 {
+    let s = std::fs::read_to_string("/proc/self/status").unwrap_or_default();
+    s.lines()
+        .find(|l| l.starts_with("VmHWM:"))
+        .and_then(|l| l.split_whitespace().nth(1))
+        .and_then(|k| k.parse::<f64>().ok())
+        .map_or(0.0, |k| k * 1024.0)
+}
+
+fn best_of(reps: usize, mut f: impl FnMut()) -> f64 {
+    let mut best = f64::INFINITY;
+    for _ in 0..reps {
+        let st = Instant::now();
+        f();
+        best = best.min(st.elapsed().as_secs_f64());
+    }
+    best
+}
+
+fn gram_rate(d: &tt_core::DataTensor, reps: usize) -> f64 {
+    let (t, dims) = (d.texels() as f64, d.factor_dims());
+    let f: f64 = dims.iter().map(|&x| x as f64).product();
+    let flops = 2.0 * t * f * dims.iter().map(|&x| x as f64).sum::<f64>();
+    flops / best_of(reps, || drop(grams(Source::Data(d)))) / 1e9
+}
 
 fn main() {
-    let args: Vec<usize> = std::env::args().skip(1).map(|a| a.parse().unwrap()).collect();
-    let (t, i, v) = (args[0], args[1], args[2]);
-    let n = t * i * v;
-    let mut s = 0x12345u32;
-    let data: Vec<f32> = (0..n).map(|_| { s ^= s << 13; s ^= s >> 17; s ^= s << 5; (s >> 8) as f32 / 16777216.0 }).collect();
-    let d = DataTensor::from_vec(data, t, &[i, v]).unwrap();
-    let m = 1024;
-    let a = faer::Mat::<f32>::from_fn(m, m, |i, j| ((i * 7 + j) % 13) as f32);
-    let mut c = faer::Mat::<f32>::zeros(m, m);
-    let st = Instant::now();
-    for _ in 0..5 { faer::linalg::matmul::matmul(c.as_mut(), faer::Accum::Replace, a.as_ref(), a.as_ref(), 1.0, faer::Par::Seq); }
-    let gemm1 = 5.0 * 2.0 * (m * m * m) as f64 / st.elapsed().as_secs_f64() / 1e9;
-    for _ in 0..3 {
-        let st = Instant::now();
-        let g = grams(Source::Data(&d));
-        let el = st.elapsed().as_secs_f64();
-        let flops = 2.0 * t as f64 * (i * v) as f64 * (i + v) as f64;
-        println!("gemm1 {gemm1:.1} grams: {:.3}s {:.1} GFLOP/s (ratio {:.2}) {}", el, flops / el / 1e9, flops / el / 1e9 / gemm1, g.len());
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let num = |k: usize| args.get(k).and_then(|a| a.parse::<usize>().ok());
+    let threads = rayon::current_num_threads();
+    match args.first().map(String::as_str) {
+        Some("gram") => {
+            let (t, i, v) = (num(1).unwrap_or(24576), num(2).unwrap_or(81), num(3).unwrap_or(81));
+            let d = support::random_tensor(t, &[i, v]);
+            let g1 = support::gemm_1t_rate(1024, 5);
+            let one = rayon::ThreadPoolBuilder::new().num_threads(1).build().expect("pool");
+            let r1 = one.install(|| gram_rate(&d, 3));
+            let r = gram_rate(&d, 5);
+            println!(
+                "gram {t}x{i}x{v}: {threads} threads {r:.1} GFLOP/s, 1 thread {r1:.1}; faer 1T 1024^3 {g1:.1} \
+                 => RATIO gram/gemm1t = {:.2} (1-thread {:.2})",
+                r / g1,
+                r1 / g1
+            );
+        }
+        Some("kernel") => {
+            let d = support::random_tensor(2048, &[81, 2]);
+            let flops = 2.0 * 2048.0 * 162.0 * 81.0;
+            let one = rayon::ThreadPoolBuilder::new().num_threads(1).build().expect("pool");
+            let el = one.install(|| {
+                best_of(5, || {
+                    for _ in 0..50 {
+                        drop(gram(Source::Data(&d), 0));
+                    }
+                })
+            }) / 50.0;
+            let g1 = support::gemm_1t_rate(1024, 5);
+            println!(
+                "kernel (L2-resident, 1 thread): {:.1} GFLOP/s; faer 1T {g1:.1} => ratio {:.2}",
+                flops / el / 1e9,
+                flops / el / 1e9 / g1
+            );
+        }
+        Some("fit") => {
+            let (t, i, v) = (num(1).unwrap_or(196608), num(2).unwrap_or(21), num(3).unwrap_or(37));
+            let (ri, rv) = (num(4).unwrap_or(11), num(5).unwrap_or(37));
+            let base = vm_hwm_bytes();
+            let d = support::low_rank_tensor(t, i, v);
+            let data_bytes = (d.as_slice().len() * 4) as f64;
+            let st = Instant::now();
+            let f = fit(&d, &FitOptions { ranks: Some(vec![ri, rv]), ..Default::default() }).expect("fit");
+            let el = st.elapsed().as_secs_f64();
+            let peak = vm_hwm_bytes() - base;
+            let flops = support::fit_flops(t, [i, v], [ri, rv], f.stats.iterations);
+            let small = t * i * v <= 200_000_000;
+            let rate = if small { gram_rate(&d, 3) } else { f64::NAN };
+            println!(
+                "fit {t}x{i}x{v} ranks {ri}x{rv}: {el:.3}s (decompose {:.3}s, basis {:.3}s), HOOI sweeps {}, rel err {:.3e}; \
+                 GEMM flops {:.1} G, in-run Gram rate {rate:.1} GFLOP/s => RATIO fit/(flops/gram rate) = {:.2}; \
+                 peak RSS {:.2} GiB over a {:.2} GiB tensor => RATIO {:.2}",
+                f.timings.decompose,
+                f.timings.basis,
+                f.stats.iterations,
+                f.stats.rel_error(),
+                flops / 1e9,
+                el / (flops / (rate * 1e9)),
+                peak / 1073741824.0,
+                data_bytes / 1073741824.0,
+                peak / data_bytes
+            );
+        }
+        Some("contract") => {
+            let (t, ri, rv) = (num(1).unwrap_or(196608), num(2).unwrap_or(27), num(3).unwrap_or(61));
+            let b = support::random_basis(t, &[ri, rv]);
+            let b16 = b.to_f16();
+            let vals = b.to_f32_vec();
+            let bytes = (vals.len() * 4) as f64;
+            let l: Vec<f32> = (0..ri).map(|k| 1.0 / (k + 1) as f32).collect();
+            let v: Vec<f32> = (0..rv).map(|k| 0.5 - k as f32 / rv as f32).collect();
+            let w = contract::kron(&[&l, &v]);
+            let mut out = vec![0f32; t];
+            let mut sink = 0f32;
+            let tr = best_of(7, || sink += support::read_sum(&vals));
+            let t32 = best_of(7, || contract::contract_weights(&b, &w, &mut out).expect("contract"));
+            let t16 = best_of(7, || contract::contract_weights(&b16, &w, &mut out).expect("contract"));
+            println!(
+                "contract {t}x{ri}x{rv} ({:.2} GB f32): read-sum {:.1} GB/s, f32 {:.1} GB/s, f16 {:.1} GB/s (f32-equivalent \
+                 texel rate) => RATIO f32/read = {:.2}, f16 speed-up = {:.2} [{sink:.1}]",
+                bytes / 1e9,
+                bytes / tr / 1e9,
+                bytes / t32 / 1e9,
+                bytes / t16 / 1e9,
+                tr / t32,
+                t32 / t16
+            );
+        }
+        _ => eprintln!("usage: perf_probe gram|fit|contract|kernel ... (see the source)"),
     }
 }

@@ -96,20 +96,64 @@ pub(crate) fn mode_dot(b: &BlockRef<'_>, n: usize, m: MatRef<'_, f32>) -> Block 
     out
 }
 
-/// Adds the Gram matrix B_(n) B_(n)ᵀ of a block's mode-n unfolding into `acc` (`I_n × I_n`, row-major, f64).
-/// Each part's f32 GEMM result is added in f64, so accuracy does not degrade with the number of texels.
-pub(crate) fn gram_acc(b: &BlockRef<'_>, n: usize, acc: &mut [f64], scratch: &mut Vec<f32>) {
+/// Adds the Gram matrix B_(n) B_(n)ᵀ of a block's mode-n unfolding into `acc` (`I_n × I_n`, row-major, f64, and
+/// symmetric on entry). Each part is split into pieces of at most [`KC`] texels whose lower-triangle f32 SYRK results
+/// are added in f64, so accuracy does not degrade with the number of texels; the upper triangle is mirrored at the
+/// end (so `acc` stays exactly symmetric).
+///
+/// With `pack_parts`, each part's rows are first copied into a contiguous buffer (for strided blocks whose rows
+/// would conflict in the caches; see [`pack`]).
+pub(crate) fn gram_acc(b: &BlockRef<'_>, n: usize, acc: &mut [f64], scratch: &mut Vec<f32>, pack_parts: bool) {
     let i_n = b.dims[n];
     scratch.clear();
     scratch.resize(i_n * i_n, 0.0);
+    let kernel = best_syrk_kernel();
+    let data = b.data;
+    let mut packed = Vec::new();
     for_each_unfolding_part(b, n, |offset, stride, width| {
-        let y = sub(b.data, offset, i_n, width, stride);
-        let g = MatMut::from_row_major_slice_mut(scratch.as_mut_slice(), i_n, i_n);
-        matmul(g, Accum::Replace, y, y.transpose(), 1.0, Par::Seq);
-        for (a, &s) in acc.iter_mut().zip(scratch.iter()) {
-            *a += f64::from(s);
+        for k0 in (0..width).step_by(KC) {
+            let k = KC.min(width - k0);
+            if pack_parts {
+                // Padded stride: staggers the rows across cache sets.
+                let rs = k.div_ceil(16) * 16 + 16;
+                packed.clear();
+                packed.resize(i_n * rs, 0.0);
+                for (i, dst) in packed.chunks_exact_mut(rs).enumerate() {
+                    dst[..k].copy_from_slice(&data[offset + i * stride + k0..offset + i * stride + k0 + k]);
+                }
+                let rows: Vec<&[f32]> = packed.chunks_exact(rs).map(|r| &r[..k]).collect();
+                syrk_lower(kernel, &rows, k, scratch);
+            } else {
+                let rows: Vec<&[f32]> =
+                    (0..i_n).map(|i| &data[offset + i * stride + k0..offset + i * stride + k0 + k]).collect();
+                syrk_lower(kernel, &rows, k, scratch);
+            }
+            for i in 0..i_n {
+                let (a, s) = (&mut acc[i * i_n..i * i_n + i + 1], &scratch[i * i_n..i * i_n + i + 1]);
+                for (x, &y) in a.iter_mut().zip(s) {
+                    *x += f64::from(y);
+                }
+            }
         }
     });
+    for i in 0..i_n {
+        for j in 0..i {
+            acc[j * i_n + i] = acc[i * i_n + j];
+        }
+    }
+}
+
+/// Copies a block into `buf` with a row stride of `cols` rounded up to 16 floats plus 16 (so consecutive rows start
+/// in different cache sets), and returns the packed view.
+pub(crate) fn pack<'a>(b: &BlockRef<'a>, buf: &'a mut Vec<f32>) -> BlockRef<'a> {
+    let rows: usize = b.dims.iter().product();
+    let rs = b.cols.div_ceil(16) * 16 + 16;
+    buf.clear();
+    buf.resize(rows * rs, 0.0);
+    for (f, dst) in buf.chunks_exact_mut(rs).enumerate() {
+        dst[..b.cols].copy_from_slice(&b.data[f * b.row_stride..f * b.row_stride + b.cols]);
+    }
+    BlockRef { data: buf, dims: b.dims, cols: b.cols, row_stride: rs }
 }
 
 /// The squared Frobenius norm of a block, in f64.
@@ -138,6 +182,321 @@ pub(crate) fn chunk_size(scratch_per_texel: usize) -> usize {
     (c / 64 * 64).clamp(64, 16384)
 }
 
+// ---------------------------------------------------------------------------------------------------------------
+// Symmetric rank-k kernel for the Gram matrices.
+//
+// The Gram of one unfolding part is G = Y Yᵀ for a small `I × K` matrix Y whose rows are contiguous runs of texels
+// at arbitrary offsets (the data tensor's layout). Each entry is a dot product over K, so the kernel vectorises
+// along K (unit stride) and blocks registers over a tile of MR × NR row pairs: per K-step it loads MR + NR vectors
+// and issues MR·NR FMAs. Only the tiles on or below the diagonal are computed (half the flops of a GEMM), and the
+// K range is split into pieces of at most `KC` so the MR rows of a tile stay in L1 while the NR rows stream from L2,
+// and so no f32 partial sums more than KC products (pieces are added in f64 by the caller).
+// ---------------------------------------------------------------------------------------------------------------
+
+/// Texels per kernel call: f32 partial sums cover at most this many products, and an MR-row tile (6 × 4 KiB) stays
+/// in L1.
+pub(crate) const KC: usize = 1024;
+
+/// Which SYRK kernel the CPU runs.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum SyrkKernel {
+    /// Portable scalar code (also the reference the SIMD kernels are tested against).
+    Scalar,
+    /// AVX2 + FMA, 8 lanes, 4 × 3 tiles.
+    #[cfg(target_arch = "x86_64")]
+    Avx2,
+    /// AVX-512F + VL, 16 lanes, 6 × 4 tiles.
+    #[cfg(target_arch = "x86_64")]
+    Avx512,
+}
+
+impl SyrkKernel {
+    /// Whether this CPU can run the kernel.
+    pub(crate) fn supported(self) -> bool {
+        match self {
+            SyrkKernel::Scalar => true,
+            #[cfg(target_arch = "x86_64")]
+            SyrkKernel::Avx2 => is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma"),
+            #[cfg(target_arch = "x86_64")]
+            SyrkKernel::Avx512 => is_x86_feature_detected!("avx512f") && is_x86_feature_detected!("avx512vl"),
+        }
+    }
+}
+
+/// The fastest kernel this CPU supports (detected once).
+pub(crate) fn best_syrk_kernel() -> SyrkKernel {
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::sync::OnceLock;
+        static K: OnceLock<SyrkKernel> = OnceLock::new();
+        *K.get_or_init(|| {
+            if SyrkKernel::Avx512.supported() {
+                SyrkKernel::Avx512
+            } else if is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma") {
+                SyrkKernel::Avx2
+            } else {
+                SyrkKernel::Scalar
+            }
+        })
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        SyrkKernel::Scalar
+    }
+}
+
+/// Overwrites `out[i * n + j]` for every `j <= i < n` with `Σ_k rows[i][k] · rows[j][k]` (f32), `n = rows.len()`.
+/// Entries above the diagonal may be overwritten with values of no meaning. Every row must hold exactly `k` values
+/// and `out` at least `n²` (panics otherwise: these are internal invariants, checked before any unsafe code runs).
+pub(crate) fn syrk_lower(kernel: SyrkKernel, rows: &[&[f32]], k: usize, out: &mut [f32]) {
+    let n = rows.len();
+    assert!(rows.iter().all(|r| r.len() == k), "syrk: every row must hold k values");
+    assert!(out.len() >= n * n, "syrk: output too small");
+    if n == 0 {
+        return;
+    }
+    // A kernel the CPU lacks falls back to scalar code, so no caller can reach an unsupported instruction.
+    let kernel = if kernel.supported() { kernel } else { SyrkKernel::Scalar };
+    match kernel {
+        SyrkKernel::Scalar => tiles::<2, 2>(rows, k, out, |a, b, k| {
+            let mut acc = [[0f32; 2]; 2];
+            for (i, ra) in a.iter().enumerate() {
+                for (j, rb) in b.iter().enumerate() {
+                    // SAFETY: `tiles` hands out pointers to rows of `rows`, each valid for `k` reads.
+                    let (x, y) = unsafe { (std::slice::from_raw_parts(*ra, k), std::slice::from_raw_parts(*rb, k)) };
+                    acc[i][j] = x.iter().zip(y).map(|(&p, &q)| p * q).sum();
+                }
+            }
+            acc
+        }),
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: AVX2 and FMA are supported (checked just above); pointers are valid for `k` reads (see `tiles`).
+        SyrkKernel::Avx2 => tiles::<4, 3>(rows, k, out, |a, b, k| unsafe { x86::tile_avx2(a, b, k) }),
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: as above, for AVX-512F.
+        SyrkKernel::Avx512 => tiles::<6, 4>(rows, k, out, |a, b, k| unsafe { x86::tile_avx512(a, b, k) }),
+    }
+}
+
+/// Runs `tile` on every MR × NR tile of row pairs on or below the diagonal. Tiles at the edges repeat the last row
+/// (pointers stay valid; the extra results are dropped).
+fn tiles<const MR: usize, const NR: usize>(
+    rows: &[&[f32]],
+    k: usize,
+    out: &mut [f32],
+    tile: impl Fn(&[*const f32; MR], &[*const f32; NR], usize) -> [[f32; NR]; MR],
+) {
+    let n = rows.len();
+    let ptr = |i: usize| rows[i.min(n - 1)].as_ptr();
+    for a0 in (0..n).step_by(MR) {
+        let mut a = [std::ptr::null::<f32>(); MR];
+        for (i, p) in a.iter_mut().enumerate() {
+            *p = ptr(a0 + i);
+        }
+        let a_end = (a0 + MR).min(n);
+        for b0 in (0..a_end).step_by(NR) {
+            let mut b = [std::ptr::null::<f32>(); NR];
+            for (j, p) in b.iter_mut().enumerate() {
+                *p = ptr(b0 + j);
+            }
+            let r = tile(&a, &b, k);
+            for (i, ri) in r.iter().enumerate().take(a_end - a0) {
+                for (j, &v) in ri.iter().enumerate().take(n.saturating_sub(b0).min(NR)) {
+                    out[(a0 + i) * n + b0 + j] = v;
+                }
+            }
+        }
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+mod x86 {
+    use std::arch::x86_64::*;
+
+    /// 6 × 4 tile of dot products of length `k`.
+    ///
+    /// # Safety
+    /// The CPU must support AVX-512F and AVX-512VL, and every pointer must be valid for `k` consecutive f32 reads.
+    #[target_feature(enable = "avx512f,avx512vl")]
+    pub(super) unsafe fn tile_avx512(a: &[*const f32; 6], b: &[*const f32; 4], k: usize) -> [[f32; 4]; 6] {
+        // Named accumulators (not an array) so that all 24 stay in zmm registers.
+        let mut c00 = _mm512_setzero_ps();
+        let mut c01 = _mm512_setzero_ps();
+        let mut c02 = _mm512_setzero_ps();
+        let mut c03 = _mm512_setzero_ps();
+        let mut c10 = _mm512_setzero_ps();
+        let mut c11 = _mm512_setzero_ps();
+        let mut c12 = _mm512_setzero_ps();
+        let mut c13 = _mm512_setzero_ps();
+        let mut c20 = _mm512_setzero_ps();
+        let mut c21 = _mm512_setzero_ps();
+        let mut c22 = _mm512_setzero_ps();
+        let mut c23 = _mm512_setzero_ps();
+        let mut c30 = _mm512_setzero_ps();
+        let mut c31 = _mm512_setzero_ps();
+        let mut c32 = _mm512_setzero_ps();
+        let mut c33 = _mm512_setzero_ps();
+        let mut c40 = _mm512_setzero_ps();
+        let mut c41 = _mm512_setzero_ps();
+        let mut c42 = _mm512_setzero_ps();
+        let mut c43 = _mm512_setzero_ps();
+        let mut c50 = _mm512_setzero_ps();
+        let mut c51 = _mm512_setzero_ps();
+        let mut c52 = _mm512_setzero_ps();
+        let mut c53 = _mm512_setzero_ps();
+        let mut p = 0;
+        while p + 16 <= k {
+            // SAFETY: p + 16 <= k, so every load reads inside the rows (valid for k reads).
+            unsafe {
+                let b0 = _mm512_loadu_ps(b[0].add(p));
+                let b1 = _mm512_loadu_ps(b[1].add(p));
+                let b2 = _mm512_loadu_ps(b[2].add(p));
+                let b3 = _mm512_loadu_ps(b[3].add(p));
+                let a0 = _mm512_loadu_ps(a[0].add(p));
+                c00 = _mm512_fmadd_ps(a0, b0, c00);
+                c01 = _mm512_fmadd_ps(a0, b1, c01);
+                c02 = _mm512_fmadd_ps(a0, b2, c02);
+                c03 = _mm512_fmadd_ps(a0, b3, c03);
+                let a1 = _mm512_loadu_ps(a[1].add(p));
+                c10 = _mm512_fmadd_ps(a1, b0, c10);
+                c11 = _mm512_fmadd_ps(a1, b1, c11);
+                c12 = _mm512_fmadd_ps(a1, b2, c12);
+                c13 = _mm512_fmadd_ps(a1, b3, c13);
+                let a2 = _mm512_loadu_ps(a[2].add(p));
+                c20 = _mm512_fmadd_ps(a2, b0, c20);
+                c21 = _mm512_fmadd_ps(a2, b1, c21);
+                c22 = _mm512_fmadd_ps(a2, b2, c22);
+                c23 = _mm512_fmadd_ps(a2, b3, c23);
+                let a3 = _mm512_loadu_ps(a[3].add(p));
+                c30 = _mm512_fmadd_ps(a3, b0, c30);
+                c31 = _mm512_fmadd_ps(a3, b1, c31);
+                c32 = _mm512_fmadd_ps(a3, b2, c32);
+                c33 = _mm512_fmadd_ps(a3, b3, c33);
+                let a4 = _mm512_loadu_ps(a[4].add(p));
+                c40 = _mm512_fmadd_ps(a4, b0, c40);
+                c41 = _mm512_fmadd_ps(a4, b1, c41);
+                c42 = _mm512_fmadd_ps(a4, b2, c42);
+                c43 = _mm512_fmadd_ps(a4, b3, c43);
+                let a5 = _mm512_loadu_ps(a[5].add(p));
+                c50 = _mm512_fmadd_ps(a5, b0, c50);
+                c51 = _mm512_fmadd_ps(a5, b1, c51);
+                c52 = _mm512_fmadd_ps(a5, b2, c52);
+                c53 = _mm512_fmadd_ps(a5, b3, c53);
+            }
+            p += 16;
+        }
+        if p < k {
+            // The last, partial vector: masked-off lanes are neither read nor faulted on, and load as zero.
+            let m: __mmask16 = ((1u32 << (k - p)) - 1) as u16;
+            // SAFETY: the unmasked lanes p..k lie inside every row.
+            unsafe {
+                let b0 = _mm512_maskz_loadu_ps(m, b[0].add(p));
+                let b1 = _mm512_maskz_loadu_ps(m, b[1].add(p));
+                let b2 = _mm512_maskz_loadu_ps(m, b[2].add(p));
+                let b3 = _mm512_maskz_loadu_ps(m, b[3].add(p));
+                let a0 = _mm512_maskz_loadu_ps(m, a[0].add(p));
+                c00 = _mm512_fmadd_ps(a0, b0, c00);
+                c01 = _mm512_fmadd_ps(a0, b1, c01);
+                c02 = _mm512_fmadd_ps(a0, b2, c02);
+                c03 = _mm512_fmadd_ps(a0, b3, c03);
+                let a1 = _mm512_maskz_loadu_ps(m, a[1].add(p));
+                c10 = _mm512_fmadd_ps(a1, b0, c10);
+                c11 = _mm512_fmadd_ps(a1, b1, c11);
+                c12 = _mm512_fmadd_ps(a1, b2, c12);
+                c13 = _mm512_fmadd_ps(a1, b3, c13);
+                let a2 = _mm512_maskz_loadu_ps(m, a[2].add(p));
+                c20 = _mm512_fmadd_ps(a2, b0, c20);
+                c21 = _mm512_fmadd_ps(a2, b1, c21);
+                c22 = _mm512_fmadd_ps(a2, b2, c22);
+                c23 = _mm512_fmadd_ps(a2, b3, c23);
+                let a3 = _mm512_maskz_loadu_ps(m, a[3].add(p));
+                c30 = _mm512_fmadd_ps(a3, b0, c30);
+                c31 = _mm512_fmadd_ps(a3, b1, c31);
+                c32 = _mm512_fmadd_ps(a3, b2, c32);
+                c33 = _mm512_fmadd_ps(a3, b3, c33);
+                let a4 = _mm512_maskz_loadu_ps(m, a[4].add(p));
+                c40 = _mm512_fmadd_ps(a4, b0, c40);
+                c41 = _mm512_fmadd_ps(a4, b1, c41);
+                c42 = _mm512_fmadd_ps(a4, b2, c42);
+                c43 = _mm512_fmadd_ps(a4, b3, c43);
+                let a5 = _mm512_maskz_loadu_ps(m, a[5].add(p));
+                c50 = _mm512_fmadd_ps(a5, b0, c50);
+                c51 = _mm512_fmadd_ps(a5, b1, c51);
+                c52 = _mm512_fmadd_ps(a5, b2, c52);
+                c53 = _mm512_fmadd_ps(a5, b3, c53);
+            }
+        }
+        [
+            hsum4(c00, c01, c02, c03),
+            hsum4(c10, c11, c12, c13),
+            hsum4(c20, c21, c22, c23),
+            hsum4(c30, c31, c32, c33),
+            hsum4(c40, c41, c42, c43),
+            hsum4(c50, c51, c52, c53),
+        ]
+    }
+
+    /// The horizontal sums of four vectors, `[Σ v0, Σ v1, Σ v2, Σ v3]`, with 8 shuffles (half of four
+    /// `_mm512_reduce_add_ps`).
+    #[target_feature(enable = "avx512f,avx512vl")]
+    fn hsum4(v0: __m512, v1: __m512, v2: __m512, v3: __m512) -> [f32; 4] {
+        // Per 128-bit lane: [a0+a2, b0+b2, a1+a3, b1+b3].
+        let t01 = _mm512_add_ps(_mm512_unpacklo_ps(v0, v1), _mm512_unpackhi_ps(v0, v1));
+        let t23 = _mm512_add_ps(_mm512_unpacklo_ps(v2, v3), _mm512_unpackhi_ps(v2, v3));
+        // Per 128-bit lane: [Σa, Σb, Σc, Σd] of that lane.
+        let lo = _mm512_castpd_ps(_mm512_unpacklo_pd(_mm512_castps_pd(t01), _mm512_castps_pd(t23)));
+        let hi = _mm512_castpd_ps(_mm512_unpackhi_pd(_mm512_castps_pd(t01), _mm512_castps_pd(t23)));
+        let u = _mm512_add_ps(lo, hi);
+        // Sum the four 128-bit lanes.
+        let upper = _mm256_castpd_ps(_mm512_extractf64x4_pd::<1>(_mm512_castps_pd(u)));
+        let h = _mm256_add_ps(_mm512_castps512_ps256(u), upper);
+        let q = _mm_add_ps(_mm256_castps256_ps128(h), _mm256_extractf128_ps::<1>(h));
+        let mut r = [0f32; 4];
+        // SAFETY: `r` holds four f32.
+        unsafe { _mm_storeu_ps(r.as_mut_ptr(), q) };
+        r
+    }
+
+    /// 4 × 3 tile of dot products of length `k`.
+    ///
+    /// # Safety
+    /// The CPU must support AVX2 and FMA, and every pointer must be valid for `k` consecutive f32 reads.
+    #[target_feature(enable = "avx2,fma")]
+    pub(super) unsafe fn tile_avx2(a: &[*const f32; 4], b: &[*const f32; 3], k: usize) -> [[f32; 3]; 4] {
+        let mut acc = [[_mm256_setzero_ps(); 3]; 4];
+        let mut p = 0;
+        while p + 8 <= k {
+            // SAFETY: p + 8 <= k, so every load reads inside the rows.
+            let bv =
+                unsafe { [_mm256_loadu_ps(b[0].add(p)), _mm256_loadu_ps(b[1].add(p)), _mm256_loadu_ps(b[2].add(p))] };
+            for i in 0..4 {
+                // SAFETY: as above.
+                let av = unsafe { _mm256_loadu_ps(a[i].add(p)) };
+                for j in 0..3 {
+                    acc[i][j] = _mm256_fmadd_ps(av, bv[j], acc[i][j]);
+                }
+            }
+            p += 8;
+        }
+        let mut r = [[0f32; 3]; 4];
+        for i in 0..4 {
+            for j in 0..3 {
+                let v = acc[i][j];
+                let s = _mm_add_ps(_mm256_castps256_ps128(v), _mm256_extractf128_ps::<1>(v));
+                let s = _mm_add_ps(s, _mm_movehl_ps(s, s));
+                let s = _mm_add_ss(s, _mm_movehdup_ps(s));
+                let mut t = _mm_cvtss_f32(s);
+                for q in p..k {
+                    // SAFETY: q < k.
+                    t += unsafe { *a[i].add(q) * *b[j].add(q) };
+                }
+                r[i][j] = t;
+            }
+        }
+        r
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -162,6 +521,41 @@ mod tests {
         g
     }
 
+    fn kernels() -> Vec<SyrkKernel> {
+        let mut k = vec![SyrkKernel::Scalar];
+        #[cfg(target_arch = "x86_64")]
+        k.extend([SyrkKernel::Avx2, SyrkKernel::Avx512].into_iter().filter(|k| k.supported()));
+        k
+    }
+
+    #[test]
+    fn syrk_kernels_match_f64_reference_on_odd_sizes_and_strides() {
+        let buf: Vec<f32> = (0..200_000).map(|k| ((k * 7919 % 1009) as f32 - 504.0) / 300.0).collect();
+        for kernel in kernels() {
+            for n in [1usize, 2, 3, 5, 6, 7, 13, 21, 37, 81] {
+                for k in [0usize, 1, 7, 15, 16, 17, 33, 100, 1031] {
+                    // Rows at irregular offsets and a non-multiple-of-16 stride.
+                    let stride = k + 3 + n % 5;
+                    let rows: Vec<&[f32]> = (0..n).map(|i| &buf[5 + i * stride..5 + i * stride + k]).collect();
+                    let mut out = vec![f32::NAN; n * n];
+                    syrk_lower(kernel, &rows, k, &mut out);
+                    for i in 0..n {
+                        for j in 0..=i {
+                            let r: f64 = rows[i].iter().zip(rows[j]).map(|(&a, &b)| f64::from(a) * f64::from(b)).sum();
+                            let mag: f64 =
+                                rows[i].iter().zip(rows[j]).map(|(&a, &b)| (f64::from(a) * f64::from(b)).abs()).sum();
+                            let got = f64::from(out[i * n + j]);
+                            assert!(
+                                (got - r).abs() <= 1e-5 * mag + 1e-30,
+                                "{kernel:?} n={n} k={k} ({i},{j}): {got} vs {r}"
+                            );
+                        }
+                    }
+                }
+            }
+        }
+    }
+
     #[test]
     fn gram_and_mode_dot_match_naive_for_views_and_blocks() {
         let dims = [3usize, 4, 2];
@@ -176,12 +570,13 @@ mod tests {
         }
         for n in 0..3 {
             let want = naive_gram(&data, &dims, cols, n);
-            for b in [
-                BlockRef { data: &data, dims: &dims, cols, row_stride: cols },
-                BlockRef { data: &wide, dims: &dims, cols, row_stride: rs },
+            for (b, pack) in [
+                (BlockRef { data: &data, dims: &dims, cols, row_stride: cols }, false),
+                (BlockRef { data: &wide, dims: &dims, cols, row_stride: rs }, true),
+                (BlockRef { data: &wide, dims: &dims, cols, row_stride: rs }, false),
             ] {
                 let mut acc = vec![0f64; dims[n] * dims[n]];
-                gram_acc(&b, n, &mut acc, &mut Vec::new());
+                gram_acc(&b, n, &mut acc, &mut Vec::new(), pack);
                 for (a, w) in acc.iter().zip(&want) {
                     assert!((a - w).abs() < 1e-4, "mode {n}: {a} vs {w}");
                 }

@@ -90,14 +90,24 @@ pub(crate) fn stream_grams(src: Source<'_>, modes: &[usize], proj: &[Projection]
                 let projected = project(b, proj);
                 let b = projected.as_ref().map_or(b, |p| p.as_ref());
                 let mut scratch = Vec::new();
-                modes
-                    .iter()
-                    .map(|&n| {
-                        let mut acc = vec![0f64; pdims[n] * pdims[n]];
-                        block::gram_acc(&b, n, &mut acc, &mut scratch);
-                        acc
-                    })
-                    .collect()
+                let mut accs: Vec<Vec<f64>> = modes.iter().map(|&n| vec![0f64; pdims[n] * pdims[n]]).collect();
+                // Texel pieces small enough to stay in L2 while every mode's Gram reads them (the data is read
+                // from memory once, not once per mode).
+                let rows: usize = pdims.iter().product();
+                let piece = gram_piece(rows);
+                // Pieces are copied into a contiguous buffer when they fit in L2: the data tensor's row stride (T
+                // floats) is often a multiple of the L2 way size, so the rows of a strided piece would all compete
+                // for the same cache sets. Larger blocks are packed one unfolding part at a time instead.
+                let whole = rows * piece * 4 <= PACK_BYTES;
+                let mut packed = Vec::new();
+                for k0 in (0..b.cols).step_by(piece) {
+                    let sub = BlockRef { data: &b.data[k0..], cols: piece.min(b.cols - k0), ..b };
+                    let sub = if whole { block::pack(&sub, &mut packed) } else { sub };
+                    for (acc, &n) in accs.iter_mut().zip(modes) {
+                        block::gram_acc(&sub, n, acc, &mut scratch, !whole);
+                    }
+                }
+                accs
             })
         })
         .collect();
@@ -162,6 +172,24 @@ pub fn projected_gram(src: Source<'_>, n: usize, u: &[Option<&DMatrix<f64>>]) ->
     Ok(stream_grams(src, &[n], &order_projections(proj)).remove(0))
 }
 
+/// The largest piece (bytes) copied whole into a contiguous buffer: most of a 2 MiB L2.
+const PACK_BYTES: usize = 1792 << 10;
+
+/// Texels per fused piece for a block of `rows` factor rows: a piece that fits [`PACK_BYTES`] when that leaves at
+/// least 256 texels (so the kernel's horizontal reductions stay amortised), else [`block::KC`]. `TT_GRAM_PIECE`
+/// overrides it (an internal knob for probing, not an interface).
+fn gram_piece(rows: usize) -> usize {
+    if let Some(p) = std::env::var("TT_GRAM_PIECE").ok().and_then(|s| s.parse::<usize>().ok()) {
+        return p.max(16);
+    }
+    let fit = PACK_BYTES / (4 * rows.max(1)) / 64 * 64;
+    if fit >= 256 {
+        fit.min(block::KC)
+    } else {
+        block::KC
+    }
+}
+
 fn gram_chunk() -> usize {
-    std::env::var("TT_GRAM_CHUNK").ok().and_then(|s| s.parse().ok()).unwrap_or(16384)
+    std::env::var("TT_GRAM_CHUNK").ok().and_then(|s| s.parse().ok()).unwrap_or(4096)
 }
