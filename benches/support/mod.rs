@@ -94,17 +94,12 @@ pub fn gemm_1t_rate(m: usize, reps: usize) -> f64 {
     2.0 * (m * m * m) as f64 / best / 1e9
 }
 
-/// The same-bytes reference for the contraction: a parallel sum of `v` (16 accumulators per task).
+/// The same-bytes reference for the contraction: a parallel sum of `v` in 1 MiB tasks, each 4096-value piece
+/// summed with the library's vectorised dot kernel against a vector of ones (AVX-512 / AVX2 where available), so the
+/// reference runs at the machine's read bandwidth, not at the speed of baseline-x86-64 code.
 pub fn read_sum(v: &[f32]) -> f32 {
-    v.par_chunks(1 << 16)
-        .map(|c| {
-            let mut acc = [0f32; 16];
-            for x in c.chunks_exact(16) {
-                for k in 0..16 {
-                    acc[k] += x[k];
-                }
-            }
-            acc.iter().sum::<f32>() + c.chunks_exact(16).remainder().iter().sum::<f32>()
-        })
+    let ones = vec![1f32; 4096];
+    v.par_chunks(1 << 18)
+        .map(|c| c.chunks(4096).map(|p| tt_core::contract::dot_f32(p, &ones[..p.len()])).sum::<f32>())
         .sum()
 }

@@ -65,8 +65,8 @@ pub fn contract_weights(basis: &Basis, w: &[f32], out: &mut [f32]) -> Result<()>
         });
     }
     let p = w.len();
-    // About 256 KiB of basis per task: large enough to amortise scheduling, small enough to balance 2+ threads.
-    let block = (65536 / p).clamp(16, 1 << 14);
+    // About 1 MiB of basis per task: large enough to amortise scheduling, small enough to balance 2+ threads.
+    let block = ((1 << 18) / p.max(1)).clamp(16, 1 << 14);
     match basis.values() {
         BasisValues::F32(s) => {
             let vals: &[f32] = s.as_ref().as_ref();
@@ -142,6 +142,52 @@ unsafe fn dot_avx2(a: &[f32], b: &[f32]) -> f32 {
     dot_body(a, b)
 }
 
+/// AVX-512 dot product: 4 × 16 lanes, masked tail (no scalar loop).
+///
+/// # Safety
+/// The CPU must support AVX-512F.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+unsafe fn dot_avx512(a: &[f32], b: &[f32]) -> f32 {
+    use std::arch::x86_64::*;
+    let n = a.len().min(b.len());
+    let (pa, pb) = (a.as_ptr(), b.as_ptr());
+    let (mut c0, mut c1, mut c2, mut c3) =
+        (_mm512_setzero_ps(), _mm512_setzero_ps(), _mm512_setzero_ps(), _mm512_setzero_ps());
+    let mut k = 0;
+    // SAFETY (all loads below): the unmasked lanes lie below n, and both slices hold at least n values.
+    while k + 64 <= n {
+        unsafe {
+            c0 = _mm512_fmadd_ps(_mm512_loadu_ps(pa.add(k)), _mm512_loadu_ps(pb.add(k)), c0);
+            c1 = _mm512_fmadd_ps(_mm512_loadu_ps(pa.add(k + 16)), _mm512_loadu_ps(pb.add(k + 16)), c1);
+            c2 = _mm512_fmadd_ps(_mm512_loadu_ps(pa.add(k + 32)), _mm512_loadu_ps(pb.add(k + 32)), c2);
+            c3 = _mm512_fmadd_ps(_mm512_loadu_ps(pa.add(k + 48)), _mm512_loadu_ps(pb.add(k + 48)), c3);
+        }
+        k += 64;
+    }
+    while k < n {
+        let m: __mmask16 = if n - k >= 16 { 0xffff } else { ((1u32 << (n - k)) - 1) as u16 };
+        unsafe {
+            c0 = _mm512_fmadd_ps(_mm512_maskz_loadu_ps(m, pa.add(k)), _mm512_maskz_loadu_ps(m, pb.add(k)), c0);
+        }
+        k += 16;
+    }
+    _mm512_reduce_add_ps(_mm512_add_ps(_mm512_add_ps(c0, c1), _mm512_add_ps(c2, c3)))
+}
+
+fn has_avx512() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::sync::OnceLock;
+        static F: OnceLock<bool> = OnceLock::new();
+        *F.get_or_init(|| is_x86_feature_detected!("avx512f"))
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
 #[inline(always)]
 fn dot_plain(a: &[f32], b: &[f32]) -> f32 {
     // Without FMA hardware `mul_add` is a libm call; use a separate multiply and add.
@@ -179,6 +225,11 @@ fn has_avx2_fma() -> bool {
 pub fn dot_f32(a: &[f32], b: &[f32]) -> f32 {
     debug_assert_eq!(a.len(), b.len());
     #[cfg(target_arch = "x86_64")]
+    if has_avx512() {
+        // SAFETY: the CPU supports AVX-512F (checked above).
+        return unsafe { dot_avx512(a, b) };
+    }
+    #[cfg(target_arch = "x86_64")]
     if has_avx2_fma() {
         // SAFETY: the CPU supports AVX2 and FMA (checked above).
         return unsafe { dot_avx2(a, b) };
@@ -186,9 +237,130 @@ pub fn dot_f32(a: &[f32], b: &[f32]) -> f32 {
     dot_plain(a, b)
 }
 
-/// `Σ a[k]·b[k]` for an f16 `a`, converted through `scratch` (F16C where the CPU has it).
+fn has_f16c() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::sync::OnceLock;
+        static F: OnceLock<bool> = OnceLock::new();
+        *F.get_or_init(|| has_avx2_fma() && is_x86_feature_detected!("f16c"))
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
+/// Fused f16 → f32 conversion (F16C `vcvtph2ps`) and dot product, 4 × 8 lanes: the basis is read once, with no
+/// scratch round trip.
+///
+/// # Safety
+/// The CPU must support AVX2, FMA and F16C.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma,f16c")]
+unsafe fn dot_f16_f16c(a: &[f16], b: &[f32]) -> f32 {
+    use std::arch::x86_64::*;
+    let n = a.len().min(b.len());
+    let (pa, pb) = (a.as_ptr().cast::<u16>(), b.as_ptr());
+    let (mut c0, mut c1, mut c2, mut c3) =
+        (_mm256_setzero_ps(), _mm256_setzero_ps(), _mm256_setzero_ps(), _mm256_setzero_ps());
+    let mut k = 0;
+    // SAFETY (all loads below): k + 32 <= n (resp. k + 8 <= n), and both slices hold at least n values.
+    while k + 32 <= n {
+        unsafe {
+            let h = |o: usize| _mm256_cvtph_ps(_mm_loadu_si128(pa.add(k + o).cast::<__m128i>()));
+            c0 = _mm256_fmadd_ps(h(0), _mm256_loadu_ps(pb.add(k)), c0);
+            c1 = _mm256_fmadd_ps(h(8), _mm256_loadu_ps(pb.add(k + 8)), c1);
+            c2 = _mm256_fmadd_ps(h(16), _mm256_loadu_ps(pb.add(k + 16)), c2);
+            c3 = _mm256_fmadd_ps(h(24), _mm256_loadu_ps(pb.add(k + 24)), c3);
+        }
+        k += 32;
+    }
+    while k + 8 <= n {
+        unsafe {
+            let x = _mm256_cvtph_ps(_mm_loadu_si128(pa.add(k).cast::<__m128i>()));
+            c0 = _mm256_fmadd_ps(x, _mm256_loadu_ps(pb.add(k)), c0);
+        }
+        k += 8;
+    }
+    let v = _mm256_add_ps(_mm256_add_ps(c0, c1), _mm256_add_ps(c2, c3));
+    let s = _mm_add_ps(_mm256_castps256_ps128(v), _mm256_extractf128_ps::<1>(v));
+    let s = _mm_add_ps(s, _mm_movehl_ps(s, s));
+    let s = _mm_add_ss(s, _mm_movehdup_ps(s));
+    let mut t = _mm_cvtss_f32(s);
+    for (x, y) in a[k..n].iter().zip(&b[k..n]) {
+        t += x.to_f32() * y;
+    }
+    t
+}
+
+/// AVX-512 fused f16 → f32 conversion and dot product, 4 × 16 lanes, masked tail.
+///
+/// # Safety
+/// The CPU must support AVX-512F.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+unsafe fn dot_f16_avx512(a: &[f16], b: &[f32]) -> f32 {
+    use std::arch::x86_64::*;
+    let n = a.len().min(b.len());
+    let (pa, pb) = (a.as_ptr().cast::<u16>(), b.as_ptr());
+    let (mut c0, mut c1, mut c2, mut c3) =
+        (_mm512_setzero_ps(), _mm512_setzero_ps(), _mm512_setzero_ps(), _mm512_setzero_ps());
+    let mut k = 0;
+    // SAFETY (all loads below): the unmasked lanes lie below n, and both slices hold at least n values.
+    while k + 64 <= n {
+        unsafe {
+            let h0 = _mm512_cvtph_ps(_mm256_loadu_si256(pa.add(k).cast::<__m256i>()));
+            let h1 = _mm512_cvtph_ps(_mm256_loadu_si256(pa.add(k + 16).cast::<__m256i>()));
+            let h2 = _mm512_cvtph_ps(_mm256_loadu_si256(pa.add(k + 32).cast::<__m256i>()));
+            let h3 = _mm512_cvtph_ps(_mm256_loadu_si256(pa.add(k + 48).cast::<__m256i>()));
+            c0 = _mm512_fmadd_ps(h0, _mm512_loadu_ps(pb.add(k)), c0);
+            c1 = _mm512_fmadd_ps(h1, _mm512_loadu_ps(pb.add(k + 16)), c1);
+            c2 = _mm512_fmadd_ps(h2, _mm512_loadu_ps(pb.add(k + 32)), c2);
+            c3 = _mm512_fmadd_ps(h3, _mm512_loadu_ps(pb.add(k + 48)), c3);
+        }
+        k += 64;
+    }
+    while k + 16 <= n {
+        unsafe {
+            let h = _mm512_cvtph_ps(_mm256_loadu_si256(pa.add(k).cast::<__m256i>()));
+            c1 = _mm512_fmadd_ps(h, _mm512_loadu_ps(pb.add(k)), c1);
+        }
+        k += 16;
+    }
+    if k < n {
+        let len = n - k;
+        let m: __mmask16 = ((1u32 << len) - 1) as u16;
+        // The last halves go through a zero-padded stack buffer (a masked 16-bit load would need AVX-512BW).
+        let mut hb = [0u16; 16];
+        // SAFETY: `len` < 16 halves are read from `a` (k + len = n) into the 16-entry buffer.
+        unsafe {
+            std::ptr::copy_nonoverlapping(pa.add(k), hb.as_mut_ptr(), len);
+            let h = _mm512_cvtph_ps(_mm256_loadu_si256(hb.as_ptr().cast::<__m256i>()));
+            c2 = _mm512_fmadd_ps(h, _mm512_maskz_loadu_ps(m, pb.add(k)), c2);
+        }
+    }
+    _mm512_reduce_add_ps(_mm512_add_ps(_mm512_add_ps(c0, c1), _mm512_add_ps(c2, c3)))
+}
+
+/// `Σ a[k]·b[k]` for an f16 `a`: a fused F16C convert-and-dot kernel where the CPU has AVX2, FMA and F16C, else
+/// converted through `scratch` (which must then hold `a.len()` values).
 #[inline]
 pub fn dot_f16(a: &[f16], b: &[f32], scratch: &mut [f32]) -> f32 {
+    debug_assert_eq!(a.len(), b.len());
+    #[cfg(target_arch = "x86_64")]
+    if has_avx512() {
+        // SAFETY: the CPU supports AVX-512F (checked above).
+        return unsafe { dot_f16_avx512(a, b) };
+    }
+    #[cfg(target_arch = "x86_64")]
+    if has_f16c() {
+        // SAFETY: AVX2, FMA and F16C are supported (checked above).
+        return unsafe { dot_f16_f16c(a, b) };
+    }
+    dot_f16_plain(a, b, scratch)
+}
+
+fn dot_f16_plain(a: &[f16], b: &[f32], scratch: &mut [f32]) -> f32 {
     use half::slice::HalfFloatSliceExt;
     let s = &mut scratch[..a.len()];
     a.convert_to_f32_slice(s);
@@ -208,6 +380,32 @@ mod tests {
             let norm: f64 = a.iter().zip(&b).map(|(&x, &y)| (f64::from(x) * f64::from(y)).abs()).sum();
             assert!((f64::from(dot_f32(&a, &b)) - r).abs() <= 1e-6 * norm.max(1.0), "n={n}");
             assert!((f64::from(dot_plain(&a, &b)) - r).abs() <= 1e-6 * norm.max(1.0), "n={n}");
+            #[cfg(target_arch = "x86_64")]
+            if has_avx2_fma() {
+                // SAFETY: AVX2 and FMA detected.
+                let d = unsafe { dot_avx2(&a, &b) };
+                assert!((f64::from(d) - r).abs() <= 1e-6 * norm.max(1.0), "n={n}");
+            }
+        }
+    }
+
+    #[test]
+    fn f16_kernels_match_f64_reference() {
+        for n in [0usize, 1, 7, 8, 9, 31, 32, 33, 100, 1647] {
+            let a: Vec<f16> = (0..n).map(|i| f16::from_f32(((i * 37 % 101) as f32 - 50.0) / 17.0)).collect();
+            let b: Vec<f32> = (0..n).map(|i| ((i * 53 % 89) as f32 - 44.0) / 13.0).collect();
+            let r: f64 = a.iter().zip(&b).map(|(&x, &y)| f64::from(x.to_f32()) * f64::from(y)).sum();
+            let norm: f64 = a.iter().zip(&b).map(|(&x, &y)| (f64::from(x.to_f32()) * f64::from(y)).abs()).sum();
+            let mut scratch = vec![0f32; n];
+            let mut got = vec![dot_f16(&a, &b, &mut scratch), dot_f16_plain(&a, &b, &mut scratch)];
+            #[cfg(target_arch = "x86_64")]
+            if has_f16c() {
+                // SAFETY: AVX2, FMA and F16C detected.
+                got.push(unsafe { dot_f16_f16c(&a, &b) });
+            }
+            for g in got {
+                assert!((f64::from(g) - r).abs() <= 1e-6 * norm.max(1.0), "n={n}: {g} vs {r}");
+            }
         }
     }
 
