@@ -1,0 +1,89 @@
+//! Criterion benches of the core's GEMM- and bandwidth-bound loops, each group with a reference measured in the
+//! same run (compare the rates as ratios: the machine is shared and noisy).
+//!
+//! - `gram`: `gemm_square_1t` (faer f32 1024³, `Par::Seq`: the reference), `bonn_81x81` (Grams of a 24576 × 81 ×
+//!   81 tensor, i.e. the 81 × 1,990,656 unfoldings), `paper_21x37` (196608 × 21 × 37). Throughput = GEMM flops
+//!   (2·T·F·ΣI_n for the Grams), printed as elements/s ≈ FLOP/s.
+//! - `fit`: the whole fit of a 196608 × 21 × 37 low-rank + noise tensor at ranks 11×37 (no HOOI: one mode is
+//!   truncated) and 16×27 (HOOI, `max_iter` fixed to 3 so the work does not depend on convergence).
+//! - `contract`: eq. 8 on a 196608 × 27 × 61 basis (1.3 GB f32): `read_sum` (a parallel SIMD sum of the same bytes:
+//!   the reference), `f32`, `f16` (throughput in f32-equivalent bytes, so the f16 speed-up is the rate ratio).
+//!
+//! `cargo bench --bench core` (a few minutes on 2 cores); `examples/perf_probe.rs` prints the ratios directly.
+mod support;
+
+use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
+use std::hint::black_box;
+use std::time::Duration;
+use tt_core::fit::{fit, FitOptions};
+use tt_core::gram::grams;
+use tt_core::{contract, Source};
+
+fn gram_flops(t: usize, dims: &[usize]) -> u64 {
+    let f: usize = dims.iter().product();
+    (2 * t * f * dims.iter().sum::<usize>()) as u64
+}
+
+fn bench_gram(c: &mut Criterion) {
+    let mut g = c.benchmark_group("gram");
+    g.sample_size(10).warm_up_time(Duration::from_millis(500)).measurement_time(Duration::from_secs(3));
+    let m = 1024;
+    let a = faer::Mat::<f32>::from_fn(m, m, |i, j| ((i * 7 + j) % 13) as f32);
+    let mut out = faer::Mat::<f32>::zeros(m, m);
+    g.throughput(Throughput::Elements(2 * (m * m * m) as u64));
+    g.bench_function("gemm_square_1t", |b| {
+        b.iter(|| {
+            faer::linalg::matmul::matmul(
+                out.as_mut(),
+                faer::Accum::Replace,
+                a.as_ref(),
+                a.as_ref(),
+                1.0,
+                faer::Par::Seq,
+            )
+        })
+    });
+    for (name, t, dims) in [("bonn_81x81", 24576usize, [81usize, 81]), ("paper_21x37", 196608, [21, 37])] {
+        let d = support::random_tensor(t, &dims);
+        g.throughput(Throughput::Elements(gram_flops(t, &dims)));
+        g.bench_function(name, |b| b.iter(|| black_box(grams(Source::Data(&d)))));
+    }
+    g.finish();
+}
+
+fn bench_fit(c: &mut Criterion) {
+    let mut g = c.benchmark_group("fit");
+    g.sample_size(10).warm_up_time(Duration::from_millis(500)).measurement_time(Duration::from_secs(8));
+    let (t, i, v) = (196608usize, 21usize, 37usize);
+    let d = support::low_rank_tensor(t, i, v);
+    for (ri, rv) in [(11usize, 37usize), (16, 27)] {
+        let opts = FitOptions { ranks: Some(vec![ri, rv]), max_iter: 3, tol: 0.0 };
+        let sweeps = if ri < i && rv < v { 3 } else { 0 };
+        g.throughput(Throughput::Elements(support::fit_flops(t, [i, v], [ri, rv], sweeps) as u64));
+        g.bench_function(BenchmarkId::from_parameter(format!("paper_{ri}x{rv}")), |b| {
+            b.iter(|| black_box(fit(&d, &opts).expect("fit")))
+        });
+    }
+    g.finish();
+}
+
+fn bench_contract(c: &mut Criterion) {
+    let mut g = c.benchmark_group("contract");
+    g.sample_size(10).warm_up_time(Duration::from_millis(500)).measurement_time(Duration::from_secs(3));
+    let (t, ri, rv) = (196608usize, 27usize, 61usize);
+    let b32 = support::random_basis(t, &[ri, rv]);
+    let vals = b32.to_f32_vec();
+    let b16 = b32.to_f16();
+    let l: Vec<f32> = (0..ri).map(|k| 1.0 / (k + 1) as f32).collect();
+    let v: Vec<f32> = (0..rv).map(|k| 0.5 - k as f32 / rv as f32).collect();
+    let w = contract::kron(&[&l, &v]);
+    let mut out = vec![0f32; t];
+    g.throughput(Throughput::Bytes((vals.len() * 4) as u64));
+    g.bench_function("read_sum", |b| b.iter(|| black_box(support::read_sum(&vals))));
+    g.bench_function("f32", |b| b.iter(|| contract::contract_weights(&b32, &w, &mut out).expect("contract")));
+    g.bench_function("f16", |b| b.iter(|| contract::contract_weights(&b16, &w, &mut out).expect("contract")));
+    g.finish();
+}
+
+criterion_group!(benches, bench_gram, bench_fit, bench_contract);
+criterion_main!(benches);
