@@ -80,20 +80,78 @@ pub(crate) fn mode_dot(b: &BlockRef<'_>, n: usize, m: MatRef<'_, f32>) -> Block 
     let i_n = b.dims[n];
     let (cols, rs) = (b.cols, b.row_stride);
     let outer: usize = b.dims[..n].iter().product();
+    let simd = small_gemm_supported();
+    let mrow: Vec<f32> = (0..j * i_n).map(|k| m[(k / i_n, k % i_n)]).collect();
+    // One strided product `dst (J × width) = M · src (I_n × width)` per part.
+    let mut part = |src_off: usize, src_stride: usize, dst_off: usize, dst_stride: usize, width: usize| {
+        if simd {
+            small_gemm(&mrow, j, i_n, b.data, src_off, src_stride, &mut out.data, dst_off, dst_stride, width);
+        } else {
+            let src = sub(b.data, src_off, i_n, width, src_stride);
+            let dst = sub_mut(&mut out.data, dst_off, j, width, dst_stride);
+            matmul(dst, Accum::Replace, m, src, 1.0, Par::Seq);
+        }
+    };
     for o in 0..outer {
         if rs == cols {
-            let src = sub(b.data, o * i_n * s_n * cols, i_n, s_n * cols, s_n * cols);
-            let dst = sub_mut(&mut out.data, o * j * s_n * cols, j, s_n * cols, s_n * cols);
-            matmul(dst, Accum::Replace, m, src, 1.0, Par::Seq);
+            part(o * i_n * s_n * cols, s_n * cols, o * j * s_n * cols, s_n * cols, s_n * cols);
         } else {
             for inner in 0..s_n {
-                let src = sub(b.data, (o * i_n * s_n + inner) * rs, i_n, cols, s_n * rs);
-                let dst = sub_mut(&mut out.data, (o * j * s_n + inner) * cols, j, cols, s_n * cols);
-                matmul(dst, Accum::Replace, m, src, 1.0, Par::Seq);
+                part((o * i_n * s_n + inner) * rs, s_n * rs, (o * j * s_n + inner) * cols, s_n * cols, cols);
             }
         }
     }
     out
+}
+
+fn small_gemm_supported() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        SyrkKernel::Avx512.supported()
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
+/// `dst[dst_off + r·dst_stride + c] = Σ_i m[r·i_n + i] · src[src_off + i·src_stride + c]` for `r < j`, `c < width`
+/// (a small matrix times a strided block with unit column stride). Bounds are checked here, before the AVX-512
+/// kernel runs; callers must have checked [`small_gemm_supported`].
+#[allow(clippy::too_many_arguments)]
+fn small_gemm(
+    m: &[f32],
+    j: usize,
+    i_n: usize,
+    src: &[f32],
+    src_off: usize,
+    src_stride: usize,
+    dst: &mut [f32],
+    dst_off: usize,
+    dst_stride: usize,
+    width: usize,
+) {
+    if j == 0 || width == 0 {
+        return;
+    }
+    assert!(m.len() >= j * i_n && i_n > 0, "small_gemm: matrix too small");
+    assert!(src_off + (i_n - 1) * src_stride + width <= src.len(), "small_gemm: source out of bounds");
+    assert!(dst_off + (j - 1) * dst_stride + width <= dst.len(), "small_gemm: destination out of bounds");
+    assert!(small_gemm_supported(), "small_gemm: AVX-512 required");
+    #[cfg(target_arch = "x86_64")]
+    // SAFETY: AVX-512F/VL are supported (asserted above), and every access lies inside the bounds checked above.
+    unsafe {
+        x86::small_gemm_avx512(
+            m.as_ptr(),
+            j,
+            i_n,
+            src.as_ptr().add(src_off),
+            src_stride,
+            dst.as_mut_ptr().add(dst_off),
+            dst_stride,
+            width,
+        );
+    }
 }
 
 /// Adds the Gram matrix B_(n) B_(n)ᵀ of a block's mode-n unfolding into `acc` (`I_n × I_n`, row-major, f64, and
@@ -457,6 +515,170 @@ mod x86 {
         r
     }
 
+    /// `dst (j × width, row stride dst_stride) = m (j × i_n, row-major) · src (i_n × width, row stride
+    /// src_stride)`, in 6-row × 64-column register tiles (masked at the right edge).
+    ///
+    /// # Safety
+    /// The CPU must support AVX-512F and VL; `m` must hold `j·i_n` values, `src` rows `0..i_n` and `dst` rows
+    /// `0..j` must be valid for `width` values at the given strides.
+    #[allow(clippy::too_many_arguments)]
+    #[target_feature(enable = "avx512f,avx512vl")]
+    pub(super) unsafe fn small_gemm_avx512(
+        m: *const f32,
+        j: usize,
+        i_n: usize,
+        src: *const f32,
+        src_stride: usize,
+        dst: *mut f32,
+        dst_stride: usize,
+        width: usize,
+    ) {
+        let mut c0 = 0;
+        while c0 < width {
+            let w = (width - c0).min(64);
+            let mut mk = [0u16; 4];
+            for (v, mv) in mk.iter_mut().enumerate() {
+                let lanes = w.saturating_sub(16 * v).min(16);
+                *mv = if lanes == 16 { 0xffff } else { ((1u32 << lanes) - 1) as u16 };
+            }
+            let mut r0 = 0;
+            while r0 < j {
+                let rows = (j - r0).min(6);
+                // SAFETY: row indices are clamped to j - 1 (valid rows of m); lanes beyond `w` are masked off.
+                unsafe {
+                    tile(m, r0, rows, j, i_n, src.add(c0), src_stride, dst.add(r0 * dst_stride + c0), dst_stride, &mk);
+                }
+                r0 += 6;
+            }
+            c0 += 64;
+        }
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    #[inline]
+    #[target_feature(enable = "avx512f,avx512vl")]
+    unsafe fn tile(
+        m: *const f32,
+        r0: usize,
+        rows: usize,
+        j: usize,
+        i_n: usize,
+        src: *const f32,
+        src_stride: usize,
+        d: *mut f32,
+        dst_stride: usize,
+        mk: &[u16; 4],
+    ) {
+        let mut mp = [m; 6];
+        for (r, p) in mp.iter_mut().enumerate() {
+            // SAFETY: (r0 + r).min(j - 1) is a valid row of m.
+            *p = unsafe { m.add((r0 + r).min(j - 1) * i_n) };
+        }
+        let mut c00 = _mm512_setzero_ps();
+        let mut c01 = _mm512_setzero_ps();
+        let mut c02 = _mm512_setzero_ps();
+        let mut c03 = _mm512_setzero_ps();
+        let mut c10 = _mm512_setzero_ps();
+        let mut c11 = _mm512_setzero_ps();
+        let mut c12 = _mm512_setzero_ps();
+        let mut c13 = _mm512_setzero_ps();
+        let mut c20 = _mm512_setzero_ps();
+        let mut c21 = _mm512_setzero_ps();
+        let mut c22 = _mm512_setzero_ps();
+        let mut c23 = _mm512_setzero_ps();
+        let mut c30 = _mm512_setzero_ps();
+        let mut c31 = _mm512_setzero_ps();
+        let mut c32 = _mm512_setzero_ps();
+        let mut c33 = _mm512_setzero_ps();
+        let mut c40 = _mm512_setzero_ps();
+        let mut c41 = _mm512_setzero_ps();
+        let mut c42 = _mm512_setzero_ps();
+        let mut c43 = _mm512_setzero_ps();
+        let mut c50 = _mm512_setzero_ps();
+        let mut c51 = _mm512_setzero_ps();
+        let mut c52 = _mm512_setzero_ps();
+        let mut c53 = _mm512_setzero_ps();
+        for i in 0..i_n {
+            // SAFETY: row i < i_n of src is valid for the unmasked lanes; mp[r] + i < j·i_n.
+            unsafe {
+                let yr = src.add(i * src_stride);
+                let y0 = _mm512_maskz_loadu_ps(mk[0], yr.add(0));
+                let y1 = _mm512_maskz_loadu_ps(mk[1], yr.add(16));
+                let y2 = _mm512_maskz_loadu_ps(mk[2], yr.add(32));
+                let y3 = _mm512_maskz_loadu_ps(mk[3], yr.add(48));
+                let w0 = _mm512_set1_ps(*mp[0].add(i));
+                c00 = _mm512_fmadd_ps(w0, y0, c00);
+                c01 = _mm512_fmadd_ps(w0, y1, c01);
+                c02 = _mm512_fmadd_ps(w0, y2, c02);
+                c03 = _mm512_fmadd_ps(w0, y3, c03);
+                let w1 = _mm512_set1_ps(*mp[1].add(i));
+                c10 = _mm512_fmadd_ps(w1, y0, c10);
+                c11 = _mm512_fmadd_ps(w1, y1, c11);
+                c12 = _mm512_fmadd_ps(w1, y2, c12);
+                c13 = _mm512_fmadd_ps(w1, y3, c13);
+                let w2 = _mm512_set1_ps(*mp[2].add(i));
+                c20 = _mm512_fmadd_ps(w2, y0, c20);
+                c21 = _mm512_fmadd_ps(w2, y1, c21);
+                c22 = _mm512_fmadd_ps(w2, y2, c22);
+                c23 = _mm512_fmadd_ps(w2, y3, c23);
+                let w3 = _mm512_set1_ps(*mp[3].add(i));
+                c30 = _mm512_fmadd_ps(w3, y0, c30);
+                c31 = _mm512_fmadd_ps(w3, y1, c31);
+                c32 = _mm512_fmadd_ps(w3, y2, c32);
+                c33 = _mm512_fmadd_ps(w3, y3, c33);
+                let w4 = _mm512_set1_ps(*mp[4].add(i));
+                c40 = _mm512_fmadd_ps(w4, y0, c40);
+                c41 = _mm512_fmadd_ps(w4, y1, c41);
+                c42 = _mm512_fmadd_ps(w4, y2, c42);
+                c43 = _mm512_fmadd_ps(w4, y3, c43);
+                let w5 = _mm512_set1_ps(*mp[5].add(i));
+                c50 = _mm512_fmadd_ps(w5, y0, c50);
+                c51 = _mm512_fmadd_ps(w5, y1, c51);
+                c52 = _mm512_fmadd_ps(w5, y2, c52);
+                c53 = _mm512_fmadd_ps(w5, y3, c53);
+            }
+        }
+        // SAFETY: only rows < rows (valid rows of dst) and unmasked lanes are stored.
+        unsafe {
+            if 0 < rows {
+                _mm512_mask_storeu_ps(d.add(0 * dst_stride + 0), mk[0], c00);
+                _mm512_mask_storeu_ps(d.add(0 * dst_stride + 16), mk[1], c01);
+                _mm512_mask_storeu_ps(d.add(0 * dst_stride + 32), mk[2], c02);
+                _mm512_mask_storeu_ps(d.add(0 * dst_stride + 48), mk[3], c03);
+            }
+            if 1 < rows {
+                _mm512_mask_storeu_ps(d.add(1 * dst_stride + 0), mk[0], c10);
+                _mm512_mask_storeu_ps(d.add(1 * dst_stride + 16), mk[1], c11);
+                _mm512_mask_storeu_ps(d.add(1 * dst_stride + 32), mk[2], c12);
+                _mm512_mask_storeu_ps(d.add(1 * dst_stride + 48), mk[3], c13);
+            }
+            if 2 < rows {
+                _mm512_mask_storeu_ps(d.add(2 * dst_stride + 0), mk[0], c20);
+                _mm512_mask_storeu_ps(d.add(2 * dst_stride + 16), mk[1], c21);
+                _mm512_mask_storeu_ps(d.add(2 * dst_stride + 32), mk[2], c22);
+                _mm512_mask_storeu_ps(d.add(2 * dst_stride + 48), mk[3], c23);
+            }
+            if 3 < rows {
+                _mm512_mask_storeu_ps(d.add(3 * dst_stride + 0), mk[0], c30);
+                _mm512_mask_storeu_ps(d.add(3 * dst_stride + 16), mk[1], c31);
+                _mm512_mask_storeu_ps(d.add(3 * dst_stride + 32), mk[2], c32);
+                _mm512_mask_storeu_ps(d.add(3 * dst_stride + 48), mk[3], c33);
+            }
+            if 4 < rows {
+                _mm512_mask_storeu_ps(d.add(4 * dst_stride + 0), mk[0], c40);
+                _mm512_mask_storeu_ps(d.add(4 * dst_stride + 16), mk[1], c41);
+                _mm512_mask_storeu_ps(d.add(4 * dst_stride + 32), mk[2], c42);
+                _mm512_mask_storeu_ps(d.add(4 * dst_stride + 48), mk[3], c43);
+            }
+            if 5 < rows {
+                _mm512_mask_storeu_ps(d.add(5 * dst_stride + 0), mk[0], c50);
+                _mm512_mask_storeu_ps(d.add(5 * dst_stride + 16), mk[1], c51);
+                _mm512_mask_storeu_ps(d.add(5 * dst_stride + 32), mk[2], c52);
+                _mm512_mask_storeu_ps(d.add(5 * dst_stride + 48), mk[3], c53);
+            }
+        }
+    }
+
     /// 4 × 3 tile of dot products of length `k`.
     ///
     /// # Safety
@@ -550,6 +772,40 @@ mod tests {
                                 "{kernel:?} n={n} k={k} ({i},{j}): {got} vs {r}"
                             );
                         }
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn small_gemm_matches_f64_reference() {
+        if !small_gemm_supported() {
+            return;
+        }
+        let buf: Vec<f32> = (0..100_000).map(|k| ((k * 7919 % 1009) as f32 - 504.0) / 300.0).collect();
+        for (j, i_n) in [(1usize, 1usize), (5, 3), (6, 21), (7, 37), (11, 21), (13, 37), (37, 37)] {
+            for width in [1usize, 15, 16, 17, 63, 64, 65, 130, 200] {
+                let m: Vec<f32> = (0..j * i_n).map(|k| ((k * 31 % 17) as f32 - 8.0) / 5.0).collect();
+                let (src_off, src_stride) = (3, width + 5);
+                let (dst_off, dst_stride) = (2, width + 7);
+                let mut dst = vec![f32::NAN; dst_off + j * dst_stride];
+                small_gemm(&m, j, i_n, &buf, src_off, src_stride, &mut dst, dst_off, dst_stride, width);
+                for r in 0..j {
+                    for c in 0..width {
+                        let mut s = 0f64;
+                        let mut mag = 0f64;
+                        for i in 0..i_n {
+                            let p = f64::from(m[r * i_n + i]) * f64::from(buf[src_off + i * src_stride + c]);
+                            s += p;
+                            mag += p.abs();
+                        }
+                        let got = f64::from(dst[dst_off + r * dst_stride + c]);
+                        assert!((got - s).abs() <= 1e-5 * mag + 1e-30, "j={j} i={i_n} w={width} ({r},{c})");
+                    }
+                    // Nothing written beyond the row.
+                    if r + 1 < j {
+                        assert!(dst[dst_off + r * dst_stride + width].is_nan());
                     }
                 }
             }
