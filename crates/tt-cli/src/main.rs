@@ -212,7 +212,7 @@ pub struct DemoArgs {
     #[arg(default_value = "tt-demo")]
     pub out: PathBuf,
     /// Texels per side of the synthetic coins set.
-    #[arg(long, default_value_t = 96)]
+    #[arg(long, default_value_t = 128)]
     pub res: usize,
     /// A quick configuration (small images, few frames) for tests.
     #[arg(long)]
