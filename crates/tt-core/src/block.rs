@@ -554,7 +554,8 @@ mod x86 {
         }
     }
 
-    #[allow(clippy::too_many_arguments)]
+    // Generated code: the `0 * stride + 0` offsets keep the 6 × 4 pattern readable.
+    #[allow(clippy::too_many_arguments, clippy::identity_op, clippy::erasing_op, clippy::absurd_extreme_comparisons)]
     #[inline]
     #[target_feature(enable = "avx512f,avx512vl")]
     unsafe fn tile(
