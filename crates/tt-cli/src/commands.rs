@@ -190,10 +190,11 @@ fn print_summary(model: &TensorTexture, s: &Summary, as_json: bool, heading: &st
     }
     say!("  rel. error    {:.6} (eq. 3), bound {:.6} (eq. 4)", model.stats.rel_error(), model.stats.rel_error_bound());
     say!(
-        "  RMS           {:.4} on the images' 0–{} scale (PSNR {:.2} dB)",
+        "  RMS           {:.4} on the images' 0–{} scale (PSNR {:.2} dB){}",
         model.stats.rms(values) * sc,
         sc,
-        psnr(model.stats.rms(values))
+        psnr(model.stats.rms(values)),
+        if model.format.linearized { ", in linear light" } else { "" }
     );
     say!("  HOOI          {} iteration(s)", model.stats.iterations);
     if let Some(Json::Num(secs)) = get("seconds") {
