@@ -7,8 +7,8 @@ use rayon::prelude::*;
 use crate::block;
 use crate::error::{Result, TtError};
 use crate::gram::{order_projections, project, scratch_per_texel, Projection};
-use crate::model::Basis;
-use crate::source::{transpose_into, Source};
+use crate::model::{Basis, BasisValues};
+use crate::source::{transpose_f32, Source};
 
 /// Computes the basis T = D ×₂ Û_2ᵀ ⋯ ×_N Û_Nᵀ (eq. 7) for mode matrices `u[n]` (`I_n × R_n`), in texel-major
 /// layout, and its squared norm ‖T‖² = ‖Z‖² (accumulated in f64).
@@ -33,19 +33,20 @@ pub fn tensortextures_basis(src: Source<'_>, u: &[DMatrix<f64>]) -> Result<(Basi
     let proj = order_projections(u.iter().enumerate().map(|(m, um)| Projection::new(m, um)).collect());
     let chunk = block::chunk_size(scratch_per_texel(&src, &proj) + p);
     let texels = src.texels();
-    let mut values = vec![0f32; texels * p];
+    let mut storage = crate::buffer::LargeF32::zeroed(texels * p);
+    let values = storage.as_mut_slice();
     let norms: Vec<f64> = values
         .par_chunks_mut(chunk * p)
         .enumerate()
-        .map(|(k, out)| {
+        .map_init(Vec::new, |bufs, (k, out)| {
             let t0 = k * chunk;
             let t1 = (t0 + chunk).min(texels);
             src.with_block(t0, t1, |b| {
                 // `proj` holds every mode, so the projection always exists.
-                let z = project(b, &proj).map(|blk| {
+                let z = project(b, &proj, bufs).map(|blk| {
                     let c = t1 - t0;
                     // blk is `p × c` (factor-major); the basis wants `c × p` (texel-major).
-                    transpose_into(&blk.data, p, c, out, |x| x);
+                    transpose_f32(&blk.data, p, c, out);
                     block::norm_sq(&blk.as_ref())
                 });
                 z.unwrap_or(0.0)
@@ -53,7 +54,7 @@ pub fn tensortextures_basis(src: Source<'_>, u: &[DMatrix<f64>]) -> Result<(Basi
         })
         .collect();
     let norm_sq = norms.iter().sum();
-    Ok((Basis::from_f32(texels, ranks, values)?, norm_sq))
+    Ok((Basis::new(texels, ranks, BasisValues::F32(std::sync::Arc::new(storage)))?, norm_sq))
 }
 
 /// The basis as a data tensor (factor dims = ranks), e.g. to check D = T ×₂ U_illum ×₃ U_view at full rank with
@@ -62,7 +63,7 @@ pub fn basis_to_tensor(b: &Basis) -> Result<crate::tensor::DataTensor> {
     let p = b.per_texel();
     let mut out = vec![0f32; p * b.texels()];
     let vals = b.to_f32_vec();
-    transpose_into(&vals, b.texels(), p, &mut out, |x| x);
+    transpose_f32(&vals, b.texels(), p, &mut out);
     crate::tensor::DataTensor::from_vec(out, b.texels(), b.ranks())
 }
 

@@ -70,12 +70,23 @@ fn for_each_unfolding_part(b: &BlockRef<'_>, n: usize, mut f: impl FnMut(usize, 
 
 /// The mode-n product `b ×_n M` of a block with `M` (`J × I_n`), as a new contiguous block.
 pub(crate) fn mode_dot(b: &BlockRef<'_>, n: usize, m: MatRef<'_, f32>) -> Block {
+    let mut out = Block { data: Vec::new(), dims: Vec::new(), cols: 0 };
+    mode_dot_into(b, n, m, &mut out);
+    out
+}
+
+/// [`mode_dot`] into `out`, reusing its allocation (the streaming loops keep one per thread, so chunks do not
+/// page-fault fresh buffers).
+pub(crate) fn mode_dot_into(b: &BlockRef<'_>, n: usize, m: MatRef<'_, f32>, out: &mut Block) {
     let j = m.nrows();
     debug_assert_eq!(m.ncols(), b.dims[n]);
-    let mut dims = b.dims.to_vec();
-    dims[n] = j;
-    let rows: usize = dims.iter().product();
-    let mut out = Block { data: vec![0.0; rows * b.cols], dims, cols: b.cols };
+    out.dims.clear();
+    out.dims.extend_from_slice(b.dims);
+    out.dims[n] = j;
+    out.cols = b.cols;
+    let rows: usize = out.dims.iter().product();
+    // Every entry is overwritten below; the fill only touches growth of the (reused) allocation.
+    out.data.resize(rows * b.cols, 0.0);
     let s_n: usize = b.dims[n + 1..].iter().product();
     let i_n = b.dims[n];
     let (cols, rs) = (b.cols, b.row_stride);
@@ -101,7 +112,6 @@ pub(crate) fn mode_dot(b: &BlockRef<'_>, n: usize, m: MatRef<'_, f32>) -> Block 
             }
         }
     }
-    out
 }
 
 fn small_gemm_supported() -> bool {
@@ -214,17 +224,23 @@ pub(crate) fn pack<'a>(b: &BlockRef<'a>, buf: &'a mut Vec<f32>) -> BlockRef<'a> 
     BlockRef { data: buf, dims: b.dims, cols: b.cols, row_stride: rs }
 }
 
-/// The squared Frobenius norm of a block, in f64.
+/// The squared Frobenius norm of a block, in f64 (eight independent accumulators, so the loop vectorises).
 pub(crate) fn norm_sq(b: &BlockRef<'_>) -> f64 {
     let rows: usize = b.dims.iter().product();
-    (0..rows)
-        .map(|f| {
-            b.data[f * b.row_stride..f * b.row_stride + b.cols]
-                .iter()
-                .map(|&x| f64::from(x) * f64::from(x))
-                .sum::<f64>()
-        })
-        .sum()
+    let mut acc = [0f64; 8];
+    for f in 0..rows {
+        let row = &b.data[f * b.row_stride..f * b.row_stride + b.cols];
+        let mut it = row.chunks_exact(8);
+        for c in &mut it {
+            for k in 0..8 {
+                acc[k] += f64::from(c[k]) * f64::from(c[k]);
+            }
+        }
+        for (k, &x) in it.remainder().iter().enumerate() {
+            acc[k] += f64::from(x) * f64::from(x);
+        }
+    }
+    acc.iter().sum()
 }
 
 /// Texel chunk boundaries: fixed-size ranges, independent of the thread count (so results are bit-reproducible).
@@ -236,8 +252,8 @@ pub(crate) fn chunks(texels: usize, chunk: usize) -> Vec<(usize, usize)> {
 /// A texel chunk size for loops whose per-texel scratch is `scratch_per_texel` floats: about 4 M floats (16 MiB) of
 /// scratch per thread, a multiple of 64, between 64 and 16384.
 pub(crate) fn chunk_size(scratch_per_texel: usize) -> usize {
-    let c = (4 << 20) / scratch_per_texel.max(1);
-    (c / 64 * 64).clamp(64, 16384)
+    let c = (1 << 18) / scratch_per_texel.max(1);
+    (c / 16 * 16).clamp(16, 16384)
 }
 
 // ---------------------------------------------------------------------------------------------------------------

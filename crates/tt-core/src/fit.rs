@@ -7,8 +7,9 @@ use nalgebra::DMatrix;
 use crate::basis::tensortextures_basis;
 use crate::direction::Direction;
 use crate::error::{Result, TtError};
+use crate::gram::grams;
 use crate::hooi::{check_ranks, hooi, HooiOptions};
-use crate::hosvd::{nmode_svd, NModeSvd};
+use crate::hosvd::{nmode_svd, nmode_svd_from_grams, NModeSvd};
 use crate::model::{FactorMode, FitStats, ImageFormat, TensorTexture};
 use crate::source::Source;
 use crate::tensor::DataTensor;
@@ -99,18 +100,25 @@ impl Fit {
 /// Fits a TensorTexture to the data tensor D: N-mode SVD through the Grams (footnote 3), truncation to
 /// `opts.ranks` refined by HOOI, and the basis T (eq. 7).
 pub fn fit(d: &DataTensor, opts: &FitOptions) -> Result<Fit> {
-    d.check_finite()?;
     fit_source(Source::Data(d), opts, &|_| {})
 }
 
-/// [`fit`] on any [`Source`], reporting progress. The source must be finite (checked by [`fit`] and by model
-/// loading).
+/// [`fit`] on any [`Source`], reporting progress.
+///
+/// Non-finite data is an error ([`TtError::NonFinite`] with the count and first index): NaN and ±Inf propagate into
+/// the Gram matrices, so the data is scanned for them only when a Gram is not finite, not in an extra pass.
 pub fn fit_source(src: Source<'_>, opts: &FitOptions, progress: &(dyn Fn(FitStage) + Sync)) -> Result<Fit> {
     let dims = src.factor_dims().to_vec();
     let ranks = opts.ranks.clone().unwrap_or_else(|| dims.clone());
     check_ranks(&dims, &ranks)?;
     let start = Instant::now();
-    let svd = nmode_svd(src)?;
+    let g = grams(src);
+    if g.iter().any(|m| m.iter().any(|x| !x.is_finite())) {
+        if let Source::Data(d) = src {
+            d.check_finite()?;
+        }
+    }
+    let svd = nmode_svd_from_grams(&g)?;
     progress(FitStage::NModeSvd);
     let tr = hooi(src, &svd, &ranks, &HooiOptions { max_iter: opts.max_iter, tol: opts.tol })?;
     progress(FitStage::Truncated { iterations: tr.iterations, error_sq: tr.error_sq });

@@ -37,26 +37,44 @@ pub(crate) fn order_projections(mut p: Vec<Projection>) -> Vec<Projection> {
     p
 }
 
-/// Applies `b ×_m Û_mᵀ` for every projection, in the given order; `None` when there is none.
-pub(crate) fn project(b: BlockRef<'_>, proj: &[Projection]) -> Option<Block> {
-    let mut cur: Option<Block> = None;
-    for p in proj {
-        let next = match &cur {
-            None => block::mode_dot(&b, p.mode, p.ut.as_ref()),
-            Some(c) => block::mode_dot(&c.as_ref(), p.mode, p.ut.as_ref()),
-        };
-        cur = Some(next);
+/// Applies `b ×_m Û_mᵀ` for every projection, in the given order, into the reusable buffers `bufs` (one per
+/// projection); `None` when there is none.
+///
+/// A strided view (a texel range of the data tensor) is first copied into a contiguous block: its rows lie T floats
+/// apart, often a multiple of the cache's way size, and contiguous rows let each product run as one wide GEMM.
+pub(crate) fn project<'s>(b: BlockRef<'_>, proj: &[Projection], bufs: &'s mut Vec<Block>) -> Option<&'s Block> {
+    if proj.is_empty() {
+        return None;
     }
-    cur
+    while bufs.len() < proj.len() + 1 {
+        bufs.push(Block { data: Vec::new(), dims: Vec::new(), cols: 0 });
+    }
+    let packed = b.row_stride != b.cols;
+    if packed {
+        let rows: usize = b.dims.iter().product();
+        let dst = &mut bufs[0];
+        dst.dims.clear();
+        dst.dims.extend_from_slice(b.dims);
+        dst.cols = b.cols;
+        dst.data.clear();
+        dst.data.reserve(rows * b.cols);
+        for f in 0..rows {
+            dst.data.extend_from_slice(&b.data[f * b.row_stride..f * b.row_stride + b.cols]);
+        }
+    }
+    for (k, p) in proj.iter().enumerate() {
+        let (done, rest) = bufs.split_at_mut(k + 1);
+        let src = if k == 0 && !packed { b } else { done[k].as_ref() };
+        block::mode_dot_into(&src, p.mode, p.ut.as_ref(), &mut rest[0]);
+    }
+    Some(&bufs[proj.len()])
 }
 
 /// Floats of per-texel scratch for streaming `src` with `proj` applied.
 pub(crate) fn scratch_per_texel(src: &Source<'_>, proj: &[Projection]) -> usize {
     let mut dims = src.factor_dims().to_vec();
-    let mut total = match src {
-        Source::Data(_) => 0,
-        Source::Basis(_) => dims.iter().product(),
-    };
+    // The data tensor's chunk is packed before projecting (see `project`); a basis chunk is a transposed copy.
+    let mut total = if proj.is_empty() && matches!(src, Source::Data(_)) { 0 } else { dims.iter().product() };
     for p in proj {
         dims[p.mode] = p.ut.nrows();
         total += dims.iter().product::<usize>();
@@ -85,10 +103,10 @@ pub(crate) fn stream_grams(src: Source<'_>, modes: &[usize], proj: &[Projection]
     let chunk = if spt == 0 { gram_chunk() } else { block::chunk_size(spt) };
     let parts: Vec<Vec<Vec<f64>>> = block::chunks(src.texels(), chunk)
         .into_par_iter()
-        .map(|(t0, t1)| {
+        .map_init(Vec::new, |bufs, (t0, t1)| {
             src.with_block(t0, t1, |b| {
-                let projected = project(b, proj);
-                let b = projected.as_ref().map_or(b, |p| p.as_ref());
+                let projected = project(b, proj, bufs);
+                let b = projected.map_or(b, |p| p.as_ref());
                 let mut scratch = Vec::new();
                 let mut accs: Vec<Vec<f64>> = modes.iter().map(|&n| vec![0f64; pdims[n] * pdims[n]]).collect();
                 // Texel pieces small enough to stay in L2 while every mode's Gram reads them (the data is read

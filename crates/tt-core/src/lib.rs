@@ -29,6 +29,7 @@
 
 pub mod basis;
 mod block;
+mod buffer;
 pub mod contract;
 pub mod direction;
 pub mod eig;

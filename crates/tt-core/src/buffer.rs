@@ -1,0 +1,70 @@
+//! Large zeroed f32 buffers for the basis.
+//!
+//! The basis is the one large allocation of a fit (up to gigabytes). An anonymous mapping advised for transparent
+//! huge pages is filled with 512× fewer page faults than a `Vec`, which the basis loop otherwise spends a third of
+//! its time on. Where huge pages are unavailable it is an ordinary mapping; where mapping fails, a `Vec`.
+
+use memmap2::MmapMut;
+
+/// A zero-initialised, page-aligned `[f32]` of fixed length.
+pub(crate) enum LargeF32 {
+    /// An anonymous mapping (page-aligned, so f32-aligned).
+    Mapped { map: MmapMut, len: usize },
+    /// The fallback.
+    Heap(Vec<f32>),
+}
+
+impl LargeF32 {
+    /// `len` zeros.
+    pub fn zeroed(len: usize) -> Self {
+        let bytes = len.saturating_mul(4);
+        if bytes >= 1 << 21 {
+            if let Ok(map) = MmapMut::map_anon(bytes) {
+                #[cfg(target_os = "linux")]
+                let _ = map.advise(memmap2::Advice::HugePage);
+                return LargeF32::Mapped { map, len };
+            }
+        }
+        LargeF32::Heap(vec![0.0; len])
+    }
+
+    /// The values, mutable.
+    pub fn as_mut_slice(&mut self) -> &mut [f32] {
+        match self {
+            // SAFETY: the mapping holds `len * 4` bytes, is page-aligned (so aligned for f32), zero-initialised by
+            // the kernel (a valid f32 bit pattern), and borrowed mutably through `self`.
+            LargeF32::Mapped { map, len } => unsafe {
+                std::slice::from_raw_parts_mut(map.as_mut_ptr().cast::<f32>(), *len)
+            },
+            LargeF32::Heap(v) => v,
+        }
+    }
+}
+
+impl AsRef<[f32]> for LargeF32 {
+    fn as_ref(&self) -> &[f32] {
+        match self {
+            // SAFETY: as in `as_mut_slice`, for a shared borrow.
+            LargeF32::Mapped { map, len } => unsafe { std::slice::from_raw_parts(map.as_ptr().cast::<f32>(), *len) },
+            LargeF32::Heap(v) => v,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn zeroed_buffers_are_writable_and_readable() {
+        for len in [0usize, 10, 3 << 20] {
+            let mut b = LargeF32::zeroed(len);
+            assert!(b.as_ref().iter().all(|&x| x == 0.0));
+            if len > 0 {
+                b.as_mut_slice()[len - 1] = 2.5;
+                assert_eq!(b.as_ref()[len - 1], 2.5);
+            }
+            assert_eq!(b.as_ref().len(), len);
+        }
+    }
+}
