@@ -121,22 +121,10 @@ fn compress_equals_fit_at_the_same_ranks() {
     let full = t.path().join("full.safetensors");
     ok(&["fit", s(&set), "-o", s(&full), "-q"]);
     let direct = t.path().join("direct.safetensors");
-    let jd =
-        ok(&["fit", s(&set), "-o", s(&direct), "--illum-rank", "6", "--view-rank", "9", "--tol", "1e-10", "--json"]);
+    let jd = ok(&["fit", s(&set), "-o", s(&direct), "--illum-rank", "6", "--view-rank", "9", "--tol", "0", "--json"]);
     let comp = t.path().join("comp.safetensors");
-    let jc = ok(&[
-        "compress",
-        s(&full),
-        "-o",
-        s(&comp),
-        "--illum-rank",
-        "6",
-        "--view-rank",
-        "9",
-        "--tol",
-        "1e-10",
-        "--json",
-    ]);
+    let jc =
+        ok(&["compress", s(&full), "-o", s(&comp), "--illum-rank", "6", "--view-rank", "9", "--tol", "0", "--json"]);
     let (a, b) = (json_num(&jd, "rel_error"), json_num(&jc, "rel_error"));
     assert!((a - b).abs() <= 1e-4 * a, "fit {a} vs compress {b}");
     let (ra, rb) = (t.path().join("a.png"), t.path().join("b.png"));

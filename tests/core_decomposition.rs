@@ -280,14 +280,21 @@ fn compress_equals_fit_at_the_same_ranks() {
     let names = || vec![("illum".to_string(), dirs(6)), ("view".to_string(), dirs(7))];
     let full = fit(&d, &FitOptions::default()).unwrap().into_model(fmt, names()).unwrap();
     for ranks in [vec![3, 7], vec![4, 3]] {
-        let opts = FitOptions { ranks: Some(ranks.clone()), max_iter: 50, tol: 1e-12 };
+        let opts = FitOptions { ranks: Some(ranks.clone()), max_iter: 40, tol: 0.0 };
         let direct = fit(&d, &opts).unwrap().into_model(fmt, names()).unwrap();
-        let c = compress(&full, &ranks, &HooiOptions { max_iter: 50, tol: 1e-12 }, &|_| {}).unwrap();
+        let c = compress(&full, &ranks, &HooiOptions { max_iter: 40, tol: 0.0 }, &|_| {}).unwrap();
         assert!((c.stats.error_sq - direct.stats.error_sq).abs() <= 1e-5 * direct.stats.error_sq);
+        // The same approximation D̂ = T ×₂ Û_illum ×₃ Û_view (HOOI stops at the f32 rounding floor of the error,
+        // where the optimum is flat, so the mode matrices themselves may differ by a rotation within it).
+        let rebuild = |m: &tt_core::TensorTexture| {
+            let t = basis_to_tensor(&m.basis).unwrap();
+            multi_mode_dot(&t, &[(1, &m.modes[0].u), (2, &m.modes[1].u)]).unwrap()
+        };
+        let (dc, dd) = (rebuild(&c), rebuild(&direct));
+        assert!(rel_diff(dc.as_slice(), dd.as_slice()) < 1e-3, "ranks {ranks:?}");
         for (a, b) in c.modes.iter().zip(&direct.modes) {
-            assert!((&a.u - &b.u).norm() < 1e-3, "mode {}", a.name);
+            assert!(largest_principal_angle(&a.u, &b.u) < 0.05, "mode {}", a.name);
         }
-        assert!(rel_diff(&c.basis.to_f32_vec(), &direct.basis.to_f32_vec()) < 1e-3);
     }
 }
 

@@ -68,7 +68,8 @@ pub struct FitArgs {
     /// At most this many HOOI (ALS) sweeps.
     #[arg(long, default_value_t = 25)]
     pub max_iter: usize,
-    /// HOOI stops when the relative change of the error falls below this.
+    /// HOOI stops when the relative change of the error falls below this (or below the f32 rounding floor of the
+    /// Gram matrices); 0 runs exactly --max-iter sweeps.
     #[arg(long, default_value_t = 1e-6)]
     pub tol: f64,
     /// Convert sRGB-encoded 8/16-bit images to linear light before fitting (renders are re-encoded).
@@ -99,7 +100,7 @@ pub struct CompressArgs {
     /// At most this many HOOI sweeps.
     #[arg(long, default_value_t = 25)]
     pub max_iter: usize,
-    /// HOOI tolerance on the relative change of the error.
+    /// HOOI tolerance on the relative change of the error (0: exactly --max-iter sweeps).
     #[arg(long, default_value_t = 1e-6)]
     pub tol: f64,
     /// Store the basis in half precision.

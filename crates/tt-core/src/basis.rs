@@ -31,7 +31,8 @@ pub fn tensortextures_basis(src: Source<'_>, u: &[DMatrix<f64>]) -> Result<(Basi
     let ranks: Vec<usize> = u.iter().map(|m| m.ncols()).collect();
     let p: usize = ranks.iter().product();
     let proj = order_projections(u.iter().enumerate().map(|(m, um)| Projection::new(m, um)).collect());
-    let chunk = block::chunk_size(scratch_per_texel(&src, &proj) + p);
+    // About 1 MiB of scratch per thread: the chunk's intermediate blocks stay in L2 for the transposes.
+    let chunk = block::chunk_size(scratch_per_texel(&src, &proj) + p, 1 << 18);
     let texels = src.texels();
     let mut storage = crate::buffer::LargeF32::zeroed(texels * p);
     let values = storage.as_mut_slice();

@@ -249,10 +249,10 @@ pub(crate) fn chunks(texels: usize, chunk: usize) -> Vec<(usize, usize)> {
     (0..texels.div_ceil(chunk)).map(|k| (k * chunk, ((k + 1) * chunk).min(texels))).collect()
 }
 
-/// A texel chunk size for loops whose per-texel scratch is `scratch_per_texel` floats: about 4 M floats (16 MiB) of
-/// scratch per thread, a multiple of 64, between 64 and 16384.
-pub(crate) fn chunk_size(scratch_per_texel: usize) -> usize {
-    let c = (1 << 18) / scratch_per_texel.max(1);
+/// A texel chunk size for loops whose per-texel scratch is `scratch_per_texel` floats, within `budget` floats of
+/// scratch per thread: a multiple of 16, between 16 and 16384.
+pub(crate) fn chunk_size(scratch_per_texel: usize, budget: usize) -> usize {
+    let c = budget / scratch_per_texel.max(1);
     (c / 16 * 16).clamp(16, 16384)
 }
 

@@ -100,7 +100,7 @@ pub(crate) fn stream_grams(src: Source<'_>, modes: &[usize], proj: &[Projection]
         pdims[p.mode] = p.ut.nrows();
     }
     let spt = scratch_per_texel(&src, proj);
-    let chunk = if spt == 0 { gram_chunk() } else { block::chunk_size(spt) };
+    let chunk = if spt == 0 { gram_chunk() } else { block::chunk_size(spt, 4 << 20) };
     let parts: Vec<Vec<Vec<f64>>> = block::chunks(src.texels(), chunk)
         .into_par_iter()
         .map_init(Vec::new, |bufs, (t0, t1)| {

@@ -9,12 +9,17 @@ use crate::gram::projected_gram;
 use crate::hosvd::NModeSvd;
 use crate::source::Source;
 
+/// Changes of ‖D − D̂‖² below this fraction of ‖D‖² are within the f32 rounding of the Gram matrices (twice the
+/// fluctuation measured between sweeps at convergence), so HOOI treats them as converged.
+pub const ROUNDING_FLOOR: f64 = 2e-8;
+
 /// Stopping rule of the ALS iterations.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct HooiOptions {
     /// At most this many sweeps over the truncated modes.
     pub max_iter: usize,
-    /// Stop when the relative change of the error ‖D − D̂‖² between sweeps falls below this.
+    /// Stop when the relative change of the error ‖D − D̂‖² between sweeps falls below this (or below the
+    /// rounding floor [`ROUNDING_FLOOR`] of ‖D‖²). Zero disables early stopping: exactly `max_iter` sweeps run.
     pub tol: f64,
 }
 
@@ -114,7 +119,11 @@ pub fn hooi(src: Source<'_>, svd: &NModeSvd, ranks: &[usize], opts: &HooiOptions
         let err = (norm_sq - core).max(0.0);
         let prev = *errors.last().unwrap_or(&err);
         errors.push(err);
-        if iterations >= opts.max_iter || (prev - err).abs() <= opts.tol * prev.max(f64::MIN_POSITIVE) {
+        // Converged when the change is below `tol` relative to the error, or below the rounding floor of the f32
+        // Gram accumulation (about 1e-8 of ‖D‖², measured), under which changes are noise, not progress.
+        // `tol = 0` runs exactly `max_iter` sweeps.
+        let floor = if opts.tol > 0.0 { ROUNDING_FLOOR * norm_sq } else { 0.0 };
+        if iterations >= opts.max_iter || (opts.tol > 0.0 && (prev - err).abs() <= (opts.tol * prev).max(floor)) {
             break;
         }
     }
