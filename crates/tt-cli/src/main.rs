@@ -1,6 +1,7 @@
 //! `tt`: fit, compress and render TensorTextures (Vasilescu & Terzopoulos 2004) from BTF image folders.
 //!
 //! A thin binary: it parses arguments (clap), calls the workspace crates and reports. No numerics live here.
+#![deny(missing_docs)]
 
 mod commands;
 mod json;
@@ -25,6 +26,7 @@ pub struct Cli {
     /// Hide progress bars (they are also hidden when stderr is not a terminal).
     #[arg(long, short, global = true)]
     pub quiet: bool,
+    /// The subcommand to run.
     #[command(subcommand)]
     pub command: Command,
 }
