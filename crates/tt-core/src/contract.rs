@@ -301,6 +301,10 @@ unsafe fn dot_f16_f16c(a: &[f16], b: &[f32]) -> f32 {
 #[target_feature(enable = "avx512f")]
 unsafe fn dot_f16_avx512(a: &[f16], b: &[f32]) -> f32 {
     use std::arch::x86_64::*;
+    // Software prefetch 1024 halves (2 KiB) ahead: the hardware prefetcher alone left the f16 stream at ~1.6× the
+    // f32 speed; with it, ~1.95× (examples/perf_probe.rs `contract`). Prefetching past the end is harmless (the
+    // address is only a hint, computed with wrapping arithmetic).
+    const PF: usize = 1024;
     let n = a.len().min(b.len());
     let (pa, pb) = (a.as_ptr().cast::<u16>(), b.as_ptr());
     let (mut c0, mut c1, mut c2, mut c3) =
@@ -309,6 +313,8 @@ unsafe fn dot_f16_avx512(a: &[f16], b: &[f32]) -> f32 {
     // SAFETY (all loads below): the unmasked lanes lie below n, and both slices hold at least n values.
     while k + 64 <= n {
         unsafe {
+            _mm_prefetch::<_MM_HINT_T0>(pa.wrapping_add(k + PF).cast::<i8>());
+            _mm_prefetch::<_MM_HINT_T0>(pa.wrapping_add(k + PF + 32).cast::<i8>());
             let h0 = _mm512_cvtph_ps(_mm256_loadu_si256(pa.add(k).cast::<__m256i>()));
             let h1 = _mm512_cvtph_ps(_mm256_loadu_si256(pa.add(k + 16).cast::<__m256i>()));
             let h2 = _mm512_cvtph_ps(_mm256_loadu_si256(pa.add(k + 32).cast::<__m256i>()));
