@@ -19,14 +19,17 @@ use crate::{Cli, Command, CompressArgs, EvalArgs, FitArgs, InfoArgs, RenderArgs,
 /// When set, commands print nothing to stdout (the demo runs them and prints its own summary).
 pub static SILENT: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
 
-/// `println!` unless [`SILENT`] is set.
+/// `println!` unless [`SILENT`] is set. A closed stdout (`tt info m | head -1`) is not an error: the write result
+/// is ignored instead of panicking like `println!`.
 macro_rules! say {
     ($($t:tt)*) => {
-        if !SILENT.load(std::sync::atomic::Ordering::Relaxed) {
-            println!($($t)*);
+        if !$crate::commands::SILENT.load(std::sync::atomic::Ordering::Relaxed) {
+            use std::io::Write as _;
+            let _ = writeln!(std::io::stdout(), $($t)*);
         }
     };
 }
+pub(crate) use say;
 
 /// The tool's version string, stored in model files.
 pub const TOOL_VERSION: &str = concat!("tt ", env!("CARGO_PKG_VERSION"));
@@ -365,11 +368,10 @@ pub fn render_frame(
         }
     };
     if model.format.linearized {
-        // Re-encode colour, not alpha.
-        let (c, alpha) = if surface.is_some() { (f.channels, true) } else { (f.channels, false) };
-        for px in f.data.chunks_mut(c) {
-            let n = if alpha { c - 1 } else { c };
-            for v in &mut px[..n] {
+        // Re-encode colour, not alpha (surface renders carry alpha last).
+        let colour = if surface.is_some() { f.channels - 1 } else { f.channels };
+        for px in f.data.chunks_mut(f.channels) {
+            for v in &mut px[..colour] {
                 *v = srgb_encode(*v);
             }
         }

@@ -13,7 +13,7 @@ use tt_core::pca::pca_of_basis;
 use tt_core::TensorTexture;
 use tt_io::write::{write_atomic_bytes, write_image, ImageFileFormat};
 
-use crate::commands::{self, scale, SILENT};
+use crate::commands::{self, say, scale, SILENT};
 use crate::json::Json;
 use crate::progress::Progress;
 use crate::{CompressArgs, DemoArgs, EvalArgs, FitArgs, RenderArgs, SynthArgs};
@@ -343,11 +343,11 @@ pub fn demo(a: &DemoArgs, p: Progress) -> Result<()> {
     })();
     SILENT.store(false, Ordering::Relaxed);
     let lines = result?;
-    println!("tt demo: the TensorTextures pipeline on built-in synthetic coins (no downloads)");
+    say!("tt demo: the TensorTextures pipeline on built-in synthetic coins (no downloads)");
     for l in lines {
-        println!("  {l}");
+        say!("  {l}");
     }
-    println!("  done in {:.1} s; pictures: {}", start.elapsed().as_secs_f64(), out.display());
+    say!("  done in {:.1} s; pictures: {}", start.elapsed().as_secs_f64(), out.display());
     Ok(())
 }
 
