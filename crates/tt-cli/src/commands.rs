@@ -81,11 +81,6 @@ pub fn open_model(path: &Path) -> Result<LoadedModel> {
     load_model(path).map_err(anyhow::Error::from)
 }
 
-/// Values on the images' own scale: 255 for 8-bit, 65535 for 16-bit, 1 for float.
-pub fn scale(enc: ValueEncoding) -> f64 {
-    enc.scale()
-}
-
 /// PSNR in dB for an RMS error in model units (peak 1.0, i.e. 255 on the 8-bit scale).
 pub fn psnr(rms_unit: f64) -> f64 {
     if rms_unit > 0.0 {
@@ -146,7 +141,7 @@ pub struct Summary {
 fn summarize(model: &TensorTexture, out: &Path, seconds: f64, timings: Json, extra: Vec<(&str, Json)>) -> Summary {
     let (basis, images, comp) = compression(model);
     let values = model.format.texels() * images;
-    let rms = model.stats.rms(values) * scale(model.format.encoding);
+    let rms = model.stats.rms(values) * model.format.encoding.scale();
     let file_bytes = std::fs::metadata(out).map(|m| m.len()).unwrap_or(0);
     let rank = |n: &str| model.mode(n).map_or(0, |m| m.rank());
     let mut pairs: Vec<(String, Json)> = vec![
@@ -178,7 +173,7 @@ fn print_summary(model: &TensorTexture, s: &Summary, as_json: bool, heading: &st
     }
     let (basis, images, comp) = compression(model);
     let values = model.format.texels() * images;
-    let sc = scale(model.format.encoding);
+    let sc = model.format.encoding.scale();
     let get = |k: &str| match &s.json {
         Json::Obj(o) => o.iter().find(|(kk, _)| kk == k).map(|(_, v)| v.clone()),
         _ => None,
@@ -489,7 +484,7 @@ pub fn eval(a: &EvalArgs, p: Progress) -> Result<(f64, f64, Json)> {
     }
     let r = Renderer::new(model, interp)?;
     let fmt = model.format;
-    let sc = scale(fmt.encoding);
+    let sc = fmt.encoding.scale();
     let bar = p.bar(scan.samples.len(), "eval");
     let mut images = Vec::new();
     let (mut sum_sq, mut count) = (0f64, 0usize);
@@ -596,7 +591,7 @@ fn info(a: &InfoArgs) -> Result<()> {
         ("compression", Json::from(comp)),
         ("rel_error", Json::from(m.stats.rel_error())),
         ("error_bound", Json::from(m.stats.rel_error_bound())),
-        ("rms", Json::from(m.stats.rms(f.texels() * images) * scale(f.encoding))),
+        ("rms", Json::from(m.stats.rms(f.texels() * images) * f.encoding.scale())),
         ("iterations", Json::from(m.stats.iterations)),
         ("modes", Json::Arr(modes)),
     ]);

@@ -13,7 +13,7 @@ use tt_core::pca::pca_of_basis;
 use tt_core::TensorTexture;
 use tt_io::write::{write_atomic_bytes, write_image, ImageFileFormat};
 
-use crate::commands::{self, say, scale, SILENT};
+use crate::commands::{self, say, SILENT};
 use crate::json::Json;
 use crate::progress::Progress;
 use crate::{CompressArgs, DemoArgs, EvalArgs, FitArgs, RenderArgs, SynthArgs};
@@ -56,7 +56,7 @@ pub fn write_report(
     let (ni, nv) = (input.modes[il].rank(), input.modes[vw].rank());
     let images: usize = input.modes.iter().map(|m| m.samples()).product();
     let values = (input.format.texels() * images) as f64;
-    let sc = scale(input.format.encoding);
+    let sc = input.format.encoding.scale();
     let rms = |err_sq: f64| (err_sq.max(0.0) / values).sqrt() * sc;
     let req = (compressed.modes[il].rank(), compressed.modes[vw].rank());
     let sp = p.spinner("PCA of the image Gram");

@@ -139,16 +139,8 @@ pub(crate) fn stream_grams(src: Source<'_>, modes: &[usize], proj: &[Projection]
                     *a += b;
                 }
             }
-            // Symmetrise exactly (the two triangles come from the same products but in different kernel paths).
-            let mut m = DMatrix::from_row_slice(pdims[n], pdims[n], &g);
-            for i in 0..pdims[n] {
-                for j in 0..i {
-                    let s = 0.5 * (m[(i, j)] + m[(j, i)]);
-                    m[(i, j)] = s;
-                    m[(j, i)] = s;
-                }
-            }
-            m
+            // Exactly symmetric already: `gram_acc` mirrors its lower triangle.
+            DMatrix::from_row_slice(pdims[n], pdims[n], &g)
         })
         .collect()
 }

@@ -38,21 +38,9 @@ pub fn image_gram(d: &DataTensor) -> DMatrix<f64> {
         let y = MatRef::from_row_major_slice_with_stride(&d.as_slice()[t0..t0 + len], f, c, t);
         // One large product per chunk: faer's own parallelism is efficient at this square shape.
         matmul(g.as_mut(), Accum::Replace, y, y.transpose(), 1.0, Par::rayon(0));
-        acc.par_chunks_mut(f).enumerate().for_each(|(i, row)| {
-            for (j, a) in row.iter_mut().enumerate() {
-                *a += f64::from(g[(i, j)]);
-            }
-        });
+        add_chunk(&mut acc, &g);
     }
-    let mut m = DMatrix::from_row_slice(f, f, &acc);
-    for i in 0..f {
-        for j in 0..i {
-            let s = 0.5 * (m[(i, j)] + m[(j, i)]);
-            m[(i, j)] = s;
-            m[(j, i)] = s;
-        }
-    }
-    m
+    symmetrized(f, &acc)
 }
 
 /// The image Gram `TᵀT` (`P × P`) of a texel-major basis T (`texels × P`), accumulated in f64 over texel chunks.
@@ -77,21 +65,9 @@ pub fn basis_image_gram(b: &Basis) -> DMatrix<f64> {
         };
         let y = MatRef::from_row_major_slice(rows, c, p);
         matmul(g.as_mut(), Accum::Replace, y.transpose(), y, 1.0, Par::rayon(0));
-        acc.par_chunks_mut(p).enumerate().for_each(|(i, row)| {
-            for (j, a) in row.iter_mut().enumerate() {
-                *a += f64::from(g[(i, j)]);
-            }
-        });
+        add_chunk(&mut acc, &g);
     }
-    let mut m = DMatrix::from_row_slice(p, p, &acc);
-    for i in 0..p {
-        for j in 0..i {
-            let s = 0.5 * (m[(i, j)] + m[(j, i)]);
-            m[(i, j)] = s;
-            m[(j, i)] = s;
-        }
-    }
-    m
+    symmetrized(p, &acc)
 }
 
 /// PCA of the images a model represents, from its basis (exact for a full-rank model; see [`basis_image_gram`]).
@@ -101,6 +77,30 @@ pub fn pca_of_basis(b: &Basis) -> Result<Pca> {
     let norm_sq = g.trace();
     let e = sym_eig(&g)?;
     Ok(Pca { eigenvalues: e.values, vectors: e.vectors, norm_sq })
+}
+
+/// Adds one chunk's f32 Gram into the f64 accumulator (row-major).
+fn add_chunk(acc: &mut [f64], g: &Mat<f32>) {
+    let n = g.nrows();
+    acc.par_chunks_mut(n).enumerate().for_each(|(i, row)| {
+        for (j, a) in row.iter_mut().enumerate() {
+            *a += f64::from(g[(i, j)]);
+        }
+    });
+}
+
+/// The `n × n` row-major accumulator as a matrix, symmetrised exactly (faer's GEMM rounds the two triangles in
+/// different orders).
+fn symmetrized(n: usize, acc: &[f64]) -> DMatrix<f64> {
+    let mut m = DMatrix::from_row_slice(n, n, acc);
+    for i in 0..n {
+        for j in 0..i {
+            let s = 0.5 * (m[(i, j)] + m[(j, i)]);
+            m[(i, j)] = s;
+            m[(j, i)] = s;
+        }
+    }
+    m
 }
 
 /// Computes the PCA of the sample images of `d`.
