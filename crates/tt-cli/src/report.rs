@@ -7,7 +7,6 @@ use std::time::Instant;
 use anyhow::{Context, Result};
 use tt_core::basis::reconstruct;
 use tt_core::contract::{contract_weights, kron};
-use tt_core::fit::compress;
 use tt_core::hooi::HooiOptions;
 use tt_core::pca::pca_of_basis;
 use tt_core::TensorTexture;
@@ -61,16 +60,19 @@ pub fn write_report(
     let req = (compressed.modes[il].rank(), compressed.modes[vw].rank());
     let sp = p.spinner("PCA of the image Gram");
     let pca = pca_of_basis(&input.basis)?;
+    let src = tt_core::Source::Basis(&input.basis);
+    let svd = tt_core::hosvd::nmode_svd(src)?;
     let mut rows = Vec::new();
     for (ri, rv) in rank_pairs(ni, nv, req) {
         sp.set_message(format!("TensorTextures at {ri}×{rv}"));
         let mut ranks = vec![0; 2];
         ranks[il] = ri;
         ranks[vw] = rv;
+        // Only the error is needed: HOOI on the input's basis from its one N-mode SVD, without building a basis.
         let err = if (ri, rv) == req {
             compressed.stats.error_sq
         } else {
-            compress(input, &ranks, hooi, &|_| {})?.stats.error_sq
+            input.stats.error_sq + tt_core::hooi::hooi(src, &svd, &ranks, hooi)?.error_sq
         };
         let k = ri * rv;
         let comp = 1.0 - k as f64 / images as f64;
