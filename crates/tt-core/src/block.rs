@@ -170,40 +170,49 @@ fn small_gemm(
 /// end (so `acc` stays exactly symmetric).
 ///
 /// With `pack_parts`, each part's rows are first copied into a contiguous buffer (for strided blocks whose rows
-/// would conflict in the caches; see [`pack`]).
+/// would conflict in the caches; see [`pack`]), and the next part is prefetched into L2 while the current one is
+/// multiplied, so the copy reads from L2 rather than waiting on memory.
 pub(crate) fn gram_acc(b: &BlockRef<'_>, n: usize, acc: &mut [f64], scratch: &mut Vec<f32>, pack_parts: bool) {
     let i_n = b.dims[n];
     scratch.clear();
     scratch.resize(i_n * i_n, 0.0);
     let kernel = best_syrk_kernel();
     let data = b.data;
-    let mut packed = Vec::new();
+    // Every (offset, stride, k0, k) piece of the unfolding, in order.
+    let mut pieces = Vec::new();
     for_each_unfolding_part(b, n, |offset, stride, width| {
         for k0 in (0..width).step_by(KC) {
-            let k = KC.min(width - k0);
-            if pack_parts {
-                // Padded stride: staggers the rows across cache sets.
-                let rs = k.div_ceil(16) * 16 + 16;
-                packed.clear();
-                packed.resize(i_n * rs, 0.0);
-                for (i, dst) in packed.chunks_exact_mut(rs).enumerate() {
-                    dst[..k].copy_from_slice(&data[offset + i * stride + k0..offset + i * stride + k0 + k]);
-                }
-                let rows: Vec<&[f32]> = packed.chunks_exact(rs).map(|r| &r[..k]).collect();
-                syrk_lower(kernel, &rows, k, scratch);
-            } else {
-                let rows: Vec<&[f32]> =
-                    (0..i_n).map(|i| &data[offset + i * stride + k0..offset + i * stride + k0 + k]).collect();
-                syrk_lower(kernel, &rows, k, scratch);
-            }
-            for i in 0..i_n {
-                let (a, s) = (&mut acc[i * i_n..i * i_n + i + 1], &scratch[i * i_n..i * i_n + i + 1]);
-                for (x, &y) in a.iter_mut().zip(s) {
-                    *x += f64::from(y);
-                }
-            }
+            pieces.push((offset, stride, k0, KC.min(width - k0)));
         }
     });
+    let mut packed = Vec::new();
+    let steps = syrk_tiles(kernel, i_n);
+    for (p, &(offset, stride, k0, k)) in pieces.iter().enumerate() {
+        if pack_parts {
+            let mut next = match pieces.get(p + 1) {
+                Some(&(o, s, k0, k)) => Prefetch::new(data, o + k0, s, i_n, k, steps),
+                None => Prefetch::none(),
+            };
+            // Padded stride: staggers the rows across cache sets.
+            let rs = k.div_ceil(16) * 16 + 16;
+            let buf = aligned(&mut packed, i_n * rs);
+            for (i, dst) in buf.chunks_exact_mut(rs).enumerate() {
+                dst[..k].copy_from_slice(&data[offset + i * stride + k0..offset + i * stride + k0 + k]);
+            }
+            let rows: Vec<&[f32]> = buf.chunks_exact(rs).map(|r| &r[..k]).collect();
+            syrk_lower(kernel, &rows, k, scratch, &mut next);
+        } else {
+            let rows: Vec<&[f32]> =
+                (0..i_n).map(|i| &data[offset + i * stride + k0..offset + i * stride + k0 + k]).collect();
+            syrk_lower(kernel, &rows, k, scratch, &mut Prefetch::none());
+        }
+        for i in 0..i_n {
+            let (a, s) = (&mut acc[i * i_n..i * i_n + i + 1], &scratch[i * i_n..i * i_n + i + 1]);
+            for (x, &y) in a.iter_mut().zip(s) {
+                *x += f64::from(y);
+            }
+        }
+    }
     for i in 0..i_n {
         for j in 0..i {
             acc[j * i_n + i] = acc[i * i_n + j];
@@ -211,17 +220,115 @@ pub(crate) fn gram_acc(b: &BlockRef<'_>, n: usize, acc: &mut [f64], scratch: &mu
     }
 }
 
+/// A software prefetch of a strided region (`rows` rows of `cols` floats, `stride` apart, from `offset`) into L2,
+/// spread evenly over a known number of steps (one per SYRK tile).
+///
+/// The Gram loops copy each unfolding part (rows of a few KiB, one per image, far apart in memory) into a packed
+/// buffer before multiplying it. One core reads such rows at only about 7 GB/s (the copy waits on memory latency),
+/// and the multiplications cannot start until the copy is done, so for the 81 × 81 Bonn shape the copy took about a
+/// third of the time. Prefetching the *next* part while the current one is multiplied overlaps the two: the AVX-512
+/// kernel issues its share one line every few iterations of its loop (a burst at the end of each tile would hold
+/// every line-fill buffer for a memory latency and stall the kernel's own loads). Measured on the Bonn shape
+/// (`perf_probe gram 24576 81 81`), 1-thread Gram throughput rose by about 10%.
+pub(crate) struct Prefetch<'a> {
+    data: &'a [f32],
+    offset: usize,
+    stride: usize,
+    rows: usize,
+    cols: usize,
+    row: usize,
+    col: usize,
+    per_step: usize,
+}
+
+impl<'a> Prefetch<'a> {
+    /// A prefetch of nothing.
+    pub(crate) fn none() -> Self {
+        Self { data: &[], offset: 0, stride: 0, rows: 0, cols: 0, row: 0, col: 0, per_step: 0 }
+    }
+
+    /// Prefetches `data[offset + r·stride ..][..cols]` for `r < rows` over `steps` steps (nothing when the region
+    /// does not lie inside `data`).
+    pub(crate) fn new(data: &'a [f32], offset: usize, stride: usize, rows: usize, cols: usize, steps: usize) -> Self {
+        let inside = rows > 0 && cols > 0 && offset + (rows - 1) * stride + cols <= data.len();
+        if !inside {
+            return Self::none();
+        }
+        // One call per 16 floats; a row's last call also fetches its last line (rows need not start on a line).
+        let lines = rows * cols.div_ceil(16);
+        Self { data, offset, stride, rows, cols, row: 0, col: 0, per_step: lines.div_ceil(steps.max(1)) }
+    }
+
+    /// Lines to prefetch per step.
+    #[inline(always)]
+    pub(crate) fn quota(&self) -> usize {
+        self.per_step
+    }
+
+    /// Prefetches the next line (nothing once the region is done).
+    #[inline(always)]
+    pub(crate) fn one(&mut self) {
+        if self.row >= self.rows {
+            return;
+        }
+        let base = self.offset + self.row * self.stride;
+        prefetch_l2(&self.data[base + self.col]);
+        self.col += 16;
+        if self.col >= self.cols {
+            prefetch_l2(&self.data[base + self.cols - 1]);
+            self.col = 0;
+            self.row += 1;
+        }
+    }
+
+    /// Whether every line has been prefetched.
+    #[cfg(test)]
+    fn done(&self) -> bool {
+        self.row >= self.rows
+    }
+
+    /// Issues the next step's share of the prefetches at once (kernels that do not spread them over their loop).
+    #[inline]
+    pub(crate) fn step(&mut self) {
+        for _ in 0..self.per_step {
+            self.one();
+        }
+    }
+}
+
+/// Hints the CPU to bring the cache line holding `x` into L2 (a no-op off x86-64).
+#[inline(always)]
+fn prefetch_l2(x: &f32) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T1};
+        // SAFETY: SSE is part of the x86-64 baseline; a prefetch never faults, and the address is a valid reference.
+        unsafe { _mm_prefetch::<_MM_HINT_T1>(std::ptr::from_ref(x).cast::<i8>()) };
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = x;
+}
+
 /// Copies a block into `buf` with a row stride of `cols` rounded up to 16 floats plus 16 (so consecutive rows start
-/// in different cache sets), and returns the packed view.
+/// in different cache sets) and every row on a 64-byte line, and returns the packed view.
 pub(crate) fn pack<'a>(b: &BlockRef<'a>, buf: &'a mut Vec<f32>) -> BlockRef<'a> {
     let rows: usize = b.dims.iter().product();
     let rs = b.cols.div_ceil(16) * 16 + 16;
-    buf.clear();
-    buf.resize(rows * rs, 0.0);
-    for (f, dst) in buf.chunks_exact_mut(rs).enumerate() {
-        dst[..b.cols].copy_from_slice(&b.data[f * b.row_stride..f * b.row_stride + b.cols]);
+    let dst = aligned(buf, rows * rs);
+    for (f, d) in dst.chunks_exact_mut(rs).enumerate() {
+        d[..b.cols].copy_from_slice(&b.data[f * b.row_stride..f * b.row_stride + b.cols]);
     }
-    BlockRef { data: buf, dims: b.dims, cols: b.cols, row_stride: rs }
+    BlockRef { data: dst, dims: b.dims, cols: b.cols, row_stride: rs }
+}
+
+/// `len` zeroed floats of `buf` starting on a 64-byte cache line. The allocator aligns a `Vec<f32>` to 16 bytes
+/// only, and a 64-byte vector load from a misaligned row splits across two lines on every load, which costs the SYRK
+/// kernel a third of its speed.
+pub(crate) fn aligned(buf: &mut Vec<f32>, len: usize) -> &mut [f32] {
+    buf.clear();
+    buf.resize(len + 15, 0.0);
+    let skip = (buf.as_ptr() as usize).wrapping_neg() % 64 / 4;
+    &mut buf[skip..skip + len]
 }
 
 /// The squared Frobenius norm of a block, in f64 (eight independent accumulators, so the loop vectorises).
@@ -322,7 +429,7 @@ pub(crate) fn best_syrk_kernel() -> SyrkKernel {
 /// Overwrites `out[i * n + j]` for every `j <= i < n` with `Σ_k rows[i][k] · rows[j][k]` (f32), `n = rows.len()`.
 /// Entries above the diagonal may be overwritten with values of no meaning. Every row must hold exactly `k` values
 /// and `out` at least `n²` (panics otherwise: these are internal invariants, checked before any unsafe code runs).
-pub(crate) fn syrk_lower(kernel: SyrkKernel, rows: &[&[f32]], k: usize, out: &mut [f32]) {
+pub(crate) fn syrk_lower(kernel: SyrkKernel, rows: &[&[f32]], k: usize, out: &mut [f32], pf: &mut Prefetch<'_>) {
     let n = rows.len();
     assert!(rows.iter().all(|r| r.len() == k), "syrk: every row must hold k values");
     assert!(out.len() >= n * n, "syrk: output too small");
@@ -332,7 +439,8 @@ pub(crate) fn syrk_lower(kernel: SyrkKernel, rows: &[&[f32]], k: usize, out: &mu
     // A kernel the CPU lacks falls back to scalar code, so no caller can reach an unsupported instruction.
     let kernel = if kernel.supported() { kernel } else { SyrkKernel::Scalar };
     match kernel {
-        SyrkKernel::Scalar => tiles::<2, 2>(rows, k, out, |a, b, k| {
+        SyrkKernel::Scalar => tiles::<2, 2>(rows, k, out, pf, |a, b, k, pf| {
+            pf.step();
             let mut acc = [[0f32; 2]; 2];
             for (i, ra) in a.iter().enumerate() {
                 for (j, rb) in b.iter().enumerate() {
@@ -345,20 +453,36 @@ pub(crate) fn syrk_lower(kernel: SyrkKernel, rows: &[&[f32]], k: usize, out: &mu
         }),
         #[cfg(target_arch = "x86_64")]
         // SAFETY: AVX2 and FMA are supported (checked just above); pointers are valid for `k` reads (see `tiles`).
-        SyrkKernel::Avx2 => tiles::<4, 3>(rows, k, out, |a, b, k| unsafe { x86::tile_avx2(a, b, k) }),
+        SyrkKernel::Avx2 => tiles::<4, 3>(rows, k, out, pf, |a, b, k, pf| {
+            pf.step();
+            unsafe { x86::tile_avx2(a, b, k) }
+        }),
         #[cfg(target_arch = "x86_64")]
         // SAFETY: as above, for AVX-512F.
-        SyrkKernel::Avx512 => tiles::<6, 4>(rows, k, out, |a, b, k| unsafe { x86::tile_avx512(a, b, k) }),
+        SyrkKernel::Avx512 => tiles::<6, 4>(rows, k, out, pf, |a, b, k, pf| unsafe { x86::tile_avx512(a, b, k, pf) }),
     }
 }
 
-/// Runs `tile` on every MR × NR tile of row pairs on or below the diagonal. Tiles at the edges repeat the last row
-/// (pointers stay valid; the extra results are dropped).
+/// The number of tiles (and so of [`Prefetch::step`] calls) [`syrk_lower`] runs for `n` rows.
+pub(crate) fn syrk_tiles(kernel: SyrkKernel, n: usize) -> usize {
+    let (mr, nr) = match kernel {
+        SyrkKernel::Scalar => (2, 2),
+        #[cfg(target_arch = "x86_64")]
+        SyrkKernel::Avx2 => (4, 3),
+        #[cfg(target_arch = "x86_64")]
+        SyrkKernel::Avx512 => (6, 4),
+    };
+    (0..n).step_by(mr).map(|a0| (a0 + mr).min(n).div_ceil(nr)).sum()
+}
+
+/// Runs `tile` on every MR × NR tile of row pairs on or below the diagonal; each tile issues one step of `pf`. Tiles
+/// at the edges repeat the last row (pointers stay valid; the extra results are dropped).
 fn tiles<const MR: usize, const NR: usize>(
     rows: &[&[f32]],
     k: usize,
     out: &mut [f32],
-    tile: impl Fn(&[*const f32; MR], &[*const f32; NR], usize) -> [[f32; NR]; MR],
+    pf: &mut Prefetch<'_>,
+    tile: impl Fn(&[*const f32; MR], &[*const f32; NR], usize, &mut Prefetch<'_>) -> [[f32; NR]; MR],
 ) {
     let n = rows.len();
     let ptr = |i: usize| rows[i.min(n - 1)].as_ptr();
@@ -373,7 +497,7 @@ fn tiles<const MR: usize, const NR: usize>(
             for (j, p) in b.iter_mut().enumerate() {
                 *p = ptr(b0 + j);
             }
-            let r = tile(&a, &b, k);
+            let r = tile(&a, &b, k, pf);
             for (i, ri) in r.iter().enumerate().take(a_end - a0) {
                 for (j, &v) in ri.iter().enumerate().take(n.saturating_sub(b0).min(NR)) {
                     out[(a0 + i) * n + b0 + j] = v;
@@ -385,6 +509,7 @@ fn tiles<const MR: usize, const NR: usize>(
 
 #[cfg(target_arch = "x86_64")]
 mod x86 {
+    use super::Prefetch;
     use std::arch::x86_64::*;
 
     /// 6 × 4 tile of dot products of length `k`.
@@ -392,7 +517,12 @@ mod x86 {
     /// # Safety
     /// The CPU must support AVX-512F and AVX-512VL, and every pointer must be valid for `k` consecutive f32 reads.
     #[target_feature(enable = "avx512f,avx512vl")]
-    pub(super) unsafe fn tile_avx512(a: &[*const f32; 6], b: &[*const f32; 4], k: usize) -> [[f32; 4]; 6] {
+    pub(super) unsafe fn tile_avx512(
+        a: &[*const f32; 6],
+        b: &[*const f32; 4],
+        k: usize,
+        pf: &mut Prefetch<'_>,
+    ) -> [[f32; 4]; 6] {
         // Named accumulators (not an array) so that all 24 stay in zmm registers.
         let mut c00 = _mm512_setzero_ps();
         let mut c01 = _mm512_setzero_ps();
@@ -418,8 +548,21 @@ mod x86 {
         let mut c51 = _mm512_setzero_ps();
         let mut c52 = _mm512_setzero_ps();
         let mut c53 = _mm512_setzero_ps();
+        // The prefetch quota is spread evenly over the loop: a burst would hold every line-fill buffer for a memory
+        // latency and stall the loads of the B rows from L2.
+        let quota = pf.quota();
+        let every = if quota == 0 { usize::MAX } else { (k / 16).div_ceil(quota).max(1) };
+        let (mut due, mut it, mut issued) = (every, 0, 0);
         let mut p = 0;
         while p + 16 <= k {
+            it += 1;
+            if it == due {
+                if issued < quota {
+                    pf.one();
+                    issued += 1;
+                }
+                due += every;
+            }
             // SAFETY: p + 16 <= k, so every load reads inside the rows (valid for k reads).
             unsafe {
                 let b0 = _mm512_loadu_ps(b[0].add(p));
@@ -458,6 +601,9 @@ mod x86 {
                 c53 = _mm512_fmadd_ps(a5, b3, c53);
             }
             p += 16;
+        }
+        for _ in issued..quota {
+            pf.one();
         }
         if p < k {
             // The last, partial vector: masked-off lanes are neither read nor faulted on, and load as zero.
@@ -777,7 +923,7 @@ mod tests {
                     let stride = k + 3 + n % 5;
                     let rows: Vec<&[f32]> = (0..n).map(|i| &buf[5 + i * stride..5 + i * stride + k]).collect();
                     let mut out = vec![f32::NAN; n * n];
-                    syrk_lower(kernel, &rows, k, &mut out);
+                    syrk_lower(kernel, &rows, k, &mut out, &mut Prefetch::none());
                     for i in 0..n {
                         for j in 0..=i {
                             let r: f64 = rows[i].iter().zip(rows[j]).map(|(&a, &b)| f64::from(a) * f64::from(b)).sum();
@@ -791,6 +937,36 @@ mod tests {
                         }
                     }
                 }
+            }
+        }
+    }
+
+    #[test]
+    fn prefetch_covers_its_region_in_the_given_steps_and_leaves_results_unchanged() {
+        let buf: Vec<f32> = (0..100_000).map(|k| ((k * 31 % 101) as f32 - 50.0) / 40.0).collect();
+        for (rows, cols, stride, steps) in
+            [(81usize, 1024usize, 1100usize, 161usize), (5, 17, 40, 2), (21, 576, 600, 16)]
+        {
+            let mut pf = Prefetch::new(&buf, 7, stride, rows, cols, steps);
+            assert!(!pf.done());
+            for _ in 0..steps {
+                pf.step();
+            }
+            assert!(pf.done(), "{rows}×{cols} not covered in {steps} steps");
+        }
+        // A region that does not lie inside the data prefetches nothing.
+        assert!(Prefetch::new(&buf, 99_990, 10, 3, 16, 1).done());
+        // The SYRK kernels give the same bits with and without a prefetch running.
+        let (n, k) = (81, 1024);
+        let rows: Vec<&[f32]> = (0..n).map(|i| &buf[i * 300..i * 300 + k]).collect();
+        for kernel in kernels() {
+            let (mut a, mut b) = (vec![0f32; n * n], vec![0f32; n * n]);
+            syrk_lower(kernel, &rows, k, &mut a, &mut Prefetch::none());
+            let mut pf = Prefetch::new(&buf, 0, 1000, 40, 1000, syrk_tiles(kernel, n));
+            syrk_lower(kernel, &rows, k, &mut b, &mut pf);
+            assert!(pf.done(), "{kernel:?}: prefetch not finished in one SYRK");
+            for i in 0..n {
+                assert_eq!(a[i * n..i * n + i + 1], b[i * n..i * n + i + 1], "{kernel:?} row {i}");
             }
         }
     }
