@@ -47,7 +47,7 @@ pub fn tensortextures_basis(src: Source<'_>, u: &[DMatrix<f64>]) -> Result<(Basi
                 let z = project(b, &proj, bufs).map(|blk| {
                     let c = t1 - t0;
                     // blk is `p × c` (factor-major); the basis wants `c × p` (texel-major).
-                    transpose_f32(&blk.data, p, c, out);
+                    transpose_f32(blk.values(), p, c, out);
                     block::norm_sq(&blk.as_ref())
                 });
                 z.unwrap_or(0.0)

@@ -21,16 +21,58 @@ pub(crate) struct BlockRef<'a> {
     pub row_stride: usize,
 }
 
-/// An owned, contiguous block (row stride = `cols`).
+/// An owned, contiguous block (row stride = `cols`) whose values start on a 64-byte cache line (see [`aligned`]).
 pub(crate) struct Block {
-    pub data: Vec<f32>,
+    buf: Vec<f32>,
+    off: usize,
     pub dims: Vec<usize>,
     pub cols: usize,
 }
 
 impl Block {
+    /// An empty block.
+    pub fn new() -> Self {
+        Self { buf: Vec::new(), off: 0, dims: Vec::new(), cols: 0 }
+    }
+
+    /// Reshapes the block to `dims × cols`, reusing its allocation. Values are unspecified until written (old values
+    /// or zeros): every caller overwrites them all.
+    pub fn reshape(&mut self, dims: &[usize], cols: usize) {
+        self.dims.clear();
+        self.dims.extend_from_slice(dims);
+        self.cols = cols;
+        let len = self.len();
+        if self.buf.len() < len + 15 {
+            self.buf.resize(len + 15, 0.0);
+        }
+        self.off = (self.buf.as_ptr() as usize).wrapping_neg() % 64 / 4;
+    }
+
+    fn len(&self) -> usize {
+        self.dims.iter().product::<usize>() * self.cols
+    }
+
+    /// The values, row-major.
+    pub fn values(&self) -> &[f32] {
+        &self.buf[self.off..self.off + self.len()]
+    }
+
+    /// The values, mutable.
+    pub fn values_mut(&mut self) -> &mut [f32] {
+        let len = self.len();
+        &mut self.buf[self.off..self.off + len]
+    }
+
+    /// The values as a vector.
+    pub fn into_vec(mut self) -> Vec<f32> {
+        let len = self.len();
+        self.buf.truncate(self.off + len);
+        self.buf.drain(..self.off);
+        self.buf
+    }
+
     pub fn as_ref(&self) -> BlockRef<'_> {
-        BlockRef { data: &self.data, dims: &self.dims, cols: self.cols, row_stride: self.cols }
+        BlockRef { data: self.values(), dims: &self.dims, cols: self.cols, row_stride: self.cols }
     }
 }
 
@@ -70,7 +112,7 @@ fn for_each_unfolding_part(b: &BlockRef<'_>, n: usize, mut f: impl FnMut(usize, 
 
 /// The mode-n product `b ×_n M` of a block with `M` (`J × I_n`), as a new contiguous block.
 pub(crate) fn mode_dot(b: &BlockRef<'_>, n: usize, m: MatRef<'_, f32>) -> Block {
-    let mut out = Block { data: Vec::new(), dims: Vec::new(), cols: 0 };
+    let mut out = Block::new();
     mode_dot_into(b, n, m, &mut out);
     out
 }
@@ -80,13 +122,10 @@ pub(crate) fn mode_dot(b: &BlockRef<'_>, n: usize, m: MatRef<'_, f32>) -> Block 
 pub(crate) fn mode_dot_into(b: &BlockRef<'_>, n: usize, m: MatRef<'_, f32>, out: &mut Block) {
     let j = m.nrows();
     debug_assert_eq!(m.ncols(), b.dims[n]);
-    out.dims.clear();
-    out.dims.extend_from_slice(b.dims);
-    out.dims[n] = j;
-    out.cols = b.cols;
-    let rows: usize = out.dims.iter().product();
-    // Every entry is overwritten below; the fill only touches growth of the (reused) allocation.
-    out.data.resize(rows * b.cols, 0.0);
+    let mut dims = b.dims.to_vec();
+    dims[n] = j;
+    // Every entry is overwritten below.
+    out.reshape(&dims, b.cols);
     let s_n: usize = b.dims[n + 1..].iter().product();
     let i_n = b.dims[n];
     let (cols, rs) = (b.cols, b.row_stride);
@@ -96,10 +135,10 @@ pub(crate) fn mode_dot_into(b: &BlockRef<'_>, n: usize, m: MatRef<'_, f32>, out:
     // One strided product `dst (J × width) = M · src (I_n × width)` per part.
     let mut part = |src_off: usize, src_stride: usize, dst_off: usize, dst_stride: usize, width: usize| {
         if simd {
-            small_gemm(&mrow, j, i_n, b.data, src_off, src_stride, &mut out.data, dst_off, dst_stride, width);
+            small_gemm(&mrow, j, i_n, b.data, src_off, src_stride, out.values_mut(), dst_off, dst_stride, width);
         } else {
             let src = sub(b.data, src_off, i_n, width, src_stride);
-            let dst = sub_mut(&mut out.data, dst_off, j, width, dst_stride);
+            let dst = sub_mut(out.values_mut(), dst_off, j, width, dst_stride);
             matmul(dst, Accum::Replace, m, src, 1.0, Par::Seq);
         }
     };
@@ -1048,10 +1087,10 @@ mod tests {
                             s += f64::from(m[j * dims[n] + i]) * f64::from(data[fi * cols + c]);
                         }
                         assert!(
-                            (f64::from(out.data[fo * cols + c]) - s).abs() < 1e-4,
+                            (f64::from(out.values()[fo * cols + c]) - s).abs() < 1e-4,
                             "n={n} fo={fo} c={c} rs={} got={} want={s}",
                             b.row_stride,
-                            out.data[fo * cols + c]
+                            out.values()[fo * cols + c]
                         );
                     }
                 }

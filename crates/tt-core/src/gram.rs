@@ -47,19 +47,14 @@ pub(crate) fn project<'s>(b: BlockRef<'_>, proj: &[Projection], bufs: &'s mut Ve
         return None;
     }
     while bufs.len() < proj.len() + 1 {
-        bufs.push(Block { data: Vec::new(), dims: Vec::new(), cols: 0 });
+        bufs.push(Block::new());
     }
     let packed = b.row_stride != b.cols;
     if packed {
-        let rows: usize = b.dims.iter().product();
         let dst = &mut bufs[0];
-        dst.dims.clear();
-        dst.dims.extend_from_slice(b.dims);
-        dst.cols = b.cols;
-        dst.data.clear();
-        dst.data.reserve(rows * b.cols);
-        for f in 0..rows {
-            dst.data.extend_from_slice(&b.data[f * b.row_stride..f * b.row_stride + b.cols]);
+        dst.reshape(b.dims, b.cols);
+        for (f, d) in dst.values_mut().chunks_exact_mut(b.cols).enumerate() {
+            d.copy_from_slice(&b.data[f * b.row_stride..f * b.row_stride + b.cols]);
         }
     }
     for (k, p) in proj.iter().enumerate() {

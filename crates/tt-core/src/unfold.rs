@@ -103,7 +103,8 @@ pub fn mode_dot(d: &DataTensor, mode: usize, m: &DMatrix<f64>) -> Result<DataTen
     let t = d.texels();
     let b = BlockRef { data: d.as_slice(), dims: d.factor_dims(), cols: t, row_stride: t };
     let out = block::mode_dot(&b, n, mf.as_ref());
-    DataTensor::from_vec(out.data, t, &out.dims)
+    let dims = out.dims.clone();
+    DataTensor::from_vec(out.into_vec(), t, &dims)
 }
 
 /// A sequence of mode products `D ×_{n1} M1 ×_{n2} M2 …` (footnote 2: products on distinct modes commute).
