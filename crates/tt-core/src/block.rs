@@ -269,6 +269,11 @@ pub(crate) fn gram_acc(b: &BlockRef<'_>, n: usize, acc: &mut [f64], scratch: &mu
 /// kernel issues its share one line every few iterations of its loop (a burst at the end of each tile would hold
 /// every line-fill buffer for a memory latency and stall the kernel's own loads). Measured on the Bonn shape
 /// (`perf_probe gram 24576 81 81`), 1-thread Gram throughput rose by about 10%.
+///
+/// Where a whole piece of every row is packed at once (the paper shape's 777 rows, and the basis and HOOI
+/// projections), prefetching the next piece was slower in every form tried on 15 Dec 2026: bursts or spread over the
+/// loop, pieces of 128 to 1024 texels (e.g. 155 against 168 GFLOP/s for the 196608 × 21 × 37 Grams, and a slower
+/// basis), so those loops do not prefetch.
 pub(crate) struct Prefetch<'a> {
     data: &'a [f32],
     offset: usize,
