@@ -3,7 +3,7 @@
 //! ```text
 //! perf_probe gram T I V        Gram rate (2 threads) / faer 1-thread 1024³ GEMM rate, plus the 1-thread Gram rate
 //! perf_probe fit T I V RI RV   fit time / (GEMM flops ÷ in-run Gram rate); peak RSS / data size
-//! perf_probe fitrep T I V RI RV six fits in one process (phase times), then the Gram rate
+//! perf_probe fitrep T I V RI RV $TT_REPS (default 6) fits in one process (phase times), then the Gram rate
 //! perf_probe contract T RI RV  eq. 8 GB/s / parallel read-sum GB/s, f16 speed-up over f32
 //! perf_probe kernel            SYRK kernel on cache-resident data (Gram of 81 × 2·2048)
 //! ```
@@ -84,7 +84,7 @@ fn main() {
             let (t, i, v) = (num(1).unwrap_or(196608), num(2).unwrap_or(21), num(3).unwrap_or(37));
             let (ri, rv) = (num(4).unwrap_or(11), num(5).unwrap_or(37));
             let d = support::low_rank_tensor(t, i, v);
-            for _ in 0..6 {
+            for _ in 0..std::env::var("TT_REPS").ok().and_then(|s| s.parse().ok()).unwrap_or(6) {
                 let st = Instant::now();
                 let f = fit(&d, &FitOptions { ranks: Some(vec![ri, rv]), ..Default::default() }).expect("fit");
                 let el = st.elapsed().as_secs_f64();

@@ -31,8 +31,11 @@ pub fn tensortextures_basis(src: Source<'_>, u: &[DMatrix<f64>]) -> Result<(Basi
     let ranks: Vec<usize> = u.iter().map(|m| m.ncols()).collect();
     let p: usize = ranks.iter().product();
     let proj = order_projections(u.iter().enumerate().map(|(m, um)| Projection::new(m, um)).collect());
-    // About 1 MiB of scratch per thread: the chunk's intermediate blocks stay in L2 for the transposes.
-    let chunk = block::chunk_size(scratch_per_texel(&src, &proj) + p, 1 << 18);
+    // About 1 MiB of scratch per thread, so the chunk's intermediate blocks stay in L2 for the transposes.
+    // At least one 64-texel tile of the mode-product kernel: with many images (6561 for the Bonn set) the budget
+    // alone gives 16-texel chunks, which waste three quarters of the kernel's lanes and read every image row one
+    // cache line at a time (the Bonn-size basis took 4.0 s at 16 texels against 2.7–2.8 s at 64).
+    let chunk = block::chunk_size(scratch_per_texel(&src, &proj) + p, 1 << 18).max(64);
     let texels = src.texels();
     let mut storage = crate::buffer::LargeF32::zeroed(texels * p);
     let values = storage.as_mut_slice();
