@@ -365,12 +365,14 @@ pub(crate) fn pack<'a>(b: &BlockRef<'a>, buf: &'a mut Vec<f32>) -> BlockRef<'a> 
     BlockRef { data: dst, dims: b.dims, cols: b.cols, row_stride: rs }
 }
 
-/// `len` zeroed floats of `buf` starting on a 64-byte cache line. The allocator aligns a `Vec<f32>` to 16 bytes
-/// only, and a 64-byte vector load from a misaligned row splits across two lines on every load, which costs the SYRK
-/// kernel a third of its speed.
+/// `len` floats of `buf` starting on a 64-byte cache line, reusing its allocation; their values are whatever the
+/// buffer held (callers overwrite what they read, and re-zeroing a part on every call cost more than the copy).
+/// The allocator aligns a `Vec<f32>` to 16 bytes only, and a 64-byte vector load from a misaligned row splits across
+/// two lines on every load, which costs the SYRK kernel a third of its speed.
 pub(crate) fn aligned(buf: &mut Vec<f32>, len: usize) -> &mut [f32] {
-    buf.clear();
-    buf.resize(len + 15, 0.0);
+    if buf.len() < len + 15 {
+        buf.resize(len + 15, 0.0);
+    }
     let skip = (buf.as_ptr() as usize).wrapping_neg() % 64 / 4;
     &mut buf[skip..skip + len]
 }

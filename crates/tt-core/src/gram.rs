@@ -53,7 +53,7 @@ pub(crate) fn project<'s>(b: BlockRef<'_>, proj: &[Projection], bufs: &'s mut Ve
     if packed {
         let dst = &mut bufs[0];
         dst.reshape(b.dims, b.cols);
-        for (f, d) in dst.values_mut().chunks_exact_mut(b.cols).enumerate() {
+        for (f, d) in dst.values_mut().chunks_exact_mut(b.cols.max(1)).enumerate() {
             d.copy_from_slice(&b.data[f * b.row_stride..f * b.row_stride + b.cols]);
         }
     }
