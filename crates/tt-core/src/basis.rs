@@ -72,7 +72,7 @@ pub fn basis_to_tensor(b: &Basis) -> Result<crate::tensor::DataTensor> {
 }
 
 /// Reconstructs the sample image at factor indices `idx` (for a BTF `[illum, view]`): eq. (8) with the rows of Û_n
-/// at those indices as coefficient vectors, d = T ×₂ Û_illum[i,:] ×₃ Û_view[v,:].
+/// at those indices as coefficient vectors, d = T ×₂ Û_illum\[i,:\] ×₃ Û_view\[v,:\].
 pub fn reconstruct(b: &Basis, u: &[DMatrix<f64>], idx: &[usize]) -> Result<Vec<f32>> {
     if u.len() != b.ranks().len() || idx.len() != u.len() {
         return Err(TtError::Shape {

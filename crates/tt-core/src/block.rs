@@ -3,9 +3,12 @@
 //! A *block* is the data tensor (or an intermediate) restricted to a range of texels: a matrix whose rows are the
 //! factor multi-indices (row-major over `dims`) and whose columns are texels, stored with a row stride. In the data
 //! tensor's layout ([`crate::tensor`]) a texel range of D is such a block with row stride T, so a block is a view,
-//! never a copy. Mode-n products and Gram matrices of a block are sums of GEMMs on strided sub-matrices with unit
-//! column stride, computed with faer's single-threaded f32 kernel; parallelism comes from running blocks on rayon
-//! threads, which scales better than a multithreaded GEMM on these tall-and-skinny shapes.
+//! never a copy. Mode-n products and Gram matrices of a block are sums of small GEMMs on strided sub-matrices with
+//! unit column stride: hand-written AVX-512 kernels (a lower-triangle SYRK for the Grams, a 6 × 64 tile for the
+//! mode products) where the CPU has them, faer's single-threaded f32 GEMM or portable code elsewhere. Parallelism
+//! comes from running blocks on rayon threads, which scales better than a multithreaded GEMM on these
+//! tall-and-skinny shapes. Strided parts are copied into 64-byte-aligned buffers before they are multiplied (see
+//! [`aligned`] and [`Prefetch`]).
 
 use faer::linalg::matmul::matmul;
 use faer::{Accum, MatMut, MatRef, Par};
