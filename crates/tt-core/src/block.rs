@@ -263,7 +263,7 @@ pub(crate) fn gram_acc(b: &BlockRef<'_>, n: usize, acc: &mut [f64], scratch: &mu
 }
 
 /// A software prefetch of a strided region (`rows` rows of `cols` floats, `stride` apart, from `offset`) into L2,
-/// spread evenly over a known number of steps (one per SYRK tile).
+/// spread evenly over a known number of steps (one per SYRK tile; only the AVX-512 kernel issues them).
 ///
 /// The Gram loops copy each unfolding part (rows of a few KiB, one per image, far apart in memory) into a packed
 /// buffer before multiplying it. One core reads such rows at only about 7 GB/s (the copy waits on memory latency),
@@ -334,9 +334,9 @@ impl<'a> Prefetch<'a> {
         self.row >= self.rows
     }
 
-    /// Issues the next step's share of the prefetches at once (kernels that do not spread them over their loop).
-    #[inline]
-    pub(crate) fn step(&mut self) {
+    /// Issues the next step's share of the prefetches at once.
+    #[cfg(test)]
+    fn step(&mut self) {
         for _ in 0..self.per_step {
             self.one();
         }
@@ -488,8 +488,9 @@ pub(crate) fn syrk_lower(kernel: SyrkKernel, rows: &[&[f32]], k: usize, out: &mu
     // A kernel the CPU lacks falls back to scalar code, so no caller can reach an unsupported instruction.
     let kernel = if kernel.supported() { kernel } else { SyrkKernel::Scalar };
     match kernel {
-        SyrkKernel::Scalar => tiles::<2, 2>(rows, k, out, pf, |a, b, k, pf| {
-            pf.step();
+        // Only the AVX-512 kernel prefetches: it spreads the lines over its loop. A burst per tile, all the other
+        // kernels could do, was slower than none on the AVX-512 machine, and they were not measured elsewhere.
+        SyrkKernel::Scalar => tiles::<2, 2>(rows, k, out, pf, |a, b, k, _| {
             let mut acc = [[0f32; 2]; 2];
             for (i, ra) in a.iter().enumerate() {
                 for (j, rb) in b.iter().enumerate() {
@@ -502,17 +503,14 @@ pub(crate) fn syrk_lower(kernel: SyrkKernel, rows: &[&[f32]], k: usize, out: &mu
         }),
         #[cfg(target_arch = "x86_64")]
         // SAFETY: AVX2 and FMA are supported (checked just above); pointers are valid for `k` reads (see `tiles`).
-        SyrkKernel::Avx2 => tiles::<4, 3>(rows, k, out, pf, |a, b, k, pf| {
-            pf.step();
-            unsafe { x86::tile_avx2(a, b, k) }
-        }),
+        SyrkKernel::Avx2 => tiles::<4, 3>(rows, k, out, pf, |a, b, k, _| unsafe { x86::tile_avx2(a, b, k) }),
         #[cfg(target_arch = "x86_64")]
         // SAFETY: as above, for AVX-512F.
         SyrkKernel::Avx512 => tiles::<6, 4>(rows, k, out, pf, |a, b, k, pf| unsafe { x86::tile_avx512(a, b, k, pf) }),
     }
 }
 
-/// The number of tiles (and so of [`Prefetch::step`] calls) [`syrk_lower`] runs for `n` rows.
+/// The number of tiles (and so of prefetch steps) [`syrk_lower`] runs for `n` rows.
 pub(crate) fn syrk_tiles(kernel: SyrkKernel, n: usize) -> usize {
     let (mr, nr) = match kernel {
         SyrkKernel::Scalar => (2, 2),
@@ -1013,7 +1011,10 @@ mod tests {
             syrk_lower(kernel, &rows, k, &mut a, &mut Prefetch::none());
             let mut pf = Prefetch::new(&buf, 0, 1000, 40, 1000, syrk_tiles(kernel, n));
             syrk_lower(kernel, &rows, k, &mut b, &mut pf);
-            assert!(pf.done(), "{kernel:?}: prefetch not finished in one SYRK");
+            #[cfg(target_arch = "x86_64")]
+            if kernel == SyrkKernel::Avx512 {
+                assert!(pf.done(), "{kernel:?}: prefetch not finished in one SYRK");
+            }
             for i in 0..n {
                 assert_eq!(a[i * n..i * n + i + 1], b[i * n..i * n + i + 1], "{kernel:?} row {i}");
             }
