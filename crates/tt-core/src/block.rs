@@ -45,10 +45,7 @@ impl Block {
         self.dims.extend_from_slice(dims);
         self.cols = cols;
         let len = self.len();
-        if self.buf.len() < len + 15 {
-            self.buf.resize(len + 15, 0.0);
-        }
-        self.off = (self.buf.as_ptr() as usize).wrapping_neg() % 64 / 4;
+        self.off = aligned_start(&mut self.buf, len);
     }
 
     fn len(&self) -> usize {
@@ -212,8 +209,8 @@ fn small_gemm(
 /// end (so `acc` stays exactly symmetric).
 ///
 /// With `pack_parts`, each part's rows are first copied into a contiguous buffer (for strided blocks whose rows
-/// would conflict in the caches; see [`pack`]), and the next part is prefetched into L2 while the current one is
-/// multiplied, so the copy reads from L2 rather than waiting on memory.
+/// would conflict in the caches; see [`pack`]), and the AVX-512 kernel prefetches the next part into L2 while it
+/// multiplies the current one, so the copy reads from L2 rather than waiting on memory.
 pub(crate) fn gram_acc(b: &BlockRef<'_>, n: usize, acc: &mut [f64], scratch: &mut Vec<f32>, pack_parts: bool) {
     let i_n = b.dims[n];
     scratch.clear();
@@ -235,13 +232,9 @@ pub(crate) fn gram_acc(b: &BlockRef<'_>, n: usize, acc: &mut [f64], scratch: &mu
                 Some(&(o, s, k0, k)) => Prefetch::new(data, o + k0, s, i_n, k, steps),
                 None => Prefetch::none(),
             };
-            // Padded stride: staggers the rows across cache sets.
-            let rs = k.div_ceil(16) * 16 + 16;
-            let buf = aligned(&mut packed, i_n * rs);
-            for (i, dst) in buf.chunks_exact_mut(rs).enumerate() {
-                dst[..k].copy_from_slice(&data[offset + i * stride + k0..offset + i * stride + k0 + k]);
-            }
-            let rows: Vec<&[f32]> = buf.chunks_exact(rs).map(|r| &r[..k]).collect();
+            let part = BlockRef { data: &data[offset + k0..], dims: &[i_n], cols: k, row_stride: stride };
+            let p = pack(&part, &mut packed);
+            let rows: Vec<&[f32]> = (0..i_n).map(|i| &p.data[i * p.row_stride..i * p.row_stride + k]).collect();
             syrk_lower(kernel, &rows, k, scratch, &mut next);
         } else {
             let rows: Vec<&[f32]> =
@@ -373,11 +366,16 @@ pub(crate) fn pack<'a>(b: &BlockRef<'a>, buf: &'a mut Vec<f32>) -> BlockRef<'a> 
 /// The allocator aligns a `Vec<f32>` to 16 bytes only, and a 64-byte vector load from a misaligned row splits across
 /// two lines on every load, which costs the SYRK kernel a third of its speed.
 pub(crate) fn aligned(buf: &mut Vec<f32>, len: usize) -> &mut [f32] {
+    let skip = aligned_start(buf, len);
+    &mut buf[skip..skip + len]
+}
+
+/// Grows `buf` (if needed) to hold `len` floats from a 64-byte boundary, and returns that boundary's index.
+fn aligned_start(buf: &mut Vec<f32>, len: usize) -> usize {
     if buf.len() < len + 15 {
         buf.resize(len + 15, 0.0);
     }
-    let skip = (buf.as_ptr() as usize).wrapping_neg() % 64 / 4;
-    &mut buf[skip..skip + len]
+    (buf.as_ptr() as usize).wrapping_neg() % 64 / 4
 }
 
 /// The squared Frobenius norm of a block, in f64 (eight independent accumulators, so the loop vectorises).
