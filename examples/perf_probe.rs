@@ -4,6 +4,7 @@
 //! perf_probe gram T I V        Gram rate (2 threads) / faer 1-thread 1024³ GEMM rate, plus the 1-thread Gram rate
 //! perf_probe fit T I V RI RV   fit time / (GEMM flops ÷ in-run Gram rate); peak RSS / data size
 //! perf_probe fitrep T I V RI RV $TT_REPS (default 6) fits in one process (phase times), then the Gram rate
+//! perf_probe basis T I V RI RV  the basis stage alone: fused last product against the transposing path
 //! perf_probe contract T RI RV  eq. 8 GB/s / parallel read-sum GB/s, f16 speed-up over f32
 //! perf_probe kernel            SYRK kernel on cache-resident data (Gram of 81 × 2·2048)
 //! ```
@@ -91,6 +92,40 @@ fn main() {
                 println!("fit {el:.3}s decompose {:.3}s basis {:.3}s", f.timings.decompose, f.timings.basis);
             }
             println!("gram rate {:.1}", gram_rate(&d, 3));
+        }
+        Some("basis") => {
+            // The basis stage alone, alternating the fused last product with the transposing path in one process.
+            let (t, i, v) = (num(1).unwrap_or(196608), num(2).unwrap_or(21), num(3).unwrap_or(37));
+            let (ri, rv) = (num(4).unwrap_or(11), num(5).unwrap_or(37));
+            let d = support::low_rank_tensor(t, i, v);
+            let f = fit(&d, &FitOptions { ranks: Some(vec![ri, rv]), ..Default::default() }).expect("fit");
+            let (mut fused, mut unfused) = (Vec::new(), Vec::new());
+            for k in 0..12 {
+                if k % 2 == 0 {
+                    std::env::remove_var("TT_BASIS_UNFUSED");
+                } else {
+                    std::env::set_var("TT_BASIS_UNFUSED", "1");
+                }
+                let st = Instant::now();
+                drop(tt_core::basis::tensortextures_basis(Source::Data(&d), &f.u).expect("basis"));
+                let el = st.elapsed().as_secs_f64();
+                if k % 2 == 0 {
+                    fused.push(el)
+                } else {
+                    unfused.push(el)
+                }
+            }
+            fused.sort_by(f64::total_cmp);
+            unfused.sort_by(f64::total_cmp);
+            println!(
+                "basis {t}x{i}x{v} ranks {ri}x{rv}: fused min {:.3}s median {:.3}s; transposing min {:.3}s median {:.3}s \
+                 => RATIO transposing/fused (median) = {:.2}",
+                fused[0],
+                fused[fused.len() / 2],
+                unfused[0],
+                unfused[unfused.len() / 2],
+                unfused[unfused.len() / 2] / fused[fused.len() / 2]
+            );
         }
         Some("fit") => {
             let (t, i, v) = (num(1).unwrap_or(196608), num(2).unwrap_or(21), num(3).unwrap_or(37));

@@ -4,17 +4,17 @@
 use nalgebra::DMatrix;
 use rayon::prelude::*;
 
-use crate::block;
+use crate::block::{self, BlockRef};
 use crate::error::{Result, TtError};
-use crate::gram::{order_projections, project, scratch_per_texel, Projection};
+use crate::gram::{order_projections, prepare, scratch_per_texel, Projection};
 use crate::model::{Basis, BasisValues};
 use crate::source::{transpose_f32, Source};
 
 /// Computes the basis T = D ×₂ Û_2ᵀ ⋯ ×_N Û_Nᵀ (eq. 7) for mode matrices `u[n]` (`I_n × R_n`), in texel-major
 /// layout, and its squared norm ‖T‖² = ‖Z‖² (accumulated in f64).
 ///
-/// The products are streamed over texel chunks in parallel, with the strongest reduction first; each chunk is
-/// transposed into its slice of the output, so the only large allocation is the basis itself.
+/// The products are streamed over texel chunks in parallel, in the cheapest order; the last one writes each chunk's
+/// slice of the texel-major output directly (see [`LastProduct`]), so the only large allocation is the basis itself.
 pub fn tensortextures_basis(src: Source<'_>, u: &[DMatrix<f64>]) -> Result<(Basis, f64)> {
     let dims = src.factor_dims();
     if u.len() != dims.len() {
@@ -30,11 +30,15 @@ pub fn tensortextures_basis(src: Source<'_>, u: &[DMatrix<f64>]) -> Result<(Basi
     }
     let ranks: Vec<usize> = u.iter().map(|m| m.ncols()).collect();
     let p: usize = ranks.iter().product();
-    let proj = order_projections(u.iter().enumerate().map(|(m, um)| Projection::new(m, um)).collect());
-    // About 1 MiB of scratch per thread, so the chunk's intermediate blocks stay in L2 for the transposes.
+    let proj = order_projections(u.iter().enumerate().map(|(m, um)| Projection::new(m, um)).collect(), dims);
+    let (last, first) = proj.split_last().ok_or(TtError::Shape { arg: "u", detail: "no factor modes".into() })?;
+    // `TT_BASIS_UNFUSED` forces the transposing path (an internal knob for A/B probes, not an interface).
+    let last = LastProduct::new(last, dims.len(), std::env::var_os("TT_BASIS_UNFUSED").is_none());
+    // About 1 MiB of scratch per thread, so the chunk's intermediate blocks stay in L2.
     // At least one 64-texel tile of the mode-product kernel: with many images (6561 for the Bonn set) the budget
     // alone gives 16-texel chunks, which waste three quarters of the kernel's lanes and read every image row one
-    // cache line at a time (the Bonn-size basis took 4.0 s at 16 texels against 2.7–2.8 s at 64).
+    // cache line at a time (the Bonn-size basis took 4.0 s at 16 texels against 2.7–2.8 s at 64). Wider chunks were
+    // slower for the paper shape (256 to 1024 texels against 128, 16 Dec 2026).
     let chunk = block::chunk_size(scratch_per_texel(&src, &proj) + p, 1 << 18).max(64);
     let texels = src.texels();
     let mut storage = crate::buffer::LargeF32::zeroed(texels * p);
@@ -42,23 +46,76 @@ pub fn tensortextures_basis(src: Source<'_>, u: &[DMatrix<f64>]) -> Result<(Basi
     let norms: Vec<f64> = values
         .par_chunks_mut(chunk * p)
         .enumerate()
-        .map_init(Vec::new, |bufs, (k, out)| {
-            let t0 = k * chunk;
-            let t1 = (t0 + chunk).min(texels);
-            src.with_block(t0, t1, |b| {
-                // `proj` holds every mode, so the projection always exists.
-                let z = project(b, &proj, bufs).map(|blk| {
-                    let c = t1 - t0;
-                    // blk is `p × c` (factor-major); the basis wants `c × p` (texel-major).
-                    transpose_f32(blk.values(), p, c, out);
-                    block::norm_sq(&blk.as_ref())
-                });
-                z.unwrap_or(0.0)
-            })
-        })
+        .map_init(
+            || (Vec::new(), block::Block::new(), Vec::new()),
+            |(bufs, tmp, stage), (k, out)| {
+                let t0 = k * chunk;
+                let t1 = (t0 + chunk).min(texels);
+                src.with_block(t0, t1, |b| {
+                    let y = prepare(b, first, bufs);
+                    last.apply(&y, out, tmp, stage)
+                })
+            },
+        )
         .collect();
     let norm_sq = norms.iter().sum();
     Ok((Basis::new(texels, ranks, BasisValues::F32(std::sync::Arc::new(storage)))?, norm_sq))
+}
+
+/// The last mode product of eq. (7), `Y ×_n Û_nᵀ`, written straight into the texel-major basis.
+///
+/// The products before it leave a factor-major block Y (one row of texels per factor multi-index), but the basis
+/// stores each texel's coefficients together (the layout eq. 8 reads). When n is the innermost mode, the output of
+/// texel t for outer index o is the row vector `Y[o, :, t]ᵀ Û_n`: an AVX-512 tile ([`crate::tile`]) broadcasts 8
+/// texels' values of Y and multiplies them with rows of Û_n into a small staging tile, which is streamed to the
+/// basis with non-temporal stores (the basis is written once here and not read back, so its lines need not be
+/// fetched first; plain copies measured the same on the development machine). This replaces a factor-major product, its store and reload, and a transpose: alternating the
+/// two paths in one process (`perf_probe basis`, 196608 × 21 × 37 at 11 × 37), the basis stage took 0.128–0.143 s
+/// against 0.152–0.167 s. With n not innermost (an order chosen for its cost), or without AVX-512, the product goes
+/// into a block that is transposed; both paths give the same bits (same products, same order of fused
+/// multiply-adds).
+struct LastProduct<'a> {
+    proj: &'a Projection,
+    /// Û_n as `I_n × jp` (columns padded with zeros to a multiple of 16), when the fused kernel runs.
+    fused: Option<Vec<f32>>,
+}
+
+impl<'a> LastProduct<'a> {
+    /// The last product `proj` of a tensor with `modes` factor modes; `fuse` allows the fused kernel (where the CPU
+    /// supports it).
+    fn new(proj: &'a Projection, modes: usize, fuse: bool) -> Self {
+        let (j, i_n) = (proj.ut.nrows(), proj.ut.ncols());
+        let jp = j.div_ceil(16) * 16;
+        let fused = (fuse && proj.mode + 1 == modes && kernel::supported()).then(|| {
+            let mut m = vec![0f32; i_n * jp];
+            for i in 0..i_n {
+                for r in 0..j {
+                    m[i * jp + r] = proj.ut[(r, i)];
+                }
+            }
+            m
+        });
+        Self { proj, fused }
+    }
+
+    /// Writes `y ×_n Û_nᵀ` texel-major into `out` (`y.cols × p` values) and returns its squared norm (f64).
+    fn apply(&self, y: &BlockRef<'_>, out: &mut [f32], tmp: &mut block::Block, stage: &mut Vec<f32>) -> f64 {
+        let c = y.cols;
+        let (j, i_n) = (self.proj.ut.nrows(), self.proj.ut.ncols());
+        let outer: usize = y.dims[..self.proj.mode].iter().product();
+        // Values per texel: the block's rows with mode n reduced from I_n to J.
+        let p = y.dims.iter().product::<usize>() / i_n * j;
+        let out = &mut out[..c * p];
+        match &self.fused {
+            Some(m) => kernel::last_product(y, outer, i_n, m, j, out, stage),
+            None => {
+                block::mode_dot_into(y, self.proj.mode, self.proj.ut.as_ref(), tmp);
+                // tmp is `p × c` (factor-major); the basis wants `c × p` (texel-major).
+                transpose_f32(tmp.values(), p, c, out);
+                block::norm_sq(&tmp.as_ref())
+            }
+        }
+    }
 }
 
 /// The basis as a data tensor (factor dims = ranks), e.g. to check D = T ×₂ U_illum ×₃ U_view at full rank with
@@ -94,4 +151,187 @@ pub fn reconstruct(b: &Basis, u: &[DMatrix<f64>], idx: &[usize]) -> Result<Vec<f
     let mut out = vec![0f32; b.texels()];
     crate::contract::contract(b, &refs, &mut out)?;
     Ok(out)
+}
+
+/// The fused texel-major last product (see [`LastProduct`]).
+mod kernel {
+    use crate::block::{self, BlockRef};
+    use crate::tile;
+
+    /// Texels per staging tile: 16 rows of `p` floats are `64·p` bytes, so every tile of the basis starts on a
+    /// cache line when the basis does, as non-temporal stores need.
+    const TILE: usize = 16;
+
+    /// Whether the CPU runs the fused kernel.
+    pub(super) fn supported() -> bool {
+        tile::supported()
+    }
+
+    /// `out[t·p + o·j + r] = Σ_i m[i·jp + r] · y[(o·i_n + i)·rs + t]` for `t < y.cols`, `o < outer`, `r < j`, with
+    /// `p = outer·j` and `jp = j` rounded up to 16 (`m` is Û_n, `i_n × jp`, zero-padded); returns Σ out² in f64.
+    ///
+    /// Panics (before any unsafe code) if the buffers are too small or the CPU lacks the kernel: internal
+    /// invariants.
+    pub(super) fn last_product(
+        y: &BlockRef<'_>,
+        outer: usize,
+        i_n: usize,
+        m: &[f32],
+        j: usize,
+        out: &mut [f32],
+        stage: &mut Vec<f32>,
+    ) -> f64 {
+        let (c, rs) = (y.cols, y.row_stride);
+        let (jp, p) = (j.div_ceil(16) * 16, outer * j);
+        assert!(supported(), "last_product: AVX-512 required");
+        assert!(y.dims.iter().product::<usize>() == outer * i_n && i_n > 0 && j > 0, "last_product: shape");
+        assert!(c == 0 || (outer * i_n - 1) * rs + c <= y.data.len(), "last_product: block out of bounds");
+        assert!(m.len() >= i_n * jp && out.len() == c * p, "last_product: buffers too small");
+        let st = block::aligned(stage, TILE * p);
+        let mut tail_sq = 0f64;
+        let mut nsq = [0f64; 8];
+        for t0 in (0..c).step_by(TILE) {
+            let tt = (c - t0).min(TILE);
+            for o in 0..outer {
+                let base = o * i_n * rs + t0;
+                for g0 in (0..j).step_by(48) {
+                    let w = (j - g0).min(48);
+                    let mut h = 0;
+                    while h + 8 <= tt {
+                        #[cfg(target_arch = "x86_64")]
+                        {
+                            let yp = y.data[base + h..].as_ptr();
+                            let a: [*const f32; 8] = std::array::from_fn(|t| yp.wrapping_add(t));
+                            let mk = tile::lane_masks::<3>(w);
+                            let d = st[h * p + o * j + g0..].as_mut_ptr();
+                            let mp = m[g0..].as_ptr();
+                            // SAFETY: the CPU runs the tiles (asserted above). a[t] + i·rs is texel base + h + t
+                            // (h + 8 <= tt) of row o·i_n + i < outer·i_n, inside the block (bounds asserted above);
+                            // row i of m is read at g0 + c for unmasked c < w, inside its jp columns; stage rows
+                            // h + t < TILE are written at o·j + g0 + c, c < w, inside their p columns.
+                            let s = unsafe {
+                                tile::lanes_f64(match w.div_ceil(16) {
+                                    1 => tile::t8x1::<true>(&a, rs, mp, jp, i_n, &mk, d, p, 8),
+                                    2 => tile::t8x2::<true>(&a, rs, mp, jp, i_n, &mk, d, p, 8),
+                                    _ => tile::t8x3::<true>(&a, rs, mp, jp, i_n, &mk, d, p, 8),
+                                })
+                            };
+                            for (x, v) in nsq.iter_mut().zip(s) {
+                                *x += v;
+                            }
+                        }
+                        h += 8;
+                    }
+                    // The last few texels of the chunk, in the same order of operations (fused multiply-adds over
+                    // i), so a texel's value does not depend on where its chunk ends.
+                    for tx in h..tt {
+                        for r in 0..w {
+                            let mut s = 0f32;
+                            for i in 0..i_n {
+                                s = y.data[base + i * rs + tx].mul_add(m[i * jp + g0 + r], s);
+                            }
+                            st[tx * p + o * j + g0 + r] = s;
+                            tail_sq += f64::from(s) * f64::from(s);
+                        }
+                    }
+                }
+            }
+            let dst = &mut out[t0 * p..(t0 + tt) * p];
+            #[cfg(target_arch = "x86_64")]
+            if tt == TILE && (dst.as_ptr() as usize) & 63 == 0 {
+                // SAFETY: AVX-512F is supported; both buffers hold TILE·p floats (a multiple of 16) and start on a
+                // 64-byte line (stage from `aligned`, dst checked just above).
+                unsafe { tile::stream_copy(st.as_ptr(), dst.as_mut_ptr(), TILE * p) };
+                continue;
+            }
+            dst.copy_from_slice(&st[..tt * p]);
+        }
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: SSE is part of the x86-64 baseline. The fence orders the non-temporal stores before whatever
+        // synchronisation hands the basis to another thread.
+        unsafe {
+            std::arch::x86_64::_mm_sfence()
+        };
+        nsq.iter().sum::<f64>() + tail_sq
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A deterministic pseudo-random value in [-1, 1).
+    fn rnd(k: usize) -> f32 {
+        let x = (k as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15).rotate_left(17).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        (x >> 40) as f32 / (1u64 << 23) as f32 - 1.0
+    }
+
+    #[test]
+    fn fused_last_product_matches_the_transposing_path_and_an_f64_reference() {
+        // (outer, I_n, J, texels, row stride): a BTF-like 11 × 37 chunk, two column groups (J > 48), a single
+        // partial vector, texel counts that leave partial 8- and 16-texel tiles, and a strided block.
+        for &(outer, i_n, j, c, rs) in
+            &[(11, 37, 37, 45, 45), (2, 61, 53, 16, 16), (1, 5, 3, 7, 7), (3, 20, 16, 64, 64), (4, 9, 30, 24, 40)]
+        {
+            let data: Vec<f32> = (0..outer * i_n * rs).map(|k| rnd(k + 7 * c)).collect();
+            let dims = [outer, i_n];
+            let y = BlockRef { data: &data, dims: &dims, cols: c, row_stride: rs };
+            let u = DMatrix::from_fn(i_n, j, |i, r| f64::from(rnd(1000 + i * j + r)));
+            let proj = Projection::new(1, &u);
+            let p = outer * j;
+            let run = |fuse: bool| {
+                let mut out = vec![f32::NAN; c * p];
+                let (mut tmp, mut stage) = (block::Block::new(), Vec::new());
+                let nsq = LastProduct::new(&proj, 2, fuse).apply(&y, &mut out, &mut tmp, &mut stage);
+                (out, nsq)
+            };
+            let (a, na) = run(true);
+            let (b, nb) = run(false);
+            assert!(a.iter().zip(&b).all(|(x, y)| x.to_bits() == y.to_bits()), "paths differ at {outer}×{i_n}→{j}");
+            let mut ref_sq = 0f64;
+            for t in 0..c {
+                for o in 0..outer {
+                    for r in 0..j {
+                        let e: f64 = (0..i_n)
+                            .map(|i| f64::from(data[(o * i_n + i) * rs + t]) * f64::from(proj.ut[(r, i)]))
+                            .sum();
+                        ref_sq += e * e;
+                        let got = f64::from(a[t * p + o * j + r]);
+                        assert!((got - e).abs() <= 1e-5 * (1.0 + e.abs()), "({t}, {o}, {r}): {got} against {e}");
+                    }
+                }
+            }
+            assert!((na - ref_sq).abs() <= 1e-5 * ref_sq && (nb - ref_sq).abs() <= 1e-5 * ref_sq, "{na} {nb} {ref_sq}");
+        }
+    }
+
+    #[test]
+    fn last_product_on_an_outer_mode_is_texel_major() {
+        // Mode 0 of a [6, 8] block to 4 rows: out[t, (r, v)] = Σ_i u[i, r] · y[(i, v), t]. Only the transposing
+        // path handles it (the fused kernel needs the innermost mode).
+        let (i_n, s, j, c) = (6, 8, 4, 13);
+        let data: Vec<f32> = (0..i_n * s * c).map(|k| rnd(k + 99)).collect();
+        let dims = [i_n, s];
+        let y = BlockRef { data: &data, dims: &dims, cols: c, row_stride: c };
+        let u = DMatrix::from_fn(i_n, j, |i, r| f64::from(rnd(500 + i * j + r)));
+        let proj = Projection::new(0, &u);
+        let lp = LastProduct::new(&proj, 2, true);
+        assert!(lp.fused.is_none());
+        let mut out = vec![f32::NAN; c * j * s];
+        let (mut tmp, mut stage) = (block::Block::new(), Vec::new());
+        let nsq = lp.apply(&y, &mut out, &mut tmp, &mut stage);
+        let mut ref_sq = 0f64;
+        for t in 0..c {
+            for r in 0..j {
+                for v in 0..s {
+                    let e: f64 =
+                        (0..i_n).map(|i| f64::from(data[(i * s + v) * c + t]) * f64::from(proj.ut[(r, i)])).sum();
+                    ref_sq += e * e;
+                    let got = f64::from(out[t * j * s + r * s + v]);
+                    assert!((got - e).abs() <= 1e-5 * (1.0 + e.abs()), "({t}, {r}, {v}): {got} against {e}");
+                }
+            }
+        }
+        assert!((nsq - ref_sq).abs() <= 1e-5 * ref_sq);
+    }
 }

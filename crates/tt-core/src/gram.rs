@@ -27,25 +27,71 @@ impl Projection {
     }
 }
 
-/// Orders projections so that the mode with the strongest reduction R/I goes first (the cheapest sequence).
-pub(crate) fn order_projections(mut p: Vec<Projection>) -> Vec<Projection> {
+/// Orders projections into the cheapest sequence for a tensor with factor dims `dims`: each product
+/// `×_m Û_mᵀ` costs (current size) · R_m multiply-adds per texel, so the order matters. With ranks 16 × 27 of a
+/// 21 × 37 tensor, for instance, projecting illumination first costs 28416 per texel, view first 30051, although
+/// view has the stronger reduction R/I. Every order is tried for up to six projections (ties keep the earlier order,
+/// strongest reduction first); beyond that, the strongest reduction goes first.
+pub(crate) fn order_projections(mut p: Vec<Projection>, dims: &[usize]) -> Vec<Projection> {
     p.sort_by(|a, b| {
         let ra = a.ut.nrows() as f64 / a.ut.ncols() as f64;
         let rb = b.ut.nrows() as f64 / b.ut.ncols() as f64;
         ra.total_cmp(&rb).then(a.mode.cmp(&b.mode))
     });
-    p
+    if p.len() < 2 || p.len() > 6 {
+        return p;
+    }
+    let cost = |order: &[usize]| -> f64 {
+        let mut d: Vec<f64> = dims.iter().map(|&x| x as f64).collect();
+        let mut c = 0.0;
+        for &k in order {
+            let (m, r) = (p[k].mode, p[k].ut.nrows() as f64);
+            c += d.iter().product::<f64>() * r;
+            d[m] = r;
+        }
+        c
+    };
+    // Permutations in lexicographic order of the sorted list, so the first minimum found is kept on ties.
+    fn permute(prefix: &mut Vec<usize>, left: &mut Vec<usize>, visit: &mut dyn FnMut(&[usize])) {
+        if left.is_empty() {
+            visit(prefix);
+            return;
+        }
+        for k in 0..left.len() {
+            let x = left.remove(k);
+            prefix.push(x);
+            permute(prefix, left, visit);
+            prefix.pop();
+            left.insert(k, x);
+        }
+    }
+    let mut best: (f64, Vec<usize>) = (f64::INFINITY, Vec::new());
+    permute(&mut Vec::new(), &mut (0..p.len()).collect(), &mut |order| {
+        let c = cost(order);
+        if c < best.0 {
+            best = (c, order.to_vec());
+        }
+    });
+    let mut slots: Vec<Option<Projection>> = p.into_iter().map(Some).collect();
+    best.1.iter().filter_map(|&k| slots[k].take()).collect()
 }
 
 /// Applies `b ×_m Û_mᵀ` for every projection, in the given order, into the reusable buffers `bufs` (one per
 /// projection); `None` when there is none.
-///
-/// A strided view (a texel range of the data tensor) is first copied into a contiguous block: its rows lie T floats
-/// apart, often a multiple of the cache's way size, and contiguous rows let each product run as one wide GEMM.
 pub(crate) fn project<'s>(b: BlockRef<'_>, proj: &[Projection], bufs: &'s mut Vec<Block>) -> Option<&'s Block> {
     if proj.is_empty() {
         return None;
     }
+    prepare(b, proj, bufs);
+    Some(&bufs[proj.len()])
+}
+
+/// [`project`], but always returning a block: the projected one, or with no projections the block itself (packed
+/// into `bufs[0]` when strided).
+///
+/// A strided view (a texel range of the data tensor) is first copied into a contiguous block: its rows lie T floats
+/// apart, often a multiple of the cache's way size, and contiguous rows let each product run as one wide GEMM.
+pub(crate) fn prepare<'r>(b: BlockRef<'r>, proj: &[Projection], bufs: &'r mut Vec<Block>) -> BlockRef<'r> {
     while bufs.len() < proj.len() + 1 {
         bufs.push(Block::new());
     }
@@ -62,7 +108,11 @@ pub(crate) fn project<'s>(b: BlockRef<'_>, proj: &[Projection], bufs: &'s mut Ve
         let src = if k == 0 && !packed { b } else { done[k].as_ref() };
         block::mode_dot_into(&src, p.mode, p.ut.as_ref(), &mut rest[0]);
     }
-    Some(&bufs[proj.len()])
+    if proj.is_empty() && !packed {
+        b
+    } else {
+        bufs[proj.len()].as_ref()
+    }
 }
 
 /// Floats of per-texel scratch for streaming `src` with `proj` applied.
@@ -174,7 +224,7 @@ pub fn projected_gram(src: Source<'_>, n: usize, u: &[Option<&DMatrix<f64>>]) ->
             }
         }
     }
-    Ok(stream_grams(src, &[n], &order_projections(proj)).remove(0))
+    Ok(stream_grams(src, &[n], &order_projections(proj, dims)).remove(0))
 }
 
 /// The largest piece (bytes) copied whole into a contiguous buffer: most of a 2 MiB L2.
@@ -197,4 +247,26 @@ fn gram_piece(rows: usize) -> usize {
 
 fn gram_chunk() -> usize {
     std::env::var("TT_GRAM_CHUNK").ok().and_then(|s| s.parse().ok()).unwrap_or(4096)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn order(dims: &[usize], ranks: &[usize]) -> Vec<usize> {
+        let proj = ranks.iter().enumerate().map(|(m, &r)| Projection::new(m, &DMatrix::identity(dims[m], r))).collect();
+        order_projections(proj, dims).iter().map(|p| p.mode).collect()
+    }
+
+    #[test]
+    fn projections_run_in_the_cheapest_order() {
+        // 21 × 37 at 16 × 27: illumination first costs 21·37·16 + 16·37·27 = 28416 per texel, view first
+        // 21·37·27 + 21·27·16 = 30051, although view has the stronger reduction (27/37 < 16/21).
+        assert_eq!(order(&[21, 37], &[16, 27]), vec![0, 1]);
+        assert_eq!(order(&[21, 37], &[11, 37]), vec![0, 1]);
+        assert_eq!(order(&[37, 21], &[27, 16]), vec![1, 0]);
+        // 3 modes, 10 × 20 × 30 at 5 × 4 × 30: 1,0,2 costs 6000·4 + 1200·5 + 600·30 = 48000, the minimum; 0,1,2
+        // costs 6000·5 + 3000·4 + 600·30 = 60000, 1,2,0 costs 24000 + 1200·30 + 1200·5 = 66000, and the others more.
+        assert_eq!(order(&[10, 20, 30], &[5, 4, 30]), vec![1, 0, 2]);
+    }
 }

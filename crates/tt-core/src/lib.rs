@@ -42,6 +42,7 @@ pub mod model;
 pub mod pca;
 pub mod source;
 pub mod tensor;
+mod tile;
 pub mod unfold;
 
 pub use direction::Direction;
