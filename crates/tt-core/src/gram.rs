@@ -148,31 +148,34 @@ pub(crate) fn stream_grams(src: Source<'_>, modes: &[usize], proj: &[Projection]
     let chunk = if spt == 0 { gram_chunk() } else { block::chunk_size(spt, 4 << 20) };
     let parts: Vec<Vec<Vec<f64>>> = block::chunks(src.texels(), chunk)
         .into_par_iter()
-        .map_init(Vec::new, |bufs, (t0, t1)| {
-            src.with_block(t0, t1, |b| {
-                let projected = project(b, proj, bufs);
-                let b = projected.map_or(b, |p| p.as_ref());
-                let mut scratch = Vec::new();
-                let mut accs: Vec<Vec<f64>> = modes.iter().map(|&n| vec![0f64; pdims[n] * pdims[n]]).collect();
-                // Texel pieces small enough to stay in L2 while every mode's Gram reads them (the data is read
-                // from memory once, not once per mode).
-                let rows: usize = pdims.iter().product();
-                let piece = gram_piece(rows);
-                // Pieces are copied into a contiguous buffer when they fit in L2: the data tensor's row stride (T
-                // floats) is often a multiple of the L2 way size, so the rows of a strided piece would all compete
-                // for the same cache sets. Larger blocks are packed one unfolding part at a time instead.
-                let whole = rows * piece * 4 <= PACK_BYTES;
-                let mut packed = Vec::new();
-                for k0 in (0..b.cols).step_by(piece) {
-                    let sub = BlockRef { data: &b.data[k0..], cols: piece.min(b.cols - k0), ..b };
-                    let sub = if whole { block::pack(&sub, &mut packed) } else { sub };
-                    for (acc, &n) in accs.iter_mut().zip(modes) {
-                        block::gram_acc(&sub, n, acc, &mut scratch, !whole);
+        // Per-thread buffers, reused across chunks: allocating the packed piece per chunk zero-filled 1.8 MB each
+        // time (86 MB per Gram pass of the 196608 × 21 × 37 tensor).
+        .map_init(
+            || (Vec::new(), Vec::new(), Vec::new()),
+            |(bufs, scratch, packed), (t0, t1)| {
+                src.with_block(t0, t1, |b| {
+                    let projected = project(b, proj, bufs);
+                    let b = projected.map_or(b, |p| p.as_ref());
+                    let mut accs: Vec<Vec<f64>> = modes.iter().map(|&n| vec![0f64; pdims[n] * pdims[n]]).collect();
+                    // Texel pieces small enough to stay in L2 while every mode's Gram reads them (the data is read
+                    // from memory once, not once per mode).
+                    let rows: usize = pdims.iter().product();
+                    let piece = gram_piece(rows);
+                    // Pieces are copied into a contiguous buffer when they fit in L2: the data tensor's row stride (T
+                    // floats) is often a multiple of the L2 way size, so the rows of a strided piece would all compete
+                    // for the same cache sets. Larger blocks are packed one unfolding part at a time instead.
+                    let whole = rows * piece * 4 <= PACK_BYTES;
+                    for k0 in (0..b.cols).step_by(piece) {
+                        let sub = BlockRef { data: &b.data[k0..], cols: piece.min(b.cols - k0), ..b };
+                        let sub = if whole { block::pack(&sub, packed) } else { sub };
+                        for (acc, &n) in accs.iter_mut().zip(modes) {
+                            block::gram_acc(&sub, n, acc, scratch, !whole);
+                        }
                     }
-                }
-                accs
-            })
-        })
+                    accs
+                })
+            },
+        )
         .collect();
     modes
         .iter()
