@@ -202,7 +202,7 @@ mod kernel {
                         {
                             let yp = y.data[base + h..].as_ptr();
                             let a: [*const f32; 8] = std::array::from_fn(|t| yp.wrapping_add(t));
-                            let mk = tile::lane_masks::<3>(w);
+                            let mk = tile::lane_masks::<4>(w);
                             let d = st[h * p + o * j + g0..].as_mut_ptr();
                             let mp = m[g0..].as_ptr();
                             // SAFETY: the CPU runs the tiles (asserted above). a[t] + i·rs is texel base + h + t

@@ -593,12 +593,52 @@ mod x86 {
         let mut c51 = _mm512_setzero_ps();
         let mut c52 = _mm512_setzero_ps();
         let mut c53 = _mm512_setzero_ps();
+        let mut p = 0;
+        // One K-step of 16 lanes: `$load` is `_mm512_loadu_ps`, or `_mm512_maskz_loadu_ps` with a mask for the last,
+        // partial vector (masked-off lanes are neither read nor faulted on, and load as zero).
+        macro_rules! step {
+            ($load:ident $(, $m:ident)?) => {{
+                let b0 = $load($($m,)? b[0].add(p));
+                let b1 = $load($($m,)? b[1].add(p));
+                let b2 = $load($($m,)? b[2].add(p));
+                let b3 = $load($($m,)? b[3].add(p));
+                let a0 = $load($($m,)? a[0].add(p));
+                c00 = _mm512_fmadd_ps(a0, b0, c00);
+                c01 = _mm512_fmadd_ps(a0, b1, c01);
+                c02 = _mm512_fmadd_ps(a0, b2, c02);
+                c03 = _mm512_fmadd_ps(a0, b3, c03);
+                let a1 = $load($($m,)? a[1].add(p));
+                c10 = _mm512_fmadd_ps(a1, b0, c10);
+                c11 = _mm512_fmadd_ps(a1, b1, c11);
+                c12 = _mm512_fmadd_ps(a1, b2, c12);
+                c13 = _mm512_fmadd_ps(a1, b3, c13);
+                let a2 = $load($($m,)? a[2].add(p));
+                c20 = _mm512_fmadd_ps(a2, b0, c20);
+                c21 = _mm512_fmadd_ps(a2, b1, c21);
+                c22 = _mm512_fmadd_ps(a2, b2, c22);
+                c23 = _mm512_fmadd_ps(a2, b3, c23);
+                let a3 = $load($($m,)? a[3].add(p));
+                c30 = _mm512_fmadd_ps(a3, b0, c30);
+                c31 = _mm512_fmadd_ps(a3, b1, c31);
+                c32 = _mm512_fmadd_ps(a3, b2, c32);
+                c33 = _mm512_fmadd_ps(a3, b3, c33);
+                let a4 = $load($($m,)? a[4].add(p));
+                c40 = _mm512_fmadd_ps(a4, b0, c40);
+                c41 = _mm512_fmadd_ps(a4, b1, c41);
+                c42 = _mm512_fmadd_ps(a4, b2, c42);
+                c43 = _mm512_fmadd_ps(a4, b3, c43);
+                let a5 = $load($($m,)? a[5].add(p));
+                c50 = _mm512_fmadd_ps(a5, b0, c50);
+                c51 = _mm512_fmadd_ps(a5, b1, c51);
+                c52 = _mm512_fmadd_ps(a5, b2, c52);
+                c53 = _mm512_fmadd_ps(a5, b3, c53);
+            }};
+        }
         // The prefetch quota is spread evenly over the loop: a burst would hold every line-fill buffer for a memory
         // latency and stall the loads of the B rows from L2.
         let quota = pf.quota();
         let every = if quota == 0 { usize::MAX } else { (k / 16).div_ceil(quota).max(1) };
         let (mut due, mut it, mut issued) = (every, 0, 0);
-        let mut p = 0;
         while p + 16 <= k {
             it += 1;
             if it == due {
@@ -609,87 +649,16 @@ mod x86 {
                 due += every;
             }
             // SAFETY: p + 16 <= k, so every load reads inside the rows (valid for k reads).
-            unsafe {
-                let b0 = _mm512_loadu_ps(b[0].add(p));
-                let b1 = _mm512_loadu_ps(b[1].add(p));
-                let b2 = _mm512_loadu_ps(b[2].add(p));
-                let b3 = _mm512_loadu_ps(b[3].add(p));
-                let a0 = _mm512_loadu_ps(a[0].add(p));
-                c00 = _mm512_fmadd_ps(a0, b0, c00);
-                c01 = _mm512_fmadd_ps(a0, b1, c01);
-                c02 = _mm512_fmadd_ps(a0, b2, c02);
-                c03 = _mm512_fmadd_ps(a0, b3, c03);
-                let a1 = _mm512_loadu_ps(a[1].add(p));
-                c10 = _mm512_fmadd_ps(a1, b0, c10);
-                c11 = _mm512_fmadd_ps(a1, b1, c11);
-                c12 = _mm512_fmadd_ps(a1, b2, c12);
-                c13 = _mm512_fmadd_ps(a1, b3, c13);
-                let a2 = _mm512_loadu_ps(a[2].add(p));
-                c20 = _mm512_fmadd_ps(a2, b0, c20);
-                c21 = _mm512_fmadd_ps(a2, b1, c21);
-                c22 = _mm512_fmadd_ps(a2, b2, c22);
-                c23 = _mm512_fmadd_ps(a2, b3, c23);
-                let a3 = _mm512_loadu_ps(a[3].add(p));
-                c30 = _mm512_fmadd_ps(a3, b0, c30);
-                c31 = _mm512_fmadd_ps(a3, b1, c31);
-                c32 = _mm512_fmadd_ps(a3, b2, c32);
-                c33 = _mm512_fmadd_ps(a3, b3, c33);
-                let a4 = _mm512_loadu_ps(a[4].add(p));
-                c40 = _mm512_fmadd_ps(a4, b0, c40);
-                c41 = _mm512_fmadd_ps(a4, b1, c41);
-                c42 = _mm512_fmadd_ps(a4, b2, c42);
-                c43 = _mm512_fmadd_ps(a4, b3, c43);
-                let a5 = _mm512_loadu_ps(a[5].add(p));
-                c50 = _mm512_fmadd_ps(a5, b0, c50);
-                c51 = _mm512_fmadd_ps(a5, b1, c51);
-                c52 = _mm512_fmadd_ps(a5, b2, c52);
-                c53 = _mm512_fmadd_ps(a5, b3, c53);
-            }
+            unsafe { step!(_mm512_loadu_ps) };
             p += 16;
         }
         for _ in issued..quota {
             pf.one();
         }
         if p < k {
-            // The last, partial vector: masked-off lanes are neither read nor faulted on, and load as zero.
             let m: __mmask16 = ((1u32 << (k - p)) - 1) as u16;
             // SAFETY: the unmasked lanes p..k lie inside every row.
-            unsafe {
-                let b0 = _mm512_maskz_loadu_ps(m, b[0].add(p));
-                let b1 = _mm512_maskz_loadu_ps(m, b[1].add(p));
-                let b2 = _mm512_maskz_loadu_ps(m, b[2].add(p));
-                let b3 = _mm512_maskz_loadu_ps(m, b[3].add(p));
-                let a0 = _mm512_maskz_loadu_ps(m, a[0].add(p));
-                c00 = _mm512_fmadd_ps(a0, b0, c00);
-                c01 = _mm512_fmadd_ps(a0, b1, c01);
-                c02 = _mm512_fmadd_ps(a0, b2, c02);
-                c03 = _mm512_fmadd_ps(a0, b3, c03);
-                let a1 = _mm512_maskz_loadu_ps(m, a[1].add(p));
-                c10 = _mm512_fmadd_ps(a1, b0, c10);
-                c11 = _mm512_fmadd_ps(a1, b1, c11);
-                c12 = _mm512_fmadd_ps(a1, b2, c12);
-                c13 = _mm512_fmadd_ps(a1, b3, c13);
-                let a2 = _mm512_maskz_loadu_ps(m, a[2].add(p));
-                c20 = _mm512_fmadd_ps(a2, b0, c20);
-                c21 = _mm512_fmadd_ps(a2, b1, c21);
-                c22 = _mm512_fmadd_ps(a2, b2, c22);
-                c23 = _mm512_fmadd_ps(a2, b3, c23);
-                let a3 = _mm512_maskz_loadu_ps(m, a[3].add(p));
-                c30 = _mm512_fmadd_ps(a3, b0, c30);
-                c31 = _mm512_fmadd_ps(a3, b1, c31);
-                c32 = _mm512_fmadd_ps(a3, b2, c32);
-                c33 = _mm512_fmadd_ps(a3, b3, c33);
-                let a4 = _mm512_maskz_loadu_ps(m, a[4].add(p));
-                c40 = _mm512_fmadd_ps(a4, b0, c40);
-                c41 = _mm512_fmadd_ps(a4, b1, c41);
-                c42 = _mm512_fmadd_ps(a4, b2, c42);
-                c43 = _mm512_fmadd_ps(a4, b3, c43);
-                let a5 = _mm512_maskz_loadu_ps(m, a[5].add(p));
-                c50 = _mm512_fmadd_ps(a5, b0, c50);
-                c51 = _mm512_fmadd_ps(a5, b1, c51);
-                c52 = _mm512_fmadd_ps(a5, b2, c52);
-                c53 = _mm512_fmadd_ps(a5, b3, c53);
-            }
+            unsafe { step!(_mm512_maskz_loadu_ps, m) };
         }
         [
             hsum4(c00, c01, c02, c03),
@@ -743,147 +712,30 @@ mod x86 {
         let mut c0 = 0;
         while c0 < width {
             let w = (width - c0).min(64);
-            let mut mk = [0u16; 4];
-            for (v, mv) in mk.iter_mut().enumerate() {
-                let lanes = w.saturating_sub(16 * v).min(16);
-                *mv = if lanes == 16 { 0xffff } else { ((1u32 << lanes) - 1) as u16 };
-            }
+            let mk = crate::tile::lane_masks::<4>(w);
             let mut r0 = 0;
             while r0 < j {
                 let rows = (j - r0).min(6);
-                // SAFETY: row indices are clamped to j - 1 (valid rows of m); lanes beyond `w` are masked off.
+                // Rows past j repeat row j − 1 (valid pointers; their results are not stored).
+                let mp: [*const f32; 6] = std::array::from_fn(|r| m.wrapping_add((r0 + r).min(j - 1) * i_n));
+                // SAFETY: AVX-512F/VL are available (caller's contract); mp[r] is read at i < i_n inside a row of m;
+                // src rows i < i_n and dst rows r0 + r < j are accessed at the unmasked lanes c0 + c < width only.
                 unsafe {
-                    tile(m, r0, rows, j, i_n, src.add(c0), src_stride, dst.add(r0 * dst_stride + c0), dst_stride, &mk);
+                    crate::tile::t6x4::<false>(
+                        &mp,
+                        1,
+                        src.add(c0),
+                        src_stride,
+                        i_n,
+                        &mk,
+                        dst.add(r0 * dst_stride + c0),
+                        dst_stride,
+                        rows,
+                    );
                 }
                 r0 += 6;
             }
             c0 += 64;
-        }
-    }
-
-    // Generated code: the `0 * stride + 0` offsets keep the 6 × 4 pattern readable.
-    #[allow(clippy::too_many_arguments, clippy::identity_op, clippy::erasing_op, clippy::absurd_extreme_comparisons)]
-    #[inline]
-    #[target_feature(enable = "avx512f,avx512vl")]
-    unsafe fn tile(
-        m: *const f32,
-        r0: usize,
-        rows: usize,
-        j: usize,
-        i_n: usize,
-        src: *const f32,
-        src_stride: usize,
-        d: *mut f32,
-        dst_stride: usize,
-        mk: &[u16; 4],
-    ) {
-        let mut mp = [m; 6];
-        for (r, p) in mp.iter_mut().enumerate() {
-            // SAFETY: (r0 + r).min(j - 1) is a valid row of m.
-            *p = unsafe { m.add((r0 + r).min(j - 1) * i_n) };
-        }
-        let mut c00 = _mm512_setzero_ps();
-        let mut c01 = _mm512_setzero_ps();
-        let mut c02 = _mm512_setzero_ps();
-        let mut c03 = _mm512_setzero_ps();
-        let mut c10 = _mm512_setzero_ps();
-        let mut c11 = _mm512_setzero_ps();
-        let mut c12 = _mm512_setzero_ps();
-        let mut c13 = _mm512_setzero_ps();
-        let mut c20 = _mm512_setzero_ps();
-        let mut c21 = _mm512_setzero_ps();
-        let mut c22 = _mm512_setzero_ps();
-        let mut c23 = _mm512_setzero_ps();
-        let mut c30 = _mm512_setzero_ps();
-        let mut c31 = _mm512_setzero_ps();
-        let mut c32 = _mm512_setzero_ps();
-        let mut c33 = _mm512_setzero_ps();
-        let mut c40 = _mm512_setzero_ps();
-        let mut c41 = _mm512_setzero_ps();
-        let mut c42 = _mm512_setzero_ps();
-        let mut c43 = _mm512_setzero_ps();
-        let mut c50 = _mm512_setzero_ps();
-        let mut c51 = _mm512_setzero_ps();
-        let mut c52 = _mm512_setzero_ps();
-        let mut c53 = _mm512_setzero_ps();
-        for i in 0..i_n {
-            // SAFETY: row i < i_n of src is valid for the unmasked lanes; mp[r] + i < j·i_n.
-            unsafe {
-                let yr = src.add(i * src_stride);
-                let y0 = _mm512_maskz_loadu_ps(mk[0], yr.add(0));
-                let y1 = _mm512_maskz_loadu_ps(mk[1], yr.add(16));
-                let y2 = _mm512_maskz_loadu_ps(mk[2], yr.add(32));
-                let y3 = _mm512_maskz_loadu_ps(mk[3], yr.add(48));
-                let w0 = _mm512_set1_ps(*mp[0].add(i));
-                c00 = _mm512_fmadd_ps(w0, y0, c00);
-                c01 = _mm512_fmadd_ps(w0, y1, c01);
-                c02 = _mm512_fmadd_ps(w0, y2, c02);
-                c03 = _mm512_fmadd_ps(w0, y3, c03);
-                let w1 = _mm512_set1_ps(*mp[1].add(i));
-                c10 = _mm512_fmadd_ps(w1, y0, c10);
-                c11 = _mm512_fmadd_ps(w1, y1, c11);
-                c12 = _mm512_fmadd_ps(w1, y2, c12);
-                c13 = _mm512_fmadd_ps(w1, y3, c13);
-                let w2 = _mm512_set1_ps(*mp[2].add(i));
-                c20 = _mm512_fmadd_ps(w2, y0, c20);
-                c21 = _mm512_fmadd_ps(w2, y1, c21);
-                c22 = _mm512_fmadd_ps(w2, y2, c22);
-                c23 = _mm512_fmadd_ps(w2, y3, c23);
-                let w3 = _mm512_set1_ps(*mp[3].add(i));
-                c30 = _mm512_fmadd_ps(w3, y0, c30);
-                c31 = _mm512_fmadd_ps(w3, y1, c31);
-                c32 = _mm512_fmadd_ps(w3, y2, c32);
-                c33 = _mm512_fmadd_ps(w3, y3, c33);
-                let w4 = _mm512_set1_ps(*mp[4].add(i));
-                c40 = _mm512_fmadd_ps(w4, y0, c40);
-                c41 = _mm512_fmadd_ps(w4, y1, c41);
-                c42 = _mm512_fmadd_ps(w4, y2, c42);
-                c43 = _mm512_fmadd_ps(w4, y3, c43);
-                let w5 = _mm512_set1_ps(*mp[5].add(i));
-                c50 = _mm512_fmadd_ps(w5, y0, c50);
-                c51 = _mm512_fmadd_ps(w5, y1, c51);
-                c52 = _mm512_fmadd_ps(w5, y2, c52);
-                c53 = _mm512_fmadd_ps(w5, y3, c53);
-            }
-        }
-        // SAFETY: only rows < rows (valid rows of dst) and unmasked lanes are stored.
-        unsafe {
-            if 0 < rows {
-                _mm512_mask_storeu_ps(d.add(0 * dst_stride + 0), mk[0], c00);
-                _mm512_mask_storeu_ps(d.add(0 * dst_stride + 16), mk[1], c01);
-                _mm512_mask_storeu_ps(d.add(0 * dst_stride + 32), mk[2], c02);
-                _mm512_mask_storeu_ps(d.add(0 * dst_stride + 48), mk[3], c03);
-            }
-            if 1 < rows {
-                _mm512_mask_storeu_ps(d.add(1 * dst_stride + 0), mk[0], c10);
-                _mm512_mask_storeu_ps(d.add(1 * dst_stride + 16), mk[1], c11);
-                _mm512_mask_storeu_ps(d.add(1 * dst_stride + 32), mk[2], c12);
-                _mm512_mask_storeu_ps(d.add(1 * dst_stride + 48), mk[3], c13);
-            }
-            if 2 < rows {
-                _mm512_mask_storeu_ps(d.add(2 * dst_stride + 0), mk[0], c20);
-                _mm512_mask_storeu_ps(d.add(2 * dst_stride + 16), mk[1], c21);
-                _mm512_mask_storeu_ps(d.add(2 * dst_stride + 32), mk[2], c22);
-                _mm512_mask_storeu_ps(d.add(2 * dst_stride + 48), mk[3], c23);
-            }
-            if 3 < rows {
-                _mm512_mask_storeu_ps(d.add(3 * dst_stride + 0), mk[0], c30);
-                _mm512_mask_storeu_ps(d.add(3 * dst_stride + 16), mk[1], c31);
-                _mm512_mask_storeu_ps(d.add(3 * dst_stride + 32), mk[2], c32);
-                _mm512_mask_storeu_ps(d.add(3 * dst_stride + 48), mk[3], c33);
-            }
-            if 4 < rows {
-                _mm512_mask_storeu_ps(d.add(4 * dst_stride + 0), mk[0], c40);
-                _mm512_mask_storeu_ps(d.add(4 * dst_stride + 16), mk[1], c41);
-                _mm512_mask_storeu_ps(d.add(4 * dst_stride + 32), mk[2], c42);
-                _mm512_mask_storeu_ps(d.add(4 * dst_stride + 48), mk[3], c43);
-            }
-            if 5 < rows {
-                _mm512_mask_storeu_ps(d.add(5 * dst_stride + 0), mk[0], c50);
-                _mm512_mask_storeu_ps(d.add(5 * dst_stride + 16), mk[1], c51);
-                _mm512_mask_storeu_ps(d.add(5 * dst_stride + 32), mk[2], c52);
-                _mm512_mask_storeu_ps(d.add(5 * dst_stride + 48), mk[3], c53);
-            }
         }
     }
 
