@@ -3,6 +3,7 @@
 //! ```text
 //! perf_probe gram T I V        Gram rate (2 threads) / faer 1-thread 1024³ GEMM rate, plus the 1-thread Gram rate
 //! perf_probe fit T I V RI RV   fit time / (GEMM flops ÷ in-run Gram rate); peak RSS / data size
+//! perf_probe fitratio T I V RI RV  the same ratio from $TT_REPS (default 10) fits interleaved with Gram passes
 //! perf_probe fitrep T I V RI RV $TT_REPS (default 6) fits in one process (phase times), then the Gram rate
 //! perf_probe basis T I V RI RV  the basis stage alone: fused last product against the transposing path
 //! perf_probe contract T RI RV  eq. 8 GB/s / parallel read-sum GB/s, f16 speed-up over f32
@@ -125,6 +126,45 @@ fn main() {
                 unfused[0],
                 unfused[unfused.len() / 2],
                 unfused[unfused.len() / 2] / fused[fused.len() / 2]
+            );
+        }
+        Some("fitratio") => {
+            // Fits and Gram passes of the same tensor, interleaved, so the host's drift affects both alike.
+            let (t, i, v) = (num(1).unwrap_or(196608), num(2).unwrap_or(21), num(3).unwrap_or(37));
+            let (ri, rv) = (num(4).unwrap_or(11), num(5).unwrap_or(37));
+            let d = support::low_rank_tensor(t, i, v);
+            let opts = FitOptions { ranks: Some(vec![ri, rv]), ..Default::default() };
+            let f = fit(&d, &opts).expect("fit");
+            let flops = support::fit_flops(t, [i, v], [ri, rv], f.stats.iterations);
+            drop(f);
+            let gflops = {
+                let fl: f64 = [i, v].iter().map(|&x| x as f64).sum::<f64>() * 2.0 * (t * i * v) as f64;
+                fl
+            };
+            let (mut fits, mut grams_t) = (Vec::new(), Vec::new());
+            for _ in 0..std::env::var("TT_REPS").ok().and_then(|s| s.parse().ok()).unwrap_or(10) {
+                let st = Instant::now();
+                drop(fit(&d, &opts).expect("fit"));
+                fits.push(st.elapsed().as_secs_f64());
+                let st = Instant::now();
+                drop(grams(Source::Data(&d)));
+                grams_t.push(st.elapsed().as_secs_f64());
+            }
+            let ratios: Vec<f64> = fits.iter().zip(&grams_t).map(|(f, g)| f / (flops / (gflops / g))).collect();
+            let med = |v: &[f64]| {
+                let mut w = v.to_vec();
+                w.sort_by(f64::total_cmp);
+                w[w.len() / 2]
+            };
+            println!(
+                "fitratio {t}x{i}x{v} ranks {ri}x{rv}: fit median {:.3}s, Gram pass median {:.3}s ({:.1} GFLOP/s); \
+                 per-pair ratios {:?} => RATIO median {:.2}, of medians {:.2}",
+                med(&fits),
+                med(&grams_t),
+                gflops / med(&grams_t) / 1e9,
+                ratios.iter().map(|r| (r * 100.0).round() / 100.0).collect::<Vec<_>>(),
+                med(&ratios),
+                med(&fits) / (flops / (gflops / med(&grams_t)))
             );
         }
         Some("fit") => {

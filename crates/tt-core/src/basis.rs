@@ -14,7 +14,8 @@ use crate::source::{transpose_f32, Source};
 /// layout, and its squared norm ‖T‖² = ‖Z‖² (accumulated in f64).
 ///
 /// The products are streamed over texel chunks in parallel, in the cheapest order; the last one writes each chunk's
-/// slice of the texel-major output directly (see [`LastProduct`]), so the only large allocation is the basis itself.
+/// slice of the texel-major output directly (a fused AVX-512 kernel where the CPU has one), so the only large
+/// allocation is the basis itself.
 pub fn tensortextures_basis(src: Source<'_>, u: &[DMatrix<f64>]) -> Result<(Basis, f64)> {
     let dims = src.factor_dims();
     if u.len() != dims.len() {
@@ -69,11 +70,12 @@ pub fn tensortextures_basis(src: Source<'_>, u: &[DMatrix<f64>]) -> Result<(Basi
 /// texel t for outer index o is the row vector `Y[o, :, t]ᵀ Û_n`: an AVX-512 tile ([`crate::tile`]) broadcasts 8
 /// texels' values of Y and multiplies them with rows of Û_n into a small staging tile, which is streamed to the
 /// basis with non-temporal stores (the basis is written once here and not read back, so its lines need not be
-/// fetched first; plain copies measured the same on the development machine). This replaces a factor-major product, its store and reload, and a transpose: alternating the
-/// two paths in one process (`perf_probe basis`, 196608 × 21 × 37 at 11 × 37), the basis stage took 0.128–0.143 s
-/// against 0.152–0.167 s. With n not innermost (an order chosen for its cost), or without AVX-512, the product goes
-/// into a block that is transposed; both paths give the same bits (same products, same order of fused
-/// multiply-adds).
+/// fetched first; plain copies measured the same on the development machine, and writing the tiles straight into
+/// the basis was 6–12% slower). This replaces a factor-major product, its store and reload, and a transpose.
+/// Alternating the two paths in one process (`perf_probe basis`, 196608 × 21 × 37 at 11 × 37, 16 Dec 2026), the
+/// median basis stage took 0.150–0.208 s against 0.198–0.255 s (1.22–1.39×). With n not innermost (an order
+/// chosen for its cost), or without AVX-512, the product goes into a block that is transposed; both paths give the
+/// same bits (the same products, and the same order of fused multiply-adds).
 struct LastProduct<'a> {
     proj: &'a Projection,
     /// Û_n as `I_n × jp` (columns padded with zeros to a multiple of 16), when the fused kernel runs.

@@ -3,6 +3,13 @@
 //! The basis is the one large allocation of a fit (up to gigabytes). An anonymous mapping advised for transparent
 //! huge pages is filled with 512× fewer page faults than a `Vec`, which the basis loop otherwise spends a third of
 //! its time on. Where huge pages are unavailable it is an ordinary mapping; where mapping fails, a `Vec`.
+//!
+//! Fresh memory is still the most variable part of a fit on a virtual machine. On the development VM (16 Dec 2026),
+//! touching a fresh 320 MB huge-page mapping took 0.03–0.54 s (0.06–0.12 s with 4 KiB pages), depending on whether
+//! the host still backed the guest's free pages. The basis stage of the 196608 × 21 × 37 fit at 11 × 37 took
+//! 0.12–0.23 s with a fresh basis and 0.09–0.10 s in an experiment that reused an already-touched one. The buffer is
+//! not cached across fits: a one-fit process (`tt fit`) could not gain from it, and a library should not hold
+//! hundreds of megabytes after its model is dropped.
 
 use memmap2::MmapMut;
 

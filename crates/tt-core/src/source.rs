@@ -71,8 +71,9 @@ pub(crate) fn transpose_into<T: Copy>(src: &[T], rows: usize, cols: usize, dst: 
 }
 
 /// `dst[j * rows + i] = src[i * cols + j]` for a `rows × cols` row-major `src`: 8 × 8 AVX register transposes
-/// where the CPU has AVX, the tiled scalar loop for the edges and elsewhere. The basis stage writes its whole
-/// output through this, so it runs at memory speed rather than one scalar store per value.
+/// where the CPU has AVX, the tiled scalar loop for the edges and elsewhere. It reads a stored basis back into
+/// factor-major blocks, and writes the basis where its fused last product does not apply (see `basis.rs`), at
+/// memory speed rather than one scalar store per value.
 pub(crate) fn transpose_f32(src: &[f32], rows: usize, cols: usize, dst: &mut [f32]) {
     assert!(src.len() >= rows * cols && dst.len() >= rows * cols, "transpose: buffers too small");
     #[cfg(target_arch = "x86_64")]
