@@ -29,6 +29,7 @@ pub(crate) fn supported() -> bool {
 
 /// The lane masks of a `width`-column tile of `16·N` lanes: vector v holds `min(16, width − 16v)` lanes (none
 /// below zero, all 16 from 16v + 16 on).
+#[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
 pub(crate) fn lane_masks<const N: usize>(width: usize) -> [u16; N] {
     let mut mk = [0u16; N];
     for (v, x) in mk.iter_mut().enumerate() {
