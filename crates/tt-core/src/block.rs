@@ -210,8 +210,16 @@ fn small_gemm(
 ///
 /// With `pack_parts`, each part's rows are first copied into a contiguous buffer (for strided blocks whose rows
 /// would conflict in the caches; see [`pack`]), and the AVX-512 kernel prefetches the next part into L2 while it
-/// multiplies the current one, so the copy reads from L2 rather than waiting on memory.
-pub(crate) fn gram_acc(b: &BlockRef<'_>, n: usize, acc: &mut [f64], scratch: &mut Vec<f32>, pack_parts: bool) {
+/// multiplies the current one, so the copy reads from L2 rather than waiting on memory. `part_buf` holds the copy
+/// (callers keep it across calls, so it is not allocated and zero-filled each time).
+pub(crate) fn gram_acc(
+    b: &BlockRef<'_>,
+    n: usize,
+    acc: &mut [f64],
+    scratch: &mut Vec<f32>,
+    part_buf: &mut Vec<f32>,
+    pack_parts: bool,
+) {
     let i_n = b.dims[n];
     scratch.clear();
     scratch.resize(i_n * i_n, 0.0);
@@ -224,7 +232,6 @@ pub(crate) fn gram_acc(b: &BlockRef<'_>, n: usize, acc: &mut [f64], scratch: &mu
             pieces.push((offset, stride, k0, KC.min(width - k0)));
         }
     });
-    let mut packed = Vec::new();
     let steps = syrk_tiles(kernel, i_n);
     for (p, &(offset, stride, k0, k)) in pieces.iter().enumerate() {
         if pack_parts {
@@ -233,7 +240,7 @@ pub(crate) fn gram_acc(b: &BlockRef<'_>, n: usize, acc: &mut [f64], scratch: &mu
                 None => Prefetch::none(),
             };
             let part = BlockRef { data: &data[offset + k0..], dims: &[i_n], cols: k, row_stride: stride };
-            let p = pack(&part, &mut packed);
+            let p = pack(&part, part_buf);
             let rows: Vec<&[f32]> = (0..i_n).map(|i| &p.data[i * p.row_stride..i * p.row_stride + k]).collect();
             syrk_lower(kernel, &rows, k, scratch, &mut next);
         } else {
@@ -925,7 +932,7 @@ mod tests {
                 (BlockRef { data: &wide, dims: &dims, cols, row_stride: rs }, false),
             ] {
                 let mut acc = vec![0f64; dims[n] * dims[n]];
-                gram_acc(&b, n, &mut acc, &mut Vec::new(), pack);
+                gram_acc(&b, n, &mut acc, &mut Vec::new(), &mut Vec::new(), pack);
                 for (a, w) in acc.iter().zip(&want) {
                     assert!((a - w).abs() < 1e-4, "mode {n}: {a} vs {w}");
                 }

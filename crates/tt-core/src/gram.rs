@@ -151,8 +151,8 @@ pub(crate) fn stream_grams(src: Source<'_>, modes: &[usize], proj: &[Projection]
         // Per-thread buffers, reused across chunks: allocating the packed piece per chunk zero-filled 1.8 MB each
         // time (86 MB per Gram pass of the 196608 × 21 × 37 tensor).
         .map_init(
-            || (Vec::new(), Vec::new(), Vec::new()),
-            |(bufs, scratch, packed), (t0, t1)| {
+            || (Vec::new(), Vec::new(), Vec::new(), Vec::new()),
+            |(bufs, scratch, packed, part_buf), (t0, t1)| {
                 src.with_block(t0, t1, |b| {
                     let projected = project(b, proj, bufs);
                     let b = projected.map_or(b, |p| p.as_ref());
@@ -169,7 +169,7 @@ pub(crate) fn stream_grams(src: Source<'_>, modes: &[usize], proj: &[Projection]
                         let sub = BlockRef { data: &b.data[k0..], cols: piece.min(b.cols - k0), ..b };
                         let sub = if whole { block::pack(&sub, packed) } else { sub };
                         for (acc, &n) in accs.iter_mut().zip(modes) {
-                            block::gram_acc(&sub, n, acc, scratch, !whole);
+                            block::gram_acc(&sub, n, acc, scratch, part_buf, !whole);
                         }
                     }
                     accs
