@@ -39,7 +39,7 @@ pub fn tensortextures_basis(src: Source<'_>, u: &[DMatrix<f64>]) -> Result<(Basi
     // At least one 64-texel tile of the mode-product kernel: with many images (6561 for the Bonn set) the budget
     // alone gives 16-texel chunks, which waste three quarters of the kernel's lanes and read every image row one
     // cache line at a time (the Bonn-size basis took 4.0 s at 16 texels against 2.7–2.8 s at 64). Wider chunks were
-    // slower for the paper shape (256 to 1024 texels against 128, 16 Dec 2026).
+    // no faster for the paper shape (256 to 1024 texels against 128, 16 Dec 2026).
     let chunk = block::chunk_size(scratch_per_texel(&src, &proj) + p, 1 << 18).max(64);
     let texels = src.texels();
     let mut storage = crate::buffer::LargeF32::zeroed(texels * p);
