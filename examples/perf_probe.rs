@@ -38,11 +38,20 @@ fn best_of(reps: usize, mut f: impl FnMut()) -> f64 {
     best
 }
 
-fn gram_rate(d: &tt_core::DataTensor, reps: usize) -> f64 {
+/// GEMM flops of one Gram pass over every factor mode: 2·T·F·ΣI_n.
+fn gram_flops(d: &tt_core::DataTensor) -> f64 {
     let (t, dims) = (d.texels() as f64, d.factor_dims());
     let f: f64 = dims.iter().map(|&x| x as f64).product();
-    let flops = 2.0 * t * f * dims.iter().map(|&x| x as f64).sum::<f64>();
-    flops / best_of(reps, || drop(grams(Source::Data(d)))) / 1e9
+    2.0 * t * f * dims.iter().map(|&x| x as f64).sum::<f64>()
+}
+
+fn gram_rate(d: &tt_core::DataTensor, reps: usize) -> f64 {
+    gram_flops(d) / best_of(reps, || drop(grams(Source::Data(d)))) / 1e9
+}
+
+/// `$TT_REPS`, or `default` (at least 1).
+fn reps(default: usize) -> usize {
+    std::env::var("TT_REPS").ok().and_then(|s| s.parse().ok()).unwrap_or(default).max(1)
 }
 
 fn main() {
@@ -86,7 +95,7 @@ fn main() {
             let (t, i, v) = (num(1).unwrap_or(196608), num(2).unwrap_or(21), num(3).unwrap_or(37));
             let (ri, rv) = (num(4).unwrap_or(11), num(5).unwrap_or(37));
             let d = support::low_rank_tensor(t, i, v);
-            for _ in 0..std::env::var("TT_REPS").ok().and_then(|s| s.parse().ok()).unwrap_or(6) {
+            for _ in 0..reps(6) {
                 let st = Instant::now();
                 let f = fit(&d, &FitOptions { ranks: Some(vec![ri, rv]), ..Default::default() }).expect("fit");
                 let el = st.elapsed().as_secs_f64();
@@ -137,12 +146,9 @@ fn main() {
             let f = fit(&d, &opts).expect("fit");
             let flops = support::fit_flops(t, [i, v], [ri, rv], f.stats.iterations);
             drop(f);
-            let gflops = {
-                let fl: f64 = [i, v].iter().map(|&x| x as f64).sum::<f64>() * 2.0 * (t * i * v) as f64;
-                fl
-            };
+            let gflops = gram_flops(&d);
             let (mut fits, mut grams_t) = (Vec::new(), Vec::new());
-            for _ in 0..std::env::var("TT_REPS").ok().and_then(|s| s.parse().ok()).unwrap_or(10) {
+            for _ in 0..reps(10) {
                 let st = Instant::now();
                 drop(fit(&d, &opts).expect("fit"));
                 fits.push(st.elapsed().as_secs_f64());

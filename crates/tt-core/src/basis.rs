@@ -73,7 +73,7 @@ pub fn tensortextures_basis(src: Source<'_>, u: &[DMatrix<f64>]) -> Result<(Basi
 /// fetched first; plain copies measured the same on the development machine, and writing the tiles straight into
 /// the basis was 6–12% slower). This replaces a factor-major product, its store and reload, and a transpose.
 /// Alternating the two paths in one process (`perf_probe basis`, 196608 × 21 × 37 at 11 × 37, 16 Dec 2026), the
-/// median basis stage took 0.150–0.208 s against 0.198–0.255 s (1.22–1.39×). With n not innermost (an order
+/// median basis stage took 0.130–0.208 s against 0.172–0.255 s (1.22–1.39×). With n not innermost (an order
 /// chosen for its cost), or without AVX-512, the product goes into a block that is transposed; both paths give the
 /// same bits (the same products, and the same order of fused multiply-adds).
 struct LastProduct<'a> {
@@ -88,7 +88,7 @@ impl<'a> LastProduct<'a> {
     fn new(proj: &'a Projection, modes: usize, fuse: bool) -> Self {
         let (j, i_n) = (proj.ut.nrows(), proj.ut.ncols());
         let jp = j.div_ceil(16) * 16;
-        let fused = (fuse && proj.mode + 1 == modes && kernel::supported()).then(|| {
+        let fused = (fuse && proj.mode + 1 == modes && crate::tile::supported()).then(|| {
             let mut m = vec![0f32; i_n * jp];
             for i in 0..i_n {
                 for r in 0..j {
@@ -164,11 +164,6 @@ mod kernel {
     /// cache line when the basis does, as non-temporal stores need.
     const TILE: usize = 16;
 
-    /// Whether the CPU runs the fused kernel.
-    pub(super) fn supported() -> bool {
-        tile::supported()
-    }
-
     /// `out[t·p + o·j + r] = Σ_i m[i·jp + r] · y[(o·i_n + i)·rs + t]` for `t < y.cols`, `o < outer`, `r < j`, with
     /// `p = outer·j` and `jp = j` rounded up to 16 (`m` is Û_n, `i_n × jp`, zero-padded); returns Σ out² in f64.
     ///
@@ -185,7 +180,7 @@ mod kernel {
     ) -> f64 {
         let (c, rs) = (y.cols, y.row_stride);
         let (jp, p) = (j.div_ceil(16) * 16, outer * j);
-        assert!(supported(), "last_product: AVX-512 required");
+        assert!(tile::supported(), "last_product: AVX-512 required");
         assert!(y.dims.iter().product::<usize>() == outer * i_n && i_n > 0 && j > 0, "last_product: shape");
         assert!(c == 0 || (outer * i_n - 1) * rs + c <= y.data.len(), "last_product: block out of bounds");
         assert!(m.len() >= i_n * jp && out.len() == c * p, "last_product: buffers too small");
@@ -198,15 +193,15 @@ mod kernel {
                 let base = o * i_n * rs + t0;
                 for g0 in (0..j).step_by(48) {
                     let w = (j - g0).min(48);
+                    #[cfg(target_arch = "x86_64")]
+                    let (mk, mp) = (tile::lane_masks::<4>(w), m[g0..].as_ptr());
                     let mut h = 0;
                     while h + 8 <= tt {
                         #[cfg(target_arch = "x86_64")]
                         {
                             let yp = y.data[base + h..].as_ptr();
                             let a: [*const f32; 8] = std::array::from_fn(|t| yp.wrapping_add(t));
-                            let mk = tile::lane_masks::<4>(w);
                             let d = st[h * p + o * j + g0..].as_mut_ptr();
-                            let mp = m[g0..].as_ptr();
                             // SAFETY: the CPU runs the tiles (asserted above). a[t] + i·rs is texel base + h + t
                             // (h + 8 <= tt) of row o·i_n + i < outer·i_n, inside the block (bounds asserted above);
                             // row i of m is read at g0 + c for unmasked c < w, inside its jp columns; stage rows

@@ -9,7 +9,7 @@
 //! the host still backed the guest's free pages: that VM reports freed 2 MB blocks back to its host (virtio-balloon
 //! free page reporting, `page_reporting_order` 9). Huge pages still won in the fit benchmark (0.30–0.33 s against
 //! 0.35–0.40 s with 4 KiB pages). The basis stage of the 196608 × 21 × 37 fit at 11 × 37 took
-//! 0.12–0.23 s with a fresh basis and 0.09–0.10 s in an experiment that reused an already-touched one. The buffer is
+//! 0.11–0.23 s with a fresh basis and 0.09–0.10 s in an experiment that reused an already-touched one. The buffer is
 //! not cached across fits: a one-fit process (`tt fit`) could not gain from it, and a library should not hold
 //! hundreds of megabytes after its model is dropped.
 
