@@ -8,6 +8,8 @@
 //! perf_probe basis T I V RI RV  the basis stage alone: fused last product against the transposing path
 //! perf_probe contract T RI RV  eq. 8 GB/s / parallel read-sum GB/s, f16 speed-up over f32
 //! perf_probe kernel            SYRK kernel on cache-resident data (Gram of 81 × 2·2048)
+//! perf_probe touch MB PAUSE_MS  first writes to fresh MB-sized mappings (2 threads), huge pages against 4 KiB
+//!                               pages, each mapping after a pause of PAUSE_MS (the basis's fresh-memory cost)
 //! ```
 //! Every ratio is against a reference measured in the same process; peak RSS is VmHWM, so run one `fit` per
 //! process.
@@ -226,6 +228,45 @@ fn main() {
                 t32 / t16
             );
         }
-        _ => eprintln!("usage: perf_probe gram|fit|contract|kernel ... (see the source)"),
+        Some("touch") => {
+            // What a fit's fresh basis costs before any arithmetic: a fresh anonymous mapping, advised (or not) for
+            // transparent huge pages as the basis is, with one byte written per 4 KiB by both threads.
+            let (mb, pause) = (num(1).unwrap_or(320), num(2).unwrap_or(0));
+            let bytes = mb << 20;
+            let (mut huge, mut small) = (Vec::new(), Vec::new());
+            for k in 0..2 * reps(6) {
+                std::thread::sleep(std::time::Duration::from_millis(pause as u64));
+                let mut map = memmap2::MmapMut::map_anon(bytes).expect("map");
+                if k % 2 == 0 {
+                    map.advise(memmap2::Advice::HugePage).expect("madvise");
+                }
+                let st = Instant::now();
+                let half = bytes.div_ceil(2);
+                rayon::scope(|s| {
+                    for part in map.chunks_mut(half) {
+                        s.spawn(move |_| part.iter_mut().step_by(4096).for_each(|b| *b = 1));
+                    }
+                });
+                let el = st.elapsed().as_secs_f64();
+                if k % 2 == 0 {
+                    huge.push(el)
+                } else {
+                    small.push(el)
+                }
+            }
+            let med = |v: &mut Vec<f64>| {
+                v.sort_by(f64::total_cmp);
+                v[v.len() / 2]
+            };
+            let (h, s4) = (med(&mut huge), med(&mut small));
+            println!(
+                "touch {mb} MB after {pause} ms: huge pages {:?} s, 4 KiB pages {:?} s => medians {h:.3} / {s4:.3} s, \
+                 RATIO huge/4KiB = {:.2}",
+                huge.iter().map(|x| (x * 1000.0).round() / 1000.0).collect::<Vec<_>>(),
+                small.iter().map(|x| (x * 1000.0).round() / 1000.0).collect::<Vec<_>>(),
+                h / s4
+            );
+        }
+        _ => eprintln!("usage: perf_probe gram|fit|fitratio|fitrep|basis|contract|kernel|touch ... (see the source)"),
     }
 }

@@ -4,14 +4,23 @@
 //! huge pages is filled with 512× fewer page faults than a `Vec`, which the basis loop otherwise spends a third of
 //! its time on. Where huge pages are unavailable it is an ordinary mapping; where mapping fails, a `Vec`.
 //!
-//! Fresh memory is still the most variable part of a fit on a virtual machine. On the development VM (16 Dec 2026),
-//! touching a fresh 320 MB huge-page mapping took 0.03–0.54 s (0.06–0.12 s with 4 KiB pages), depending on whether
-//! the host still backed the guest's free pages: that VM reports freed 2 MB blocks back to its host (virtio-balloon
-//! free page reporting, `page_reporting_order` 9). Huge pages still won in the fit benchmark (0.30–0.33 s against
-//! 0.35–0.40 s with 4 KiB pages). The basis stage of the 196608 × 21 × 37 fit at 11 × 37 took
-//! 0.11–0.23 s with a fresh basis and 0.09–0.10 s in an experiment that reused an already-touched one. The buffer is
-//! not cached across fits: a one-fit process (`tt fit`) could not gain from it, and a library should not hold
-//! hundreds of megabytes after its model is dropped.
+//! Fresh memory is still the most variable part of a fit on a virtual machine. The development VM reports freed
+//! 2 MB blocks back to its host (virtio-balloon free page reporting, `page_reporting_order` 9), a couple of seconds
+//! after they are freed; a huge page on such a block must be backed again by the host when it is first written.
+//! `perf_probe touch 320 PAUSE_MS` (fresh 320 MB mappings written by 2 threads, 16 Dec 2026) measured:
+//!
+//! | pause before each mapping | huge pages | 4 KiB pages |
+//! |---|---|---|
+//! | none (blocks freed just before are reused) | 0.028–0.52 s, mostly 0.03 | 0.070–0.086 s |
+//! | 3 s (the freed blocks have been reported) | 0.38–0.45 s | 0.072–0.096 s |
+//!
+//! Huge pages are kept because they did not lose on whole fits (16 Dec 2026, through a temporary switch): repeated
+//! fits of 196608 × 21 × 37 at 11 × 37 in one process took a median 0.32 s against 0.39 s (18 fits each), the
+//! Bonn-size fit's basis stage 2.7–3.1 s against 3.6–3.8 s, and one-shot `tt fit` runs on a 256² paper-grid folder
+//! showed no clear winner (basis stage 0.13–0.56 s against 0.20–0.27 s, four runs each). Without the host's free page reporting they are cheaper still (the 0.03 s row). The basis stage of
+//! the 11 × 37 fit took 0.09–0.10 s in an experiment that reused an already-touched buffer, against 0.11–0.28 s
+//! fresh. The buffer is not cached across fits: a one-fit process (`tt fit`) could not gain from it, and a library
+//! should not hold hundreds of megabytes after its model is dropped.
 
 use memmap2::MmapMut;
 
