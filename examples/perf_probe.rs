@@ -8,8 +8,8 @@
 //! perf_probe basis T I V RI RV  the basis stage alone: fused last product against the transposing path
 //! perf_probe contract T RI RV  eq. 8 GB/s / parallel read-sum GB/s, f16 speed-up over f32
 //! perf_probe kernel            SYRK kernel on cache-resident data (Gram of 81 × 2·2048)
-//! perf_probe touch MB PAUSE_MS  first writes to fresh MB-sized mappings (2 threads), huge pages against 4 KiB
-//!                               pages, each mapping after a pause of PAUSE_MS (the basis's fresh-memory cost)
+//! perf_probe touch MB PAUSE_MS  backing fresh MB-sized mappings (2 threads): huge or 4 KiB pages, written or
+//!                               populated, each after a pause of PAUSE_MS (the basis's fresh-memory cost)
 //! ```
 //! Every ratio is against a reference measured in the same process; peak RSS is VmHWM, so run one `fit` per
 //! process.
@@ -229,43 +229,47 @@ fn main() {
             );
         }
         Some("touch") => {
-            // What a fit's fresh basis costs before any arithmetic: a fresh anonymous mapping, advised (or not) for
-            // transparent huge pages as the basis is, with one byte written per 4 KiB by both threads.
+            // What a fit's fresh basis costs before any arithmetic: fresh anonymous mappings with huge or 4 KiB pages,
+            // backed by both threads either by writing one byte per 4 KiB or by MADV_POPULATE_WRITE (as the basis
+            // buffer is), in rotation.
             let (mb, pause) = (num(1).unwrap_or(320), num(2).unwrap_or(0));
             let bytes = mb << 20;
-            let (mut huge, mut small) = (Vec::new(), Vec::new());
-            for k in 0..2 * reps(6) {
+            let names = ["huge pages, written", "4 KiB, written", "huge pages, populated", "4 KiB, populated"];
+            let mut times = vec![Vec::new(); names.len()];
+            for k in 0..names.len() * reps(6) {
+                let v = k % names.len();
                 std::thread::sleep(std::time::Duration::from_millis(pause as u64));
                 let mut map = memmap2::MmapMut::map_anon(bytes).expect("map");
-                if k % 2 == 0 {
+                if v.is_multiple_of(2) {
                     map.advise(memmap2::Advice::HugePage).expect("madvise");
                 }
                 let st = Instant::now();
                 let half = bytes.div_ceil(2);
-                rayon::scope(|s| {
-                    for part in map.chunks_mut(half) {
-                        s.spawn(move |_| part.iter_mut().step_by(4096).for_each(|b| *b = 1));
-                    }
-                });
-                let el = st.elapsed().as_secs_f64();
-                if k % 2 == 0 {
-                    huge.push(el)
+                if v < 2 {
+                    rayon::scope(|s| {
+                        for part in map.chunks_mut(half) {
+                            s.spawn(move |_| part.iter_mut().step_by(4096).for_each(|b| *b = 1));
+                        }
+                    });
                 } else {
-                    small.push(el)
+                    let m = &map;
+                    rayon::scope(|s| {
+                        for off in [0, half] {
+                            s.spawn(move |_| {
+                                m.advise_range(memmap2::Advice::PopulateWrite, off, half.min(bytes - off))
+                                    .expect("MADV_POPULATE_WRITE (Linux 5.14+)")
+                            });
+                        }
+                    });
                 }
+                times[v].push(st.elapsed().as_secs_f64());
             }
-            let med = |v: &mut Vec<f64>| {
-                v.sort_by(f64::total_cmp);
-                v[v.len() / 2]
-            };
-            let (h, s4) = (med(&mut huge), med(&mut small));
-            println!(
-                "touch {mb} MB after {pause} ms: huge pages {:?} s, 4 KiB pages {:?} s => medians {h:.3} / {s4:.3} s, \
-                 RATIO huge/4KiB = {:.2}",
-                huge.iter().map(|x| (x * 1000.0).round() / 1000.0).collect::<Vec<_>>(),
-                small.iter().map(|x| (x * 1000.0).round() / 1000.0).collect::<Vec<_>>(),
-                h / s4
-            );
+            println!("touch {mb} MB after {pause} ms:");
+            for (name, t) in names.iter().zip(&mut times) {
+                let raw: Vec<f64> = t.iter().map(|x| (x * 1000.0).round() / 1000.0).collect();
+                t.sort_by(f64::total_cmp);
+                println!("  {name:22} median {:.3} s {raw:?}", t[t.len() / 2]);
+            }
         }
         _ => eprintln!("usage: perf_probe gram|fit|fitratio|fitrep|basis|contract|kernel|touch ... (see the source)"),
     }

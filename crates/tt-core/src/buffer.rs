@@ -1,38 +1,37 @@
 //! Large zeroed f32 buffers for the basis.
 //!
-//! The basis is the one large allocation of a fit (up to gigabytes). An anonymous mapping advised for transparent
-//! huge pages is filled with 512× fewer page faults than a `Vec`, which the basis loop otherwise spends a third of
-//! its time on. Where huge pages are unavailable it is an ordinary mapping; where mapping fails, a `Vec`.
+//! The basis is the one large allocation of a fit (up to gigabytes). It is an anonymous mapping of ordinary 4 KiB
+//! pages (advised `MADV_NOHUGEPAGE`, so also where transparent huge pages are on for every mapping), all backed up
+//! front (`MADV_POPULATE_WRITE`, Linux 5.14+, each rayon thread populating one part) before
+//! the basis loop writes it. Where populating is unsupported, the pages fault in as they are written; where mapping
+//! fails, the buffer is a `Vec`.
 //!
-//! The mapping is then backed in one go (`MADV_POPULATE_WRITE`, Linux 5.14+), each rayon thread populating one
-//! part, before the basis loop writes it. Faulting the pages in from inside that loop instead interrupts its kernels
-//! every 2 MB: each fault zeroes a huge page through the caches the loop is working in. Alternating the two in one
-//! session (16 Dec 2026, through the internal switch `TT_BASIS_NO_POPULATE`):
+//! Why populate: faulting the pages in from inside the basis loop interrupts its kernels, and each fault zeroes its
+//! page through the caches the loop is working in. With huge pages in both arms (16 Dec 2026, alternating in one
+//! session through the internal switch `TT_BASIS_NO_POPULATE`), populating gave a median basis stage of 0.144 s
+//! against 0.194 s (`perf_probe fitrep`, 196608 × 21 × 37 at 11 × 37, 18 fits each), and `perf_probe fitratio`
+//! medians of 1.43×, 1.45×, 1.56× and 1.54× against 1.50×, 1.72×, 1.92× and 1.65×.
 //!
-//! - `perf_probe fitrep` (196608 × 21 × 37 at 11 × 37, 18 fits each): median basis stage 0.144 s against 0.194 s;
-//! - `perf_probe fitratio`: fit / (GEMM flops ÷ in-run Gram rate), medians 1.43×, 1.45×, 1.56× and 1.54× against
-//!   1.50×, 1.72×, 1.92× and 1.65×;
-//! - `cargo bench --bench core -- "paper_21x37|paper_11x37"`: the same ratio 1.20× and 1.31× against 1.62× and
-//!   1.52×;
-//! - the Bonn-size fit (`perf_probe fit 196608 81 81 27 61`) and one-shot `tt fit` runs: no difference beyond the
-//!   noise.
+//! Why not transparent huge pages: on a virtual machine they have a slow case. The development VM reports freed 2 MB
+//! blocks back to its host (virtio-balloon free page reporting, `page_reporting_order` 9) a few seconds after they
+//! are freed, and a huge page on such a block must be backed again by the host when it is first written.
+//! `perf_probe touch 320 PAUSE_MS` (fresh 320 MB mappings backed by 2 threads, medians of 6, 16 Dec 2026):
 //!
-//! Fresh memory is still the most variable part of a fit on a virtual machine. The development VM reports freed
-//! 2 MB blocks back to its host (virtio-balloon free page reporting, `page_reporting_order` 9) a few seconds after
-//! they are freed, and a huge page on such a block must be backed again by the host when it is first written.
-//! `perf_probe touch 320 PAUSE_MS` (fresh 320 MB mappings written by 2 threads) measured:
+//! | pause before each mapping | huge, written | 4 KiB, written | huge, populated | 4 KiB, populated |
+//! |---|---|---|---|---|
+//! | none (blocks freed just before are reused) | 0.038 s (0.026–0.48) | 0.086 s | 0.028 s (0.025–0.082) | 0.059 s |
+//! | 3 s (the freed blocks have been reported) | 0.391 s | 0.093 s | 0.425 s | 0.055 s (0.049–0.061) |
 //!
-//! | pause before each mapping | huge pages | 4 KiB pages |
-//! |---|---|---|
-//! | none (blocks freed just before are reused) | 0.027–0.52 s, mostly 0.03 | 0.068–0.086 s |
-//! | 3 s (the freed blocks have been reported) | 0.38–0.45 s | 0.072–0.096 s |
+//! Populated 4 KiB pages cost about 0.03 s more than huge pages in the good case and 0.35 s less in the bad one,
+//! which whole fits hit often. Populated both ways, alternating in one session (through a temporary switch):
 //!
-//! Huge pages are kept because they did not lose on whole fits (the same day, through a temporary switch). Without
-//! populating, repeated fits of 196608 × 21 × 37 at 11 × 37 in one process took a median 0.32 s against 0.39 s with
-//! 4 KiB pages (18 fits each), the Bonn-size fit's basis stage 2.7–3.1 s against 3.6–3.8 s, and one-shot `tt fit`
-//! runs on a 256² folder of the paper's 777 directions showed no clear winner (basis stage 0.13–0.56 s against
-//! 0.20–0.27 s, four runs each). With populating, `perf_probe fitratio` gave medians of 1.40× and 1.54× against
-//! 1.73× and 1.52× with 4 KiB pages, whose fits had the same slow outliers (up to 3.9×).
+//! - `perf_probe fitratio`: per-pair ratios 1.26–1.68× with 4 KiB pages, against 1.24–4.03× with huge pages (medians
+//!   1.60× and 1.52× against 1.58× and 1.51×);
+//! - `cargo bench --bench core -- "paper_21x37|paper_11x37"`: `fit/paper_11x37` 245.6, 255.3 and 253.3 ms against
+//!   257.9, 261.9 and 258.7 ms;
+//! - the Bonn-size fit (`perf_probe fit 196608 81 81 27 61`): basis stage 3.06 and 2.99 s against 3.45 and 3.41 s;
+//! - one-shot `tt fit` on a 256² folder of the paper's 777 directions: basis stage 0.129–0.147 s against
+//!   0.120–0.413 s (four runs each).
 //!
 //! The buffer is not cached across fits: a one-fit process (`tt fit`) could not gain from it, and a library should
 //! not hold hundreds of megabytes after its model is dropped.
@@ -53,8 +52,9 @@ impl LargeF32 {
         let bytes = len.saturating_mul(4);
         if bytes >= 1 << 21 {
             if let Ok(map) = MmapMut::map_anon(bytes) {
+                // 4 KiB pages even where transparent huge pages are on for every mapping (see the module docs).
                 #[cfg(target_os = "linux")]
-                let _ = map.advise(memmap2::Advice::HugePage);
+                let _ = map.advise(memmap2::Advice::NoHugePage);
                 // `TT_BASIS_NO_POPULATE` leaves the pages to fault in (an internal knob for A/B probes, not an
                 // interface).
                 #[cfg(target_os = "linux")]
