@@ -53,7 +53,10 @@ fn bench_gram(c: &mut Criterion) {
 
 fn bench_fit(c: &mut Criterion) {
     let mut g = c.benchmark_group("fit");
-    g.sample_size(10).warm_up_time(Duration::from_millis(500)).measurement_time(Duration::from_secs(8));
+    // Criterion's default 3 s warm-up: the first fits of a process back their fresh 320 MB basis from memory the
+    // process has not used yet, which took up to 0.4 s more per fit on the development VM (see
+    // `crates/tt-core/src/buffer.rs`); a 0.5 s warm-up left them in the measurement.
+    g.sample_size(10).warm_up_time(Duration::from_secs(3)).measurement_time(Duration::from_secs(10));
     let (t, i, v) = (196608usize, 21usize, 37usize);
     let d = support::low_rank_tensor(t, i, v);
     for (ri, rv) in [(11usize, 37usize), (16, 27)] {
