@@ -23,10 +23,11 @@
 //! | 3 s (the freed blocks have been reported) | 0.391 s | 0.093 s | 0.425 s | 0.055 s (0.049–0.061) |
 //!
 //! Populated 4 KiB pages cost about 0.03 s more than huge pages in the good case and 0.35 s less in the bad one,
-//! which whole fits hit often. Populated both ways, alternating in one session (through a temporary switch):
+//! which whole fits hit often. Populated both ways, alternating in one session (through a temporary switch), the
+//! interleaved probe's medians slightly favoured huge pages and the other measurements favoured 4 KiB pages:
 //!
-//! - `perf_probe fitratio`: per-pair ratios 1.26–1.68× with 4 KiB pages, against 1.24–4.03× with huge pages (medians
-//!   1.60× and 1.52× against 1.58× and 1.51×);
+//! - `perf_probe fitratio`, four runs each: medians 1.73×, 1.52×, 1.60× and 1.52× with 4 KiB pages, against
+//!   1.40×, 1.54×, 1.58× and 1.51× with huge pages, and 5 of 40 pairs above 2.5× with either;
 //! - `cargo bench --bench core -- "paper_21x37|paper_11x37"`: `fit/paper_11x37` 245.6, 255.3 and 253.3 ms against
 //!   257.9, 261.9 and 258.7 ms;
 //! - the Bonn-size fit (`perf_probe fit 196608 81 81 27 61`): basis stage 3.06 and 2.99 s against 3.45 and 3.41 s;
