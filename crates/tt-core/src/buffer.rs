@@ -2,15 +2,16 @@
 //!
 //! The basis is the one large allocation of a fit (up to gigabytes). It is an anonymous mapping of ordinary 4 KiB
 //! pages (advised `MADV_NOHUGEPAGE`, so also where transparent huge pages are on for every mapping), all backed up
-//! front (`MADV_POPULATE_WRITE`, Linux 5.14+, each rayon thread populating one part) before
-//! the basis loop writes it. Where populating is unsupported, the pages fault in as they are written; where mapping
-//! fails, the buffer is a `Vec`.
+//! front (`MADV_POPULATE_WRITE`, Linux 5.14+, each rayon thread populating one part) before the basis loop writes
+//! it. Where populating is unsupported, the pages fault in as they are written; where mapping fails, the buffer is
+//! a `Vec`.
 //!
 //! Why populate: faulting the pages in from inside the basis loop interrupts its kernels, and each fault zeroes its
 //! page through the caches the loop is working in. With huge pages in both arms (16 Dec 2026, alternating in one
 //! session through the internal switch `TT_BASIS_NO_POPULATE`), populating gave a median basis stage of 0.144 s
 //! against 0.194 s (`perf_probe fitrep`, 196608 × 21 × 37 at 11 × 37, 18 fits each), and `perf_probe fitratio`
-//! medians of 1.43×, 1.45×, 1.56× and 1.54× against 1.50×, 1.72×, 1.92× and 1.65×.
+//! medians of 1.43×, 1.45×, 1.56× and 1.54× against 1.50×, 1.72×, 1.92× and 1.65×. Without populating, 4 KiB
+//! pages were slower still: repeated fits took a median 0.39 s against 0.32 s with huge pages (18 fits each).
 //!
 //! Why not transparent huge pages: on a virtual machine they have a slow case. The development VM reports freed 2 MB
 //! blocks back to its host (virtio-balloon free page reporting, `page_reporting_order` 9) a few seconds after they
