@@ -51,6 +51,13 @@ fn gram_rate(d: &tt_core::DataTensor, reps: usize) -> f64 {
     gram_flops(d) / best_of(reps, || drop(grams(Source::Data(d)))) / 1e9
 }
 
+/// The median of `v` (the upper one for an even count); `v` must not be empty.
+fn median(v: &[f64]) -> f64 {
+    let mut w = v.to_vec();
+    w.sort_by(f64::total_cmp);
+    w[w.len() / 2]
+}
+
 /// `$TT_REPS`, or `default` (at least 1).
 fn reps(default: usize) -> usize {
     std::env::var("TT_REPS").ok().and_then(|s| s.parse().ok()).unwrap_or(default).max(1)
@@ -127,16 +134,15 @@ fn main() {
                     unfused.push(el)
                 }
             }
-            fused.sort_by(f64::total_cmp);
-            unfused.sort_by(f64::total_cmp);
+            let min = |v: &[f64]| v.iter().copied().fold(f64::INFINITY, f64::min);
             println!(
                 "basis {t}x{i}x{v} ranks {ri}x{rv}: fused min {:.3}s median {:.3}s; transposing min {:.3}s median {:.3}s \
                  => RATIO transposing/fused (median) = {:.2}",
-                fused[0],
-                fused[fused.len() / 2],
-                unfused[0],
-                unfused[unfused.len() / 2],
-                unfused[unfused.len() / 2] / fused[fused.len() / 2]
+                min(&fused),
+                median(&fused),
+                min(&unfused),
+                median(&unfused),
+                median(&unfused) / median(&fused)
             );
         }
         Some("fitratio") => {
@@ -159,20 +165,15 @@ fn main() {
                 grams_t.push(st.elapsed().as_secs_f64());
             }
             let ratios: Vec<f64> = fits.iter().zip(&grams_t).map(|(f, g)| f / (flops / (gflops / g))).collect();
-            let med = |v: &[f64]| {
-                let mut w = v.to_vec();
-                w.sort_by(f64::total_cmp);
-                w[w.len() / 2]
-            };
             println!(
                 "fitratio {t}x{i}x{v} ranks {ri}x{rv}: fit median {:.3}s, Gram pass median {:.3}s ({:.1} GFLOP/s); \
                  per-pair ratios {:?} => RATIO median {:.2}, of medians {:.2}",
-                med(&fits),
-                med(&grams_t),
-                gflops / med(&grams_t) / 1e9,
+                median(&fits),
+                median(&grams_t),
+                gflops / median(&grams_t) / 1e9,
                 ratios.iter().map(|r| (r * 100.0).round() / 100.0).collect::<Vec<_>>(),
-                med(&ratios),
-                med(&fits) / (flops / (gflops / med(&grams_t)))
+                median(&ratios),
+                median(&fits) / (flops / (gflops / median(&grams_t)))
             );
         }
         Some("fit") => {
@@ -265,10 +266,9 @@ fn main() {
                 times[v].push(st.elapsed().as_secs_f64());
             }
             println!("touch {mb} MB after {pause} ms:");
-            for (name, t) in names.iter().zip(&mut times) {
+            for (name, t) in names.iter().zip(&times) {
                 let raw: Vec<f64> = t.iter().map(|x| (x * 1000.0).round() / 1000.0).collect();
-                t.sort_by(f64::total_cmp);
-                println!("  {name:22} median {:.3} s {raw:?}", t[t.len() / 2]);
+                println!("  {name:22} median {:.3} s {raw:?}", median(t));
             }
         }
         _ => eprintln!("usage: perf_probe gram|fit|fitratio|fitrep|basis|contract|kernel|touch ... (see the source)"),

@@ -130,7 +130,7 @@ pub(crate) fn mode_dot_into(b: &BlockRef<'_>, n: usize, m: MatRef<'_, f32>, out:
     let i_n = b.dims[n];
     let (cols, rs) = (b.cols, b.row_stride);
     let outer: usize = b.dims[..n].iter().product();
-    let simd = small_gemm_supported();
+    let simd = crate::tile::supported();
     let mrow: Vec<f32> = (0..j * i_n).map(|k| m[(k / i_n, k % i_n)]).collect();
     // One strided product `dst (J × width) = M · src (I_n × width)` per part.
     let mut part = |src_off: usize, src_stride: usize, dst_off: usize, dst_stride: usize, width: usize| {
@@ -153,20 +153,9 @@ pub(crate) fn mode_dot_into(b: &BlockRef<'_>, n: usize, m: MatRef<'_, f32>, out:
     }
 }
 
-fn small_gemm_supported() -> bool {
-    #[cfg(target_arch = "x86_64")]
-    {
-        SyrkKernel::Avx512.supported()
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    {
-        false
-    }
-}
-
 /// `dst[dst_off + r·dst_stride + c] = Σ_i m[r·i_n + i] · src[src_off + i·src_stride + c]` for `r < j`, `c < width`
 /// (a small matrix times a strided block with unit column stride). Bounds are checked here, before the AVX-512
-/// kernel runs; callers must have checked [`small_gemm_supported`].
+/// kernel runs; callers must have checked [`crate::tile::supported`].
 #[allow(clippy::too_many_arguments)]
 fn small_gemm(
     m: &[f32],
@@ -186,7 +175,7 @@ fn small_gemm(
     assert!(m.len() >= j * i_n && i_n > 0, "small_gemm: matrix too small");
     assert!(src_off + (i_n - 1) * src_stride + width <= src.len(), "small_gemm: source out of bounds");
     assert!(dst_off + (j - 1) * dst_stride + width <= dst.len(), "small_gemm: destination out of bounds");
-    assert!(small_gemm_supported(), "small_gemm: AVX-512 required");
+    assert!(crate::tile::supported(), "small_gemm: AVX-512 required");
     #[cfg(target_arch = "x86_64")]
     // SAFETY: AVX-512F/VL are supported (asserted above), and every access lies inside the bounds checked above.
     unsafe {
@@ -880,7 +869,7 @@ mod tests {
 
     #[test]
     fn small_gemm_matches_f64_reference() {
-        if !small_gemm_supported() {
+        if !crate::tile::supported() {
             return;
         }
         let buf: Vec<f32> = (0..100_000).map(|k| ((k * 7919 % 1009) as f32 - 504.0) / 300.0).collect();
