@@ -5,14 +5,15 @@
 //!   81 tensor, i.e. the 81 × 1,990,656 unfoldings), `paper_21x37` (196608 × 21 × 37). Throughput = GEMM flops
 //!   (2·T·F·ΣI_n for the Grams), printed as elements/s ≈ FLOP/s.
 //! - `fit`: the whole fit of a 196608 × 21 × 37 low-rank + noise tensor at ranks 11×37 (no HOOI: one mode is
-//!   truncated) and 16×27 (HOOI, `max_iter` fixed to 3 so the work does not depend on convergence).
+//!   truncated) and 16×27 (HOOI, `max_iter` fixed to 3 so the work does not depend on convergence). Each returned
+//!   model is dropped outside the timed section.
 //! - `contract`: eq. 8 on a 196608 × 27 × 61 basis (1.3 GB f32): `read_sum` (a parallel SIMD sum of the same bytes:
 //!   the reference), `f32`, `f16` (throughput in f32-equivalent bytes, so the f16 speed-up is the rate ratio).
 //!
 //! `cargo bench --bench core` (a few minutes on 2 cores); `examples/perf_probe.rs` prints the ratios directly.
 mod support;
 
-use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
+use criterion::{criterion_group, criterion_main, BatchSize, BenchmarkId, Criterion, Throughput};
 use std::hint::black_box;
 use std::time::Duration;
 use tt_core::fit::{fit, FitOptions};
@@ -63,8 +64,11 @@ fn bench_fit(c: &mut Criterion) {
         let opts = FitOptions { ranks: Some(vec![ri, rv]), max_iter: 3, tol: 0.0 };
         let sweeps = if ri < i && rv < v { 3 } else { 0 };
         g.throughput(Throughput::Elements(support::fit_flops(t, [i, v], [ri, rv], sweeps) as u64));
+        // The fit is timed, not the freeing of the model it returns: dropping the 320 MB basis (unmapping 78,000
+        // pages) took about 0.01 s, 4% of a fit, and `PerIteration` drops each model outside the timed section
+        // before the next fit starts (criterion's `iter_with_large_drop` could hold several models at once).
         g.bench_function(BenchmarkId::from_parameter(format!("paper_{ri}x{rv}")), |b| {
-            b.iter(|| black_box(fit(&d, &opts).expect("fit")))
+            b.iter_batched(|| (), |()| fit(&d, &opts).expect("fit"), BatchSize::PerIteration)
         });
     }
     g.finish();

@@ -108,7 +108,10 @@ fn main() {
                 let st = Instant::now();
                 let f = fit(&d, &FitOptions { ranks: Some(vec![ri, rv]), ..Default::default() }).expect("fit");
                 let el = st.elapsed().as_secs_f64();
-                println!("fit {el:.3}s decompose {:.3}s basis {:.3}s", f.timings.decompose, f.timings.basis);
+                let (dec, bas) = (f.timings.decompose, f.timings.basis);
+                let st = Instant::now();
+                drop(f);
+                println!("fit {el:.3}s decompose {dec:.3}s basis {bas:.3}s; drop {:.4}s", st.elapsed().as_secs_f64());
             }
             println!("gram rate {:.1}", gram_rate(&d, 3));
         }
@@ -155,20 +158,25 @@ fn main() {
             let flops = support::fit_flops(t, [i, v], [ri, rv], f.stats.iterations);
             drop(f);
             let gflops = gram_flops(&d);
-            let (mut fits, mut grams_t) = (Vec::new(), Vec::new());
+            let (mut fits, mut grams_t, mut drops) = (Vec::new(), Vec::new(), Vec::new());
             for _ in 0..reps(10) {
+                // The fit is timed without freeing its model (as in the criterion bench); the drop is reported.
                 let st = Instant::now();
-                drop(fit(&d, &opts).expect("fit"));
+                let f = fit(&d, &opts).expect("fit");
                 fits.push(st.elapsed().as_secs_f64());
+                let st = Instant::now();
+                drop(f);
+                drops.push(st.elapsed().as_secs_f64());
                 let st = Instant::now();
                 drop(grams(Source::Data(&d)));
                 grams_t.push(st.elapsed().as_secs_f64());
             }
             let ratios: Vec<f64> = fits.iter().zip(&grams_t).map(|(f, g)| f / (flops / (gflops / g))).collect();
             println!(
-                "fitratio {t}x{i}x{v} ranks {ri}x{rv}: fit median {:.3}s, Gram pass median {:.3}s ({:.1} GFLOP/s); \
-                 per-pair ratios {:?} => RATIO median {:.2}, of medians {:.2}",
+                "fitratio {t}x{i}x{v} ranks {ri}x{rv}: fit median {:.3}s (model drop {:.4}s), Gram pass median {:.3}s \
+                 ({:.1} GFLOP/s); per-pair ratios {:?} => RATIO median {:.2}, of medians {:.2}",
                 median(&fits),
+                median(&drops),
                 median(&grams_t),
                 gflops / median(&grams_t) / 1e9,
                 ratios.iter().map(|r| (r * 100.0).round() / 100.0).collect::<Vec<_>>(),

@@ -80,7 +80,10 @@ mod x86 {
                         )+
                     }
                 }
-                let mut s = _mm512_setzero_pd();
+                // Squares are summed in eight independent chains (low and high halves of each of up to four
+                // column vectors): one chain through all R·NV accumulators made this epilogue a serial run of
+                // 2·R·NV dependent f64 FMAs, as long as a third of the tile's main loop.
+                let mut sq = [_mm512_setzero_pd(); 8];
                 $(
                     if $a < rows {
                         $(
@@ -92,13 +95,17 @@ mod x86 {
                                 let hi = _mm512_cvtps_pd(_mm256_castpd_ps(_mm512_extractf64x4_pd::<1>(
                                     _mm512_castps_pd($acc),
                                 )));
-                                s = _mm512_fmadd_pd(lo, lo, s);
-                                s = _mm512_fmadd_pd(hi, hi, s);
+                                sq[2 * $v] = _mm512_fmadd_pd(lo, lo, sq[2 * $v]);
+                                sq[2 * $v + 1] = _mm512_fmadd_pd(hi, hi, sq[2 * $v + 1]);
                             }
                         )+
                     }
                 )+
-                s
+                let s = [
+                    _mm512_add_pd(_mm512_add_pd(sq[0], sq[1]), _mm512_add_pd(sq[2], sq[3])),
+                    _mm512_add_pd(_mm512_add_pd(sq[4], sq[5]), _mm512_add_pd(sq[6], sq[7])),
+                ];
+                _mm512_add_pd(s[0], s[1])
             }
         };
     }
