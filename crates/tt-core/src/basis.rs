@@ -78,8 +78,10 @@ pub fn tensortextures_basis(src: Source<'_>, u: &[DMatrix<f64>]) -> Result<(Basi
 /// same bits (the same products, and the same order of fused multiply-adds).
 struct LastProduct<'a> {
     proj: &'a Projection,
-    /// Û_n as `I_n × jp` (columns padded with zeros to a multiple of 16), when the fused kernel runs.
-    fused: Option<Vec<f32>>,
+    /// Û_n as `I_n × jp` (columns padded with zeros to a multiple of 16), when the fused kernel runs. A block, so
+    /// that its rows start on cache lines: the kernel loads each row as whole vectors, and a 16-byte-aligned `Vec`
+    /// could leave each of those loads spanning two lines.
+    fused: Option<block::Block>,
 }
 
 impl<'a> LastProduct<'a> {
@@ -89,13 +91,16 @@ impl<'a> LastProduct<'a> {
         let (j, i_n) = (proj.ut.nrows(), proj.ut.ncols());
         let jp = j.div_ceil(16) * 16;
         let fused = (fuse && proj.mode + 1 == modes && crate::tile::supported()).then(|| {
-            let mut m = vec![0f32; i_n * jp];
+            let mut b = block::Block::new();
+            b.reshape(&[i_n], jp);
+            let m = b.values_mut();
+            m.fill(0.0);
             for i in 0..i_n {
                 for r in 0..j {
                     m[i * jp + r] = proj.ut[(r, i)];
                 }
             }
-            m
+            b
         });
         Self { proj, fused }
     }
@@ -109,7 +114,7 @@ impl<'a> LastProduct<'a> {
         let p = y.dims.iter().product::<usize>() / i_n * j;
         let out = &mut out[..c * p];
         match &self.fused {
-            Some(m) => kernel::last_product(y, outer, i_n, m, j, out, stage),
+            Some(m) => kernel::last_product(y, outer, i_n, m.values(), j, out, stage),
             None => {
                 block::mode_dot_into(y, self.proj.mode, self.proj.ut.as_ref(), tmp);
                 // tmp is `p × c` (factor-major); the basis wants `c × p` (texel-major).
