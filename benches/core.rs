@@ -4,9 +4,10 @@
 //! - `gram`: `gemm_square_1t` (faer f32 1024³, `Par::Seq`: the reference), `bonn_81x81` (Grams of a 24576 × 81 ×
 //!   81 tensor, i.e. the 81 × 1,990,656 unfoldings), `paper_21x37` (196608 × 21 × 37). Throughput = GEMM flops
 //!   (2·T·F·ΣI_n for the Grams), printed as elements/s ≈ FLOP/s.
-//! - `fit`: the whole fit of a 196608 × 21 × 37 low-rank + noise tensor at ranks 11×37 (no HOOI: one mode is
-//!   truncated) and 16×27 (HOOI, `max_iter` fixed to 3 so the work does not depend on convergence). Each returned
-//!   model is dropped outside the timed section.
+//! - `fit`: `gram_pass_21x37` (the Grams of the tensor below, measured again next to the fits: the reference of
+//!   the fit ratio), then the whole fit of a 196608 × 21 × 37 low-rank + noise tensor at ranks 11×37 (no HOOI: one
+//!   mode is truncated) and 16×27 (HOOI, `max_iter` fixed to 3 so the work does not depend on convergence). Each
+//!   returned model is dropped outside the timed section.
 //! - `contract`: eq. 8 on a 196608 × 27 × 61 basis (1.3 GB f32): `read_sum` (a parallel SIMD sum of the same bytes:
 //!   the reference), `f32`, `f16` (throughput in f32-equivalent bytes, so the f16 speed-up is the rate ratio).
 //!
@@ -60,6 +61,10 @@ fn bench_fit(c: &mut Criterion) {
     g.sample_size(10).warm_up_time(Duration::from_secs(3)).measurement_time(Duration::from_secs(10));
     let (t, i, v) = (196608usize, 21usize, 37usize);
     let d = support::low_rank_tensor(t, i, v);
+    // The fit ratio's reference, measured in this group just before the fits: the Gram pass of the same tensor, so
+    // that a change in the host's speed between the `gram` group and this one does not enter the ratio.
+    g.throughput(Throughput::Elements(gram_flops(t, &[i, v])));
+    g.bench_function("gram_pass_21x37", |b| b.iter(|| black_box(grams(Source::Data(&d)))));
     for (ri, rv) in [(11usize, 37usize), (16, 27)] {
         let opts = FitOptions { ranks: Some(vec![ri, rv]), max_iter: 3, tol: 0.0 };
         let sweeps = if ri < i && rv < v { 3 } else { 0 };
