@@ -35,6 +35,12 @@
 //! - one-shot `tt fit` on a 256² folder of the paper's 777 directions: basis stage 0.129–0.147 s against
 //!   0.120–0.413 s (four runs each).
 //!
+//! Fresh memory can be slow to back with either page size. In a new process, whose first allocations come from
+//! memory the VM reported to its host long before, populating the 4 KiB basis took 0.45 s and 0.43 s in the first
+//! two fits, 0.19 s in the third, and 0.046–0.053 s from then on (`TT_REPS=8 perf_probe fitrep`, timing the
+//! populate call, 16 Dec 2026). The benches warm up for this; a one-fit process such as `tt fit` pays it when the
+//! host has taken the memory back.
+//!
 //! The buffer is not cached across fits: a one-fit process (`tt fit`) could not gain from it, and a library should
 //! not hold hundreds of megabytes after its model is dropped.
 
