@@ -81,8 +81,10 @@ mod x86 {
                     }
                 }
                 // Squares are summed in eight independent chains (low and high halves of each of up to four
-                // column vectors): one chain through all R·NV accumulators made this epilogue a serial run of
-                // 2·R·NV dependent f64 FMAs, as long as a third of the tile's main loop.
+                // column vectors). One chain through all R·NV accumulators made this epilogue a serial run of
+                // 2·R·NV dependent f64 FMAs: about 190 cycles of latency for the 8 × 48 tile, against about 450
+                // for its 37-step main loop in the basis (an estimate from the FMA latency; the last product alone
+                // ran 6% faster with the split, 16 Dec 2026).
                 let mut sq = [_mm512_setzero_pd(); 8];
                 $(
                     if $a < rows {
