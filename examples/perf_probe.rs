@@ -249,9 +249,9 @@ fn main() {
                 let v = k % names.len();
                 std::thread::sleep(std::time::Duration::from_millis(pause as u64));
                 let mut map = memmap2::MmapMut::map_anon(bytes).expect("map");
-                if v.is_multiple_of(2) {
-                    map.advise(memmap2::Advice::HugePage).expect("madvise");
-                }
+                // Advised either way, as the basis buffer is (transparent huge pages may be on for every mapping).
+                let advice = if v.is_multiple_of(2) { memmap2::Advice::HugePage } else { memmap2::Advice::NoHugePage };
+                map.advise(advice).expect("madvise");
                 let st = Instant::now();
                 let half = bytes.div_ceil(2);
                 if v < 2 {

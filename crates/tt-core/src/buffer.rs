@@ -16,14 +16,15 @@
 //! Why not transparent huge pages: on a virtual machine they have a slow case. The development VM reports freed 2 MB
 //! blocks back to its host (virtio-balloon free page reporting, `page_reporting_order` 9) a few seconds after they
 //! are freed, and a huge page on such a block must be backed again by the host when it is first written.
-//! `perf_probe touch 320 PAUSE_MS` (fresh 320 MB mappings backed by 2 threads, medians of 6, 16 Dec 2026):
+//! `perf_probe touch 320 PAUSE_MS` (fresh 320 MB mappings advised for huge or 4 KiB pages and backed by 2 threads,
+//! medians of 6, 16 Dec 2026, 06:20):
 //!
 //! | pause before each mapping | huge, written | 4 KiB, written | huge, populated | 4 KiB, populated |
 //! |---|---|---|---|---|
-//! | none (blocks freed just before are reused) | 0.038 s (0.026–0.48) | 0.086 s | 0.028 s (0.025–0.082) | 0.059 s |
-//! | 3 s (the freed blocks have been reported) | 0.391 s | 0.093 s | 0.425 s | 0.055 s (0.049–0.061) |
+//! | none (blocks freed just before are reused) | 0.028 s (0.027–0.45) | 0.074 s | 0.028 s (0.025–0.038) | 0.057 s |
+//! | 3 s (the freed blocks have been reported) | 0.451 s | 0.097 s | 0.443 s | 0.078 s (0.047–0.103) |
 //!
-//! Populated 4 KiB pages cost about 0.03 s more than huge pages in the good case and 0.35 s less in the bad one,
+//! Populated 4 KiB pages cost about 0.03 s more than huge pages in the good case and 0.37 s less in the bad one,
 //! which whole fits hit often. Populated both ways, alternating in one session (through a temporary switch), the
 //! interleaved probe's medians slightly favoured huge pages and the other measurements favoured 4 KiB pages:
 //!
