@@ -12,9 +12,11 @@
 //!   the reference), `f32`, `f16` (throughput in f32-equivalent bytes, so the f16 speed-up is the rate ratio).
 //!
 //! `cargo bench --bench core` (a few minutes on 2 cores); `examples/perf_probe.rs` prints the ratios directly.
+//! Take each ratio from the medians in `target/criterion/<group>/<bench>/new/estimates.json`: criterion prints the
+//! mean, or a regression slope, which the host's outliers move.
 mod support;
 
-use criterion::{criterion_group, criterion_main, BatchSize, BenchmarkId, Criterion, Throughput};
+use criterion::{criterion_group, criterion_main, BatchSize, BenchmarkId, Criterion, SamplingMode, Throughput};
 use std::hint::black_box;
 use std::time::Duration;
 use tt_core::fit::{fit, FitOptions};
@@ -58,7 +60,13 @@ fn bench_fit(c: &mut Criterion) {
     // Criterion's default 3 s warm-up: the first fits of a process back their fresh 320 MB basis from memory the
     // process has not used yet, which took up to 0.4 s more per fit on the development VM (see
     // `crates/tt-core/src/buffer.rs`); a 0.5 s warm-up left them in the measurement.
-    g.sample_size(10).warm_up_time(Duration::from_secs(3)).measurement_time(Duration::from_secs(10));
+    // Flat sampling (the same number of fits in every sample) and 20 samples: a fit that finds cold memory can take
+    // twice as long as the others, so compare the medians (criterion's `estimates.json`), which such outliers do
+    // not move. With linear sampling the printed estimate is a regression slope, which they do.
+    g.sampling_mode(SamplingMode::Flat)
+        .sample_size(20)
+        .warm_up_time(Duration::from_secs(3))
+        .measurement_time(Duration::from_secs(15));
     let (t, i, v) = (196608usize, 21usize, 37usize);
     let d = support::low_rank_tensor(t, i, v);
     // The fit ratio's reference, measured in this group just before the fits: the Gram pass of the same tensor, so

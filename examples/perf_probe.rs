@@ -5,7 +5,8 @@
 //! perf_probe fit T I V RI RV   fit time / (GEMM flops ÷ in-run Gram rate); peak RSS / data size
 //! perf_probe fitratio T I V RI RV  the same ratio from $TT_REPS (default 10) fits interleaved with Gram passes
 //! perf_probe fitrep T I V RI RV $TT_REPS (default 6) fits in one process (phase times), then the Gram rate
-//! perf_probe basis T I V RI RV  the basis stage alone: fused last product against the transposing path
+//! perf_probe basis T I V RI RV  the basis stage alone, $TT_REPS (default 12) runs alternating with the internal
+//!                               switches $TT_AB (default TT_BASIS_UNFUSED: the transposing path) unset and set
 //! perf_probe contract T RI RV  eq. 8 GB/s / parallel read-sum GB/s, f16 speed-up over f32
 //! perf_probe kernel            SYRK kernel on cache-resident data (Gram of 81 × 2·2048)
 //! perf_probe touch MB PAUSE_MS  backing fresh MB-sized mappings (2 threads): huge or 4 KiB pages, written or
@@ -122,11 +123,15 @@ fn main() {
             let d = support::low_rank_tensor(t, i, v);
             let f = fit(&d, &FitOptions { ranks: Some(vec![ri, rv]), ..Default::default() }).expect("fit");
             let (mut fused, mut unfused) = (Vec::new(), Vec::new());
-            for k in 0..12 {
-                if k % 2 == 0 {
-                    std::env::remove_var("TT_BASIS_UNFUSED");
-                } else {
-                    std::env::set_var("TT_BASIS_UNFUSED", "1");
+            let var = std::env::var("TT_AB").unwrap_or("TT_BASIS_UNFUSED".into());
+            let vars: Vec<String> = var.split(',').map(String::from).collect();
+            for k in 0..reps(12) {
+                for v in &vars {
+                    if k % 2 == 0 {
+                        std::env::remove_var(v);
+                    } else {
+                        std::env::set_var(v, "1");
+                    }
                 }
                 let st = Instant::now();
                 drop(tt_core::basis::tensortextures_basis(Source::Data(&d), &f.u).expect("basis"));
@@ -139,8 +144,8 @@ fn main() {
             }
             let min = |v: &[f64]| v.iter().copied().fold(f64::INFINITY, f64::min);
             println!(
-                "basis {t}x{i}x{v} ranks {ri}x{rv}: fused min {:.3}s median {:.3}s; transposing min {:.3}s median {:.3}s \
-                 => RATIO transposing/fused (median) = {:.2}",
+                "basis {t}x{i}x{v} ranks {ri}x{rv}: {var} unset min {:.3}s median {:.3}s; set min {:.3}s median {:.3}s \
+                 => RATIO set/unset (median) = {:.2}",
                 min(&fused),
                 median(&fused),
                 min(&unfused),

@@ -118,7 +118,7 @@ fn eq3_error_is_exact_and_within_eq4_bound() {
         );
         assert!(eq3 <= f.stats.error_bound_sq * (1.0 + 1e-9), "ranks {ranks:?}: eq. 4 bound violated");
         // ‖D‖² − ‖T‖² (from the stored basis) agrees as well.
-        assert!(((f.stats.data_norm_sq - f.basis_norm_sq) - eq3).abs() <= 1e-4 * f.stats.data_norm_sq);
+        assert!(((f.stats.data_norm_sq - f.basis.norm_sq()) - eq3).abs() <= 1e-4 * f.stats.data_norm_sq);
     }
 }
 
@@ -138,7 +138,7 @@ fn hooi_error_never_increases_and_improves_on_truncated_nmode_svd() {
     assert!(t.error_sq <= t.errors[0]);
     // The truncated N-mode SVD's error (entry 0) computed independently from an explicit reconstruction.
     let u0: Vec<DMatrix<f64>> = svd.u.iter().zip([3, 4]).map(|(u, r)| u.columns(0, r).into_owned()).collect();
-    let (b, _) = tensortextures_basis(Source::Data(&d), &u0).unwrap();
+    let b = tensortextures_basis(Source::Data(&d), &u0).unwrap();
     let tt = basis_to_tensor(&b).unwrap();
     let dh = multi_mode_dot(&tt, &[(1, &u0[0]), (2, &u0[1])]).unwrap();
     let explicit: f64 =

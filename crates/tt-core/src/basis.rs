@@ -11,12 +11,12 @@ use crate::model::{Basis, BasisValues};
 use crate::source::{transpose_f32, Source};
 
 /// Computes the basis T = D ×₂ Û_2ᵀ ⋯ ×_N Û_Nᵀ (eq. 7) for mode matrices `u[n]` (`I_n × R_n`), in texel-major
-/// layout, and its squared norm ‖T‖² = ‖Z‖² (accumulated in f64).
+/// layout.
 ///
 /// The products are streamed over texel chunks in parallel, in the cheapest order; the last one writes each chunk's
 /// slice of the texel-major output directly (a fused AVX-512 kernel where the CPU has one), so the only large
 /// allocation is the basis itself.
-pub fn tensortextures_basis(src: Source<'_>, u: &[DMatrix<f64>]) -> Result<(Basis, f64)> {
+pub fn tensortextures_basis(src: Source<'_>, u: &[DMatrix<f64>]) -> Result<Basis> {
     let dims = src.factor_dims();
     if u.len() != dims.len() {
         return Err(TtError::Shape { arg: "u", detail: format!("{} mode matrices for {} modes", u.len(), dims.len()) });
@@ -44,23 +44,18 @@ pub fn tensortextures_basis(src: Source<'_>, u: &[DMatrix<f64>]) -> Result<(Basi
     let texels = src.texels();
     let mut storage = crate::buffer::LargeF32::zeroed(texels * p);
     let values = storage.as_mut_slice();
-    let norms: Vec<f64> = values
-        .par_chunks_mut(chunk * p)
-        .enumerate()
-        .map_init(
-            || (Vec::new(), block::Block::new(), Vec::new()),
-            |(bufs, tmp, stage), (k, out)| {
-                let t0 = k * chunk;
-                let t1 = (t0 + chunk).min(texels);
-                src.with_block(t0, t1, |b| {
-                    let y = prepare(b, first, bufs);
-                    last.apply(&y, out, tmp, stage)
-                })
-            },
-        )
-        .collect();
-    let norm_sq = norms.iter().sum();
-    Ok((Basis::new(texels, ranks, BasisValues::F32(std::sync::Arc::new(storage)))?, norm_sq))
+    values.par_chunks_mut(chunk * p).enumerate().for_each_init(
+        || (Vec::new(), block::Block::new(), Vec::new()),
+        |(bufs, tmp, stage), (k, out)| {
+            let t0 = k * chunk;
+            let t1 = (t0 + chunk).min(texels);
+            src.with_block(t0, t1, |b| {
+                let y = prepare(b, first, bufs);
+                last.apply(&y, out, tmp, stage)
+            })
+        },
+    );
+    Basis::new(texels, ranks, BasisValues::F32(std::sync::Arc::new(storage)))
 }
 
 /// The last mode product of eq. (7), `Y ×_n Û_nᵀ`, written straight into the texel-major basis.
@@ -68,8 +63,9 @@ pub fn tensortextures_basis(src: Source<'_>, u: &[DMatrix<f64>]) -> Result<(Basi
 /// The products before it leave a factor-major block Y (one row of texels per factor multi-index), but the basis
 /// stores each texel's coefficients together (the layout eq. 8 reads). When n is the innermost mode, the output of
 /// texel t for outer index o is the row vector `Y[o, :, t]ᵀ Û_n`: an AVX-512 tile ([`crate::tile`]) broadcasts 8
-/// texels' values of Y and multiplies them with rows of Û_n into a small staging tile, which is streamed to the
-/// basis with non-temporal stores (the basis is written once here and not read back, so its lines need not be
+/// texels' values of Y and multiplies them with rows of Û_n into a small staging tile (the few columns past the
+/// last full vector, 5 of 37 for the paper's views, go through a tile with texels in the lanes), which is streamed
+/// to the basis with non-temporal stores (the basis is written once here and not read back, so its lines need not be
 /// fetched first; plain copies measured the same on the development machine, and writing the tiles straight into
 /// the basis was 6–12% slower). This replaces a factor-major product, its store and reload, and a transpose.
 /// Alternating the two paths in one process (`perf_probe basis`, 196608 × 21 × 37 at 11 × 37, 16 Dec 2026), the
@@ -105,8 +101,8 @@ impl<'a> LastProduct<'a> {
         Self { proj, fused }
     }
 
-    /// Writes `y ×_n Û_nᵀ` texel-major into `out` (`y.cols × p` values) and returns its squared norm (f64).
-    fn apply(&self, y: &BlockRef<'_>, out: &mut [f32], tmp: &mut block::Block, stage: &mut Vec<f32>) -> f64 {
+    /// Writes `y ×_n Û_nᵀ` texel-major into `out` (`y.cols × p` values).
+    fn apply(&self, y: &BlockRef<'_>, out: &mut [f32], tmp: &mut block::Block, stage: &mut Vec<f32>) {
         let c = y.cols;
         let (j, i_n) = (self.proj.ut.nrows(), self.proj.ut.ncols());
         let outer: usize = y.dims[..self.proj.mode].iter().product();
@@ -119,7 +115,6 @@ impl<'a> LastProduct<'a> {
                 block::mode_dot_into(y, self.proj.mode, self.proj.ut.as_ref(), tmp);
                 // tmp is `p × c` (factor-major); the basis wants `c × p` (texel-major).
                 transpose_f32(tmp.values(), p, c, out);
-                block::norm_sq(&tmp.as_ref())
             }
         }
     }
@@ -169,8 +164,17 @@ mod kernel {
     /// cache line when the basis does, as non-temporal stores need.
     const TILE: usize = 16;
 
+    /// Whether the `rem` columns past the last full vector of `J` go through [`tile::texel_lanes`] (16 texels in
+    /// the lanes, then scattered) rather than a vector of 16 column lanes, for a product over `i_n` and `p`
+    /// values per texel. That saves `i_n·(16 − rem)` of the tiles' multiply-adds per texel row of 16, at two per
+    /// cycle, and costs `rem` scatters of 16 lanes (about 10 cycles each on the development machine). The rule
+    /// keeps a margin of about 2.5: it holds for the paper's 37 views (rem 5) and fails for 61 (rem 13).
+    pub(super) fn use_texel_lanes(rem: usize, i_n: usize, p: usize) -> bool {
+        (1..=8).contains(&rem) && i_n * (16 - rem) >= 24 * rem && TILE * p <= i32::MAX as usize
+    }
+
     /// `out[t·p + o·j + r] = Σ_i m[i·jp + r] · y[(o·i_n + i)·rs + t]` for `t < y.cols`, `o < outer`, `r < j`, with
-    /// `p = outer·j` and `jp = j` rounded up to 16 (`m` is Û_n, `i_n × jp`, zero-padded); returns Σ out² in f64.
+    /// `p = outer·j` and `jp = j` rounded up to 16 (`m` is Û_n, `i_n × jp`, zero-padded).
     ///
     /// Panics (before any unsafe code) if the buffers are too small or the CPU lacks the kernel: internal
     /// invariants.
@@ -182,22 +186,24 @@ mod kernel {
         j: usize,
         out: &mut [f32],
         stage: &mut Vec<f32>,
-    ) -> f64 {
+    ) {
         let (c, rs) = (y.cols, y.row_stride);
         let (jp, p) = (j.div_ceil(16) * 16, outer * j);
         assert!(tile::supported(), "last_product: AVX-512 required");
         assert!(y.dims.iter().product::<usize>() == outer * i_n && i_n > 0 && j > 0, "last_product: shape");
         assert!(c == 0 || (outer * i_n - 1) * rs + c <= y.data.len(), "last_product: block out of bounds");
         assert!(m.len() >= i_n * jp && out.len() == c * p, "last_product: buffers too small");
+        let rem = j % 16;
+        let lanes = use_texel_lanes(rem, i_n, p);
         let st = block::aligned(stage, TILE * p);
-        let mut tail_sq = 0f64;
-        let mut nsq = [0f64; 8];
         for t0 in (0..c).step_by(TILE) {
             let tt = (c - t0).min(TILE);
+            // Columns below jv go through the 8 × 16·NV tiles, the rest (in full tiles only) through texel lanes.
+            let jv = if tt == TILE && lanes { j - rem } else { j };
             for o in 0..outer {
                 let base = o * i_n * rs + t0;
-                for g0 in (0..j).step_by(48) {
-                    let w = (j - g0).min(48);
+                for g0 in (0..jv).step_by(48) {
+                    let w = (jv - g0).min(48);
                     #[cfg(target_arch = "x86_64")]
                     let (mk, mp) = (tile::lane_masks::<4>(w), m[g0..].as_ptr());
                     let mut h = 0;
@@ -211,16 +217,13 @@ mod kernel {
                             // (h + 8 <= tt) of row o·i_n + i < outer·i_n, inside the block (bounds asserted above);
                             // row i of m is read at g0 + c for unmasked c < w, inside its jp columns; stage rows
                             // h + t < TILE are written at o·j + g0 + c, c < w, inside their p columns.
-                            let s = unsafe {
-                                tile::lanes_f64(match w.div_ceil(16) {
-                                    1 => tile::t8x1::<true>(&a, rs, mp, jp, i_n, &mk, d, p, 8),
-                                    2 => tile::t8x2::<true>(&a, rs, mp, jp, i_n, &mk, d, p, 8),
-                                    _ => tile::t8x3::<true>(&a, rs, mp, jp, i_n, &mk, d, p, 8),
-                                })
+                            unsafe {
+                                match w.div_ceil(16) {
+                                    1 => tile::t8x1(&a, rs, mp, jp, i_n, &mk, d, p, 8),
+                                    2 => tile::t8x2(&a, rs, mp, jp, i_n, &mk, d, p, 8),
+                                    _ => tile::t8x3(&a, rs, mp, jp, i_n, &mk, d, p, 8),
+                                }
                             };
-                            for (x, v) in nsq.iter_mut().zip(s) {
-                                *x += v;
-                            }
                         }
                         h += 8;
                     }
@@ -233,9 +236,22 @@ mod kernel {
                                 s = y.data[base + i * rs + tx].mul_add(m[i * jp + g0 + r], s);
                             }
                             st[tx * p + o * j + g0 + r] = s;
-                            tail_sq += f64::from(s) * f64::from(s);
                         }
                     }
+                }
+            }
+            #[cfg(target_arch = "x86_64")]
+            if jv < j {
+                let st = &mut *st;
+                match rem {
+                    1 => remainder::<8, 1>(y, t0, i_n, m, j, st),
+                    2 => remainder::<8, 2>(y, t0, i_n, m, j, st),
+                    3 => remainder::<8, 3>(y, t0, i_n, m, j, st),
+                    4 => remainder::<6, 4>(y, t0, i_n, m, j, st),
+                    5 => remainder::<4, 5>(y, t0, i_n, m, j, st),
+                    6 => remainder::<4, 6>(y, t0, i_n, m, j, st),
+                    7 => remainder::<3, 7>(y, t0, i_n, m, j, st),
+                    _ => remainder::<3, 8>(y, t0, i_n, m, j, st),
                 }
             }
             let dst = &mut out[t0 * p..(t0 + tt) * p];
@@ -254,7 +270,37 @@ mod kernel {
         unsafe {
             std::arch::x86_64::_mm_sfence()
         };
-        nsq.iter().sum::<f64>() + tail_sq
+    }
+
+    /// The last `S` columns of J (`m` is Û_n, padded to rows of J rounded up to 16) for the full tile at texel `t0`
+    /// of the block `y` (`outer·i_n` rows), written into the staging tile `st`: `G` outer indices per
+    /// [`tile::texel_lanes`] call, with accumulators for G·S vectors (at most 24, as the other tiles).
+    #[cfg(target_arch = "x86_64")]
+    fn remainder<const G: usize, const S: usize>(
+        y: &BlockRef<'_>,
+        t0: usize,
+        i_n: usize,
+        m: &[f32],
+        j: usize,
+        st: &mut [f32],
+    ) {
+        let outer = y.dims.iter().product::<usize>() / i_n;
+        let (rs, p, jp, jv) = (y.row_stride, outer * j, j.div_ceil(16) * 16, j - S);
+        assert!(tile::supported() && TILE * p <= i32::MAX as usize, "remainder: AVX-512 and an i32 lane stride");
+        assert!(S <= j && t0 + TILE <= y.cols && st.len() >= TILE * p && m.len() >= i_n * jp, "remainder: bounds");
+        assert!(outer > 0 && (outer * i_n - 1) * rs + y.cols <= y.data.len(), "remainder: block out of bounds");
+        let (yb, sb) = (y.data.as_ptr(), st.as_mut_ptr());
+        for o0 in (0..outer).step_by(G) {
+            let rows = (outer - o0).min(G);
+            // Indices past outer repeat the last one (valid pointers; their results are not stored).
+            let o = |g: usize| (o0 + g).min(outer - 1);
+            let yp: [*const f32; G] = std::array::from_fn(|g| yb.wrapping_add(o(g) * i_n * rs + t0));
+            let dp: [*mut f32; G] = std::array::from_fn(|g| sb.wrapping_add(o(g) * j + jv));
+            // SAFETY: the CPU runs the tiles (asserted above). yp[g] + i·rs + l is texel t0 + l < t0 + TILE <= cols
+            // of row o·i_n + i < outer·i_n, inside the block (asserted above); m is read at i·jp + jv + s < i·jp + j;
+            // the staging tile is written at o·j + jv + s + l·p < TILE·p; and 15·p < TILE·p fits in an i32.
+            unsafe { tile::texel_lanes::<G, S>(&yp, rs, m.as_ptr().wrapping_add(jv), jp, i_n, &dp, p, rows) };
+        }
     }
 }
 
@@ -271,10 +317,31 @@ mod tests {
     #[test]
     fn fused_last_product_matches_the_transposing_path_and_an_f64_reference() {
         // (outer, I_n, J, texels, row stride): a BTF-like 11 × 37 chunk, two column groups (J > 48), a single
-        // partial vector, texel counts that leave partial 8- and 16-texel tiles, and a strided block.
-        for &(outer, i_n, j, c, rs) in
-            &[(11, 37, 37, 45, 45), (2, 61, 53, 16, 16), (1, 5, 3, 7, 7), (3, 20, 16, 64, 64), (4, 9, 30, 24, 40)]
-        {
+        // partial vector, texel counts that leave partial 8- and 16-texel tiles, and a strided block; then each
+        // count of remainder columns (J mod 16) that goes through texel lanes, with partial groups of outer
+        // indices, and with no full vector at all (J < 16).
+        let cases = [
+            (11, 37, 37, 45, 45),
+            (2, 61, 53, 16, 16),
+            (1, 5, 3, 7, 7),
+            (3, 20, 16, 64, 64),
+            (4, 9, 30, 24, 40),
+            (9, 30, 17, 48, 48),
+            (13, 30, 34, 16, 16),
+            (2, 40, 35, 16, 16),
+            (7, 25, 20, 32, 32),
+            (5, 20, 5, 32, 40),
+            (5, 30, 38, 32, 32),
+            (3, 40, 7, 16, 16),
+            (7, 30, 24, 33, 40),
+        ];
+        for rem in 1..=8 {
+            assert!(
+                cases.iter().any(|&(o, i, j, c, _)| j % 16 == rem && c >= 16 && kernel::use_texel_lanes(rem, i, o * j)),
+                "no case for {rem} remainder columns"
+            );
+        }
+        for &(outer, i_n, j, c, rs) in &cases {
             let data: Vec<f32> = (0..outer * i_n * rs).map(|k| rnd(k + 7 * c)).collect();
             let dims = [outer, i_n];
             let y = BlockRef { data: &data, dims: &dims, cols: c, row_stride: rs };
@@ -284,26 +351,22 @@ mod tests {
             let run = |fuse: bool| {
                 let mut out = vec![f32::NAN; c * p];
                 let (mut tmp, mut stage) = (block::Block::new(), Vec::new());
-                let nsq = LastProduct::new(&proj, 2, fuse).apply(&y, &mut out, &mut tmp, &mut stage);
-                (out, nsq)
+                LastProduct::new(&proj, 2, fuse).apply(&y, &mut out, &mut tmp, &mut stage);
+                out
             };
-            let (a, na) = run(true);
-            let (b, nb) = run(false);
+            let (a, b) = (run(true), run(false));
             assert!(a.iter().zip(&b).all(|(x, y)| x.to_bits() == y.to_bits()), "paths differ at {outer}×{i_n}→{j}");
-            let mut ref_sq = 0f64;
             for t in 0..c {
                 for o in 0..outer {
                     for r in 0..j {
                         let e: f64 = (0..i_n)
                             .map(|i| f64::from(data[(o * i_n + i) * rs + t]) * f64::from(proj.ut[(r, i)]))
                             .sum();
-                        ref_sq += e * e;
                         let got = f64::from(a[t * p + o * j + r]);
                         assert!((got - e).abs() <= 1e-5 * (1.0 + e.abs()), "({t}, {o}, {r}): {got} against {e}");
                     }
                 }
             }
-            assert!((na - ref_sq).abs() <= 1e-5 * ref_sq && (nb - ref_sq).abs() <= 1e-5 * ref_sq, "{na} {nb} {ref_sq}");
         }
     }
 
@@ -321,19 +384,16 @@ mod tests {
         assert!(lp.fused.is_none());
         let mut out = vec![f32::NAN; c * j * s];
         let (mut tmp, mut stage) = (block::Block::new(), Vec::new());
-        let nsq = lp.apply(&y, &mut out, &mut tmp, &mut stage);
-        let mut ref_sq = 0f64;
+        lp.apply(&y, &mut out, &mut tmp, &mut stage);
         for t in 0..c {
             for r in 0..j {
                 for v in 0..s {
                     let e: f64 =
                         (0..i_n).map(|i| f64::from(data[(i * s + v) * c + t]) * f64::from(proj.ut[(r, i)])).sum();
-                    ref_sq += e * e;
                     let got = f64::from(out[t * j * s + r * s + v]);
                     assert!((got - e).abs() <= 1e-5 * (1.0 + e.abs()), "({t}, {r}, {v}): {got} against {e}");
                 }
             }
         }
-        assert!((nsq - ref_sq).abs() <= 1e-5 * ref_sq);
     }
 }

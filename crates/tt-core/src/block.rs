@@ -374,25 +374,6 @@ fn aligned_start(buf: &mut Vec<f32>, len: usize) -> usize {
     (buf.as_ptr() as usize).wrapping_neg() % 64 / 4
 }
 
-/// The squared Frobenius norm of a block, in f64 (eight independent accumulators, so the loop vectorises).
-pub(crate) fn norm_sq(b: &BlockRef<'_>) -> f64 {
-    let rows: usize = b.dims.iter().product();
-    let mut acc = [0f64; 8];
-    for f in 0..rows {
-        let row = &b.data[f * b.row_stride..f * b.row_stride + b.cols];
-        let mut it = row.chunks_exact(8);
-        for c in &mut it {
-            for k in 0..8 {
-                acc[k] += f64::from(c[k]) * f64::from(c[k]);
-            }
-        }
-        for (k, &x) in it.remainder().iter().enumerate() {
-            acc[k] += f64::from(x) * f64::from(x);
-        }
-    }
-    acc.iter().sum()
-}
-
 /// Texel chunk boundaries: fixed-size ranges, independent of the thread count (so results are bit-reproducible).
 pub(crate) fn chunks(texels: usize, chunk: usize) -> Vec<(usize, usize)> {
     let chunk = chunk.max(1);
@@ -717,7 +698,7 @@ mod x86 {
                 // SAFETY: AVX-512F/VL are available (caller's contract); mp[r] is read at i < i_n inside a row of m;
                 // src rows i < i_n and dst rows r0 + r < j are accessed at the unmasked lanes c0 + c < width only.
                 unsafe {
-                    crate::tile::t6x4::<false>(
+                    crate::tile::t6x4(
                         &mp,
                         1,
                         src.add(c0),

@@ -70,8 +70,6 @@ pub struct Fit {
     pub stats: FitStats,
     /// ‖D − D̂‖² of the truncated N-mode SVD and after each HOOI sweep.
     pub errors: Vec<f64>,
-    /// ‖T‖² as computed from the stored basis (a cross-check of eq. 3: ‖D‖² − ‖T‖² ≈ error).
-    pub basis_norm_sq: f64,
     /// Stage timings.
     pub timings: Timings,
 }
@@ -124,7 +122,7 @@ pub fn fit_source(src: Source<'_>, opts: &FitOptions, progress: &(dyn Fn(FitStag
     progress(FitStage::Truncated { iterations: tr.iterations, error_sq: tr.error_sq });
     let decompose = start.elapsed().as_secs_f64();
     let start = Instant::now();
-    let (basis, basis_norm_sq) = tensortextures_basis(src, &tr.u)?;
+    let basis = tensortextures_basis(src, &tr.u)?;
     progress(FitStage::Basis);
     let stats = FitStats {
         data_norm_sq: svd.norm_sq,
@@ -137,7 +135,6 @@ pub fn fit_source(src: Source<'_>, opts: &FitOptions, progress: &(dyn Fn(FitStag
         basis,
         stats,
         errors: tr.errors,
-        basis_norm_sq,
         svd,
         timings: Timings { decompose, basis: start.elapsed().as_secs_f64() },
     })
@@ -184,7 +181,7 @@ pub fn compress(
             FactorMode { name: m.name.clone(), directions: m.directions.clone(), u, sigma: m.sigma.clone() }
         })
         .collect::<Vec<_>>();
-    let (basis, _) = tensortextures_basis(src, &rot)?;
+    let basis = tensortextures_basis(src, &rot)?;
     progress(FitStage::Basis);
     let full_rank = model.modes.iter().all(|m| m.rank() == m.samples());
     let error_bound_sq = if full_rank {
