@@ -125,9 +125,11 @@ fn main() {
             let (mut fused, mut unfused) = (Vec::new(), Vec::new());
             let var = std::env::var("TT_AB").unwrap_or("TT_BASIS_UNFUSED".into());
             let vars: Vec<String> = var.split(',').map(String::from).collect();
+            // In the order ABBA, so neither arm always runs right after the other's drop.
+            let a_arm = |k: usize| k % 4 == 0 || k % 4 == 3;
             for k in 0..reps(12) {
                 for v in &vars {
-                    if k % 2 == 0 {
+                    if a_arm(k) {
                         std::env::remove_var(v);
                     } else {
                         std::env::set_var(v, "1");
@@ -136,7 +138,7 @@ fn main() {
                 let st = Instant::now();
                 drop(tt_core::basis::tensortextures_basis(Source::Data(&d), &f.u).expect("basis"));
                 let el = st.elapsed().as_secs_f64();
-                if k % 2 == 0 {
+                if a_arm(k) {
                     fused.push(el)
                 } else {
                     unfused.push(el)
