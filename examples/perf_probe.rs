@@ -126,7 +126,7 @@ fn main() {
             let var = std::env::var("TT_AB").unwrap_or("TT_BASIS_UNFUSED".into());
             let vars: Vec<String> = var.split(',').map(String::from).collect();
             // In the order ABBA, so neither arm always runs right after the other's drop.
-            let a_arm = |k: usize| k % 4 == 0 || k % 4 == 3;
+            let a_arm = |k: usize| matches!(k % 4, 0 | 3);
             for k in 0..reps(12) {
                 for v in &vars {
                     if a_arm(k) {

@@ -69,7 +69,7 @@ pub fn tensortextures_basis(src: Source<'_>, u: &[DMatrix<f64>]) -> Result<Basis
 /// fetched first; plain copies measured the same on the development machine, and writing the tiles straight into
 /// the basis was 6–12% slower). This replaces a factor-major product, its store and reload, and a transpose.
 /// Alternating the two paths in one process (`perf_probe basis`, 196608 × 21 × 37 at 11 × 37, 16 Dec 2026), the
-/// median basis stage took 0.130–0.208 s against 0.172–0.255 s (1.22–1.39×). With n not innermost (an order
+/// median basis stage took 0.143 and 0.149 s against 0.196 and 0.206 s (1.37× and 1.38×). With n not innermost (an order
 /// chosen for its cost), or without AVX-512, the product goes into a block that is transposed; both paths give the
 /// same bits (the same products, and the same order of fused multiply-adds).
 struct LastProduct<'a> {
@@ -168,7 +168,9 @@ mod kernel {
     /// the lanes, then scattered) rather than a vector of 16 column lanes, for a product over `i_n` and `p`
     /// values per texel. That saves `i_n·(16 − rem)` of the tiles' multiply-adds per texel row of 16, at two per
     /// cycle, and costs `rem` scatters of 16 lanes (about 10 cycles each on the development machine). The rule
-    /// keeps a margin of about 2.5: it holds for the paper's 37 views (rem 5) and fails for 61 (rem 13).
+    /// keeps a margin of about 2.5: it holds for the paper's 37 views (rem 5) and fails for 61 (rem 13). For the
+    /// paper's shape at 11 × 37, the kernels of the last product took 15.8 % of a `perf record` of `perf_probe
+    /// basis` (8 × 32 tiles 12.6 %, texel lanes 3.1 %), against 18.6 % for 8 × 48 tiles alone (16 Dec 2026).
     pub(super) fn use_texel_lanes(rem: usize, i_n: usize, p: usize) -> bool {
         (1..=8).contains(&rem) && i_n * (16 - rem) >= 24 * rem && TILE * p <= i32::MAX as usize
     }
