@@ -172,7 +172,10 @@ mod kernel {
     /// paper's shape at 11 × 37, the kernels of the last product took 15.8 % of a `perf record` of `perf_probe
     /// basis` (8 × 32 tiles 12.6 %, texel lanes 3.1 %), against 18.6 % for 8 × 48 tiles alone (16 Dec 2026).
     pub(super) fn use_texel_lanes(rem: usize, i_n: usize, p: usize) -> bool {
-        (1..=8).contains(&rem) && i_n * (16 - rem) >= 24 * rem && TILE * p <= i32::MAX as usize
+        cfg!(target_arch = "x86_64")
+            && (1..=8).contains(&rem)
+            && i_n * (16 - rem) >= 24 * rem
+            && TILE * p <= i32::MAX as usize
     }
 
     /// `out[t·p + o·j + r] = Σ_i m[i·jp + r] · y[(o·i_n + i)·rs + t]` for `t < y.cols`, `o < outer`, `r < j`, with
@@ -337,7 +340,8 @@ mod tests {
             (3, 40, 7, 16, 16),
             (7, 30, 24, 33, 40),
         ];
-        for rem in 1..=8 {
+        // (The cases cover every remainder count the texel lanes take; they take none off x86-64.)
+        for rem in (1..=8).filter(|_| cfg!(target_arch = "x86_64")) {
             assert!(
                 cases.iter().any(|&(o, i, j, c, _)| j % 16 == rem && c >= 16 && kernel::use_texel_lanes(rem, i, o * j)),
                 "no case for {rem} remainder columns"
