@@ -123,7 +123,9 @@ mod x86 {
     /// The last product of the basis ([`crate::basis`]) uses it for the few columns past the last full vector of
     /// the 8 × 16·NV tiles (5 of 37 for the paper's views), which those tiles would compute in a vector of 16
     /// lanes: here each product is one lane of a full vector. Each accumulator sums its products over i in order,
-    /// from zero, with fused multiply-adds, as the tiles do, so both give the same bits.
+    /// from zero, with fused multiply-adds, as the tiles do, so both give the same bits. Its accumulators are an
+    /// array with constant bounds (at most 24 vectors), which the compiler does keep in registers: the
+    /// disassembly of the 8 × 3 instance has no stack access in its loop.
     ///
     /// # Safety
     /// AVX-512F must be available. For every `g < G` (not only `g < rows`), `y[g]` must be readable at
