@@ -117,12 +117,12 @@ fn main() {
             println!("gram rate {:.1}", gram_rate(&d, 3));
         }
         Some("basis") => {
-            // The basis stage alone, alternating the fused last product with the transposing path in one process.
+            // The basis stage alone, with internal switches ($TT_AB; default: the transposing path) unset and set.
             let (t, i, v) = (num(1).unwrap_or(196608), num(2).unwrap_or(21), num(3).unwrap_or(37));
             let (ri, rv) = (num(4).unwrap_or(11), num(5).unwrap_or(37));
             let d = support::low_rank_tensor(t, i, v);
             let f = fit(&d, &FitOptions { ranks: Some(vec![ri, rv]), ..Default::default() }).expect("fit");
-            let (mut fused, mut unfused) = (Vec::new(), Vec::new());
+            let (mut unset, mut set) = (Vec::new(), Vec::new());
             let var = std::env::var("TT_AB").unwrap_or("TT_BASIS_UNFUSED".into());
             let vars: Vec<String> = var.split(',').map(String::from).collect();
             // In the order ABBA, so neither arm always runs right after the other's drop.
@@ -139,20 +139,20 @@ fn main() {
                 drop(tt_core::basis::tensortextures_basis(Source::Data(&d), &f.u).expect("basis"));
                 let el = st.elapsed().as_secs_f64();
                 if a_arm(k) {
-                    fused.push(el)
+                    unset.push(el)
                 } else {
-                    unfused.push(el)
+                    set.push(el)
                 }
             }
             let min = |v: &[f64]| v.iter().copied().fold(f64::INFINITY, f64::min);
             println!(
                 "basis {t}x{i}x{v} ranks {ri}x{rv}: {var} unset min {:.3}s median {:.3}s; set min {:.3}s median {:.3}s \
                  => RATIO set/unset (median) = {:.2}",
-                min(&fused),
-                median(&fused),
-                min(&unfused),
-                median(&unfused),
-                median(&unfused) / median(&fused)
+                min(&unset),
+                median(&unset),
+                min(&set),
+                median(&set),
+                median(&set) / median(&unset)
             );
         }
         Some("fitratio") => {

@@ -65,13 +65,13 @@ pub fn tensortextures_basis(src: Source<'_>, u: &[DMatrix<f64>]) -> Result<Basis
 /// texel t for outer index o is the row vector `Y[o, :, t]ᵀ Û_n`: an AVX-512 tile ([`crate::tile`]) broadcasts 8
 /// texels' values of Y and multiplies them with rows of Û_n into a small staging tile (the few columns past the
 /// last full vector, 5 of 37 for the paper's views, go through a tile with texels in the lanes), which is streamed
-/// to the basis with non-temporal stores (the basis is written once here and not read back, so its lines need not be
-/// fetched first; plain copies measured the same on the development machine, and writing the tiles straight into
-/// the basis was 6–12% slower). This replaces a factor-major product, its store and reload, and a transpose.
+/// to the basis with non-temporal stores (the basis is written once here and not read back, so its lines need not
+/// be fetched first; plain copies measured the same on the development machine, and writing the tiles straight
+/// into the basis was 6–12% slower). This replaces a factor-major product, its store and reload, and a transpose.
 /// Alternating the two paths in one process (`perf_probe basis`, 196608 × 21 × 37 at 11 × 37, 16 Dec 2026), the
-/// median basis stage took 0.143 and 0.149 s against 0.196 and 0.206 s (1.37× and 1.38×). With n not innermost (an order
-/// chosen for its cost), or without AVX-512, the product goes into a block that is transposed; both paths give the
-/// same bits (the same products, and the same order of fused multiply-adds).
+/// median basis stage took 0.143 and 0.149 s against 0.196 and 0.206 s (1.37× and 1.38×). With n not innermost
+/// (an order chosen for its cost), or without AVX-512, the product goes into a block that is transposed; both paths
+/// give the same bits (the same products, and the same order of fused multiply-adds).
 struct LastProduct<'a> {
     proj: &'a Projection,
     /// Û_n as `I_n × jp` (columns padded with zeros to a multiple of 16), when the fused kernel runs. A block, so
