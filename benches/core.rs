@@ -4,8 +4,8 @@
 //! - `gram`: `gemm_square_1t` (faer f32 1024³, `Par::Seq`: the reference), `bonn_81x81` (Grams of a 24576 × 81 ×
 //!   81 tensor, i.e. the 81 × 1,990,656 unfoldings), `paper_21x37` (196608 × 21 × 37). Throughput = GEMM flops
 //!   (2·T·F·ΣI_n for the Grams), printed as elements/s ≈ FLOP/s.
-//! - `gram_scaling`: the Bonn-shape Grams on a 1-thread rayon pool (`bonn_81x81_1_thread`, the reference) and on
-//!   the global pool (`bonn_81x81_all_threads`): the same kernel's scaling with threads.
+//! - `gram_scaling`: the Bonn-shape Grams on the global pool (`bonn_81x81_all_threads`) and on a 1-thread rayon
+//!   pool (`bonn_81x81_1_thread`, the reference): the same kernel's scaling with threads.
 //! - `fit`: `gram_pass_21x37` (the Grams of the tensor below, measured again next to the fits: the reference of
 //!   the fit ratio), then the whole fit of a 196608 × 21 × 37 low-rank + noise tensor at ranks 11×37 (no HOOI: one
 //!   mode is truncated) and 16×27 (HOOI, `max_iter` fixed to 3 so the work does not depend on convergence). Each
@@ -57,8 +57,8 @@ fn bench_gram(c: &mut Criterion) {
     g.finish();
 }
 
-/// The Gram pass's own scaling: the same kernel and tensor on a 1-thread rayon pool and on the global pool (2
-/// threads here), back to back, so that the ratio needs no other kernel as its reference.
+/// The Gram pass's own scaling: the same kernel and tensor on the global pool (2 threads here) and on a 1-thread
+/// rayon pool, back to back, so that the ratio needs no other kernel as its reference.
 fn bench_gram_scaling(c: &mut Criterion) {
     let mut g = c.benchmark_group("gram_scaling");
     // About 0.2 s (all threads) and 0.4 s (one) per pass: flat sampling keeps each under 10 s.
@@ -69,9 +69,10 @@ fn bench_gram_scaling(c: &mut Criterion) {
     let (t, dims) = (24576usize, [81usize, 81]);
     let d = support::random_tensor(t, &dims);
     g.throughput(Throughput::Elements(gram_flops(t, &dims)));
+    g.bench_function("bonn_81x81_all_threads", |b| b.iter(|| black_box(grams(Source::Data(&d)))));
+    // Built after the bench above, so that its idle worker cannot take a core from the global pool's threads.
     let one = rayon::ThreadPoolBuilder::new().num_threads(1).build().expect("a 1-thread rayon pool");
     g.bench_function("bonn_81x81_1_thread", |b| b.iter(|| one.install(|| black_box(grams(Source::Data(&d))))));
-    g.bench_function("bonn_81x81_all_threads", |b| b.iter(|| black_box(grams(Source::Data(&d)))));
     g.finish();
 }
 
