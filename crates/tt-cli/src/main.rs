@@ -249,10 +249,26 @@ fn main() -> ExitCode {
     match commands::run(cli) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("error: {e:#}");
+            eprintln!("error: {}", report(&e));
             ExitCode::FAILURE
         }
     }
+}
+
+/// An error and its causes on one line, each said once: the library's errors already name their cause in their own
+/// message (`cannot open: No such file or directory`), so a cause whose text is already there is not repeated.
+fn report(e: &anyhow::Error) -> String {
+    let mut msg = String::new();
+    for cause in e.chain() {
+        let c = cause.to_string();
+        if msg.is_empty() {
+            msg = c;
+        } else if !msg.contains(&c) {
+            msg.push_str(": ");
+            msg.push_str(&c);
+        }
+    }
+    msg
 }
 
 #[cfg(test)]
@@ -269,6 +285,30 @@ mod tests {
         assert_eq!(parse_size("640x480"), Ok((640, 480)));
         assert!(parse_size("0x10").is_err());
         assert!(parse_size("10").is_err());
+    }
+
+    #[test]
+    fn errors_name_each_cause_once() {
+        // A library error that names its source in its message, as tt-io's do, under a context that does not.
+        #[derive(Debug)]
+        struct Open {
+            source: std::io::Error,
+        }
+        impl std::fmt::Display for Open {
+            fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+                write!(f, "m.safetensors: cannot open: {}", self.source)
+            }
+        }
+        impl std::error::Error for Open {
+            fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+                Some(&self.source)
+            }
+        }
+        let io = std::io::Error::new(std::io::ErrorKind::NotFound, "No such file or directory");
+        let e = anyhow::Error::new(Open { source: io }).context("cannot render");
+        assert_eq!(report(&e), "cannot render: m.safetensors: cannot open: No such file or directory");
+        let plain = anyhow::anyhow!("bad input").context("loading x");
+        assert_eq!(report(&plain), "loading x: bad input");
     }
 
     #[test]
