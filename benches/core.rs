@@ -1,18 +1,25 @@
 //! Criterion benches of the core's GEMM- and bandwidth-bound loops, each group with a reference measured in the
 //! same run (compare the rates as ratios: the machine is shared and noisy).
 //!
-//! - `gram`: `gemm_square_1t` (faer f32 1024³, `Par::Seq`: the reference), `bonn_81x81` (Grams of a 24576 × 81 ×
-//!   81 tensor, i.e. the 81 × 1,990,656 unfoldings), `paper_21x37` (196608 × 21 × 37). Throughput = GEMM flops
-//!   (2·T·F·ΣI_n for the Grams), printed as elements/s ≈ FLOP/s.
+//! Groups, in the order they run:
+//!
 //! - `fit`: `gram_pass_21x37` (the Grams of the tensor below, measured again next to the fits: the reference of
 //!   the fit ratio), then the whole fit of a 196608 × 21 × 37 low-rank + noise tensor at ranks 11×37 (no HOOI: one
 //!   mode is truncated) and 16×27 (HOOI, `max_iter` fixed to 3 so the work does not depend on convergence). Each
 //!   returned model is dropped outside the timed section.
+//! - `gram`: `gemm_square_1t` (faer f32 1024³, `Par::Seq`: the reference), `bonn_81x81` (Grams of a 24576 × 81 ×
+//!   81 tensor, i.e. the 81 × 1,990,656 unfoldings), `paper_21x37` (196608 × 21 × 37). Throughput = GEMM flops
+//!   (2·T·F·ΣI_n for the Grams), printed as elements/s ≈ FLOP/s.
 //! - `contract`: eq. 8 on a 196608 × 27 × 61 basis (1.3 GB f32): `read_sum` (a parallel SIMD sum of the same bytes:
 //!   the reference), `f32`, `f16` (throughput in f32-equivalent bytes, so the f16 speed-up is the rate ratio).
-//! - `gram_scaling` (last, so that it cannot disturb the groups above): the Bonn-shape Grams on the global pool
-//!   (`bonn_81x81_all_threads`) and on a 1-thread rayon pool (`bonn_81x81_1_thread`, the reference): the same
-//!   kernel's scaling with threads.
+//! - `gram_scaling`: the Bonn-shape Grams on the global pool (`bonn_81x81_all_threads`) and on a 1-thread rayon
+//!   pool (`bonn_81x81_1_thread`, the reference): the same kernel's scaling with threads.
+//!
+//! `fit` runs first because it is the only group whose timed section backs fresh memory (each fit's basis), and on
+//! the development VM memory that an earlier group freed is reported back to the host and is slow to back again.
+//! After the `gram` group had freed its 1.3 GB of tensors, five of the twenty fit samples of one run were cold
+//! (0.35–0.47 s against 0.23–0.30 s); runs with `fit` first, or alone, had at most one sample above 0.3 s.
+//! `gram_scaling` runs last, so that its 1-thread pool cannot disturb the others.
 //!
 //! `cargo bench --bench core` (a few minutes on 2 cores); `examples/perf_probe.rs` prints the ratios directly.
 //! Take each ratio from the medians in `target/criterion/<group>/<bench>/new/estimates.json`: criterion prints the
@@ -127,5 +134,5 @@ fn bench_contract(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, bench_gram, bench_fit, bench_contract, bench_gram_scaling);
+criterion_group!(benches, bench_fit, bench_gram, bench_contract, bench_gram_scaling);
 criterion_main!(benches);
