@@ -215,16 +215,13 @@ impl Basis {
         }
     }
 
-    /// ‖T‖², summed in f64 over the stored values (in parallel). For a basis of orthonormal mode matrices it equals
+    /// ‖T‖², summed in f64 over the stored values (in parallel, independent of the thread count). For a basis of orthonormal mode matrices it equals
     /// ‖Z‖², so ‖D‖² − ‖T‖² is the eq. (3) error: an independent check of the error a fit reports from its Grams.
     pub fn norm_sq(&self) -> f64 {
-        use rayon::prelude::*;
-        fn sum<T: Copy + Sync>(v: &[T], f: impl Fn(T) -> f64 + Sync) -> f64 {
-            v.par_chunks(1 << 16).map(|c| c.iter().map(|&x| f(x)).map(|x| x * x).sum::<f64>()).sum()
-        }
+        use crate::tensor::sum_squares;
         match &self.values {
-            BasisValues::F32(s) => sum(s.as_ref().as_ref(), f64::from),
-            BasisValues::F16(s) => sum(s.as_ref().as_ref(), |h: f16| f64::from(h.to_f32())),
+            BasisValues::F32(s) => sum_squares(s.as_ref().as_ref(), f64::from),
+            BasisValues::F16(s) => sum_squares(s.as_ref().as_ref(), |h: f16| f64::from(h.to_f32())),
         }
     }
 

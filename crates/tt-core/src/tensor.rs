@@ -156,20 +156,20 @@ impl DataTensor {
 
     /// The squared Frobenius norm ‖D‖², accumulated in f64.
     pub fn norm_sq(&self) -> f64 {
-        use rayon::prelude::*;
-        // Fixed chunks summed in order: the result does not depend on the thread count.
-        let parts: Vec<f64> = self
-            .data
-            .par_chunks(1 << 16)
-            .map(|c| c.iter().map(|&x| f64::from(x) * f64::from(x)).sum::<f64>())
-            .collect();
-        parts.iter().sum()
+        sum_squares(&self.data, f64::from)
     }
 
     /// Errors with [`TtError::NonFinite`] when any entry is NaN or ±Inf.
     pub fn check_finite(&self) -> Result<()> {
         check_finite(&self.data, "tensor")
     }
+}
+
+/// Σ f(x)² in f64, in parallel over fixed chunks summed in order, so the result does not depend on the thread count.
+pub(crate) fn sum_squares<T: Copy + Sync>(data: &[T], f: impl Fn(T) -> f64 + Sync) -> f64 {
+    use rayon::prelude::*;
+    let parts: Vec<f64> = data.par_chunks(1 << 16).map(|c| c.iter().map(|&x| f(x) * f(x)).sum::<f64>()).collect();
+    parts.iter().sum()
 }
 
 /// Errors with [`TtError::NonFinite`] when any entry of `data` is NaN or ±Inf.
