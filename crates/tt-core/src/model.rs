@@ -215,8 +215,9 @@ impl Basis {
         }
     }
 
-    /// ‖T‖², summed in f64 over the stored values (in parallel, independent of the thread count). For a basis of orthonormal mode matrices it equals
-    /// ‖Z‖², so ‖D‖² − ‖T‖² is the eq. (3) error: an independent check of the error a fit reports from its Grams.
+    /// ‖T‖², summed in f64 over the stored values (in parallel, in an order independent of the thread count). For a
+    /// basis of orthonormal mode matrices it equals ‖Z‖², so ‖D‖² − ‖T‖² is the eq. (3) error: an independent check
+    /// of the error a fit reports from its Grams.
     pub fn norm_sq(&self) -> f64 {
         use crate::tensor::sum_squares;
         match &self.values {
