@@ -7,6 +7,8 @@
 //! perf_probe fitrep T I V RI RV $TT_REPS (default 6) fits in one process (phase times), then the Gram rate
 //! perf_probe basis T I V RI RV  the basis stage alone, $TT_REPS (default 12) runs alternating with the internal
 //!                               switches $TT_AB (default TT_BASIS_UNFUSED: the transposing path) unset and set
+//!                               (`NAME=VALUE` sets NAME to VALUE, e.g. TT_BASIS_PAGES=4k), each after a pause
+//!                               of $TT_PAUSE_MS (default 0)
 //! perf_probe contract T RI RV  eq. 8 GB/s / parallel read-sum GB/s, f16 speed-up over f32
 //! perf_probe kernel            SYRK kernel on cache-resident data (Gram of 81 × 2·2048)
 //! perf_probe touch MB PAUSE_MS  backing fresh MB-sized mappings (2 threads): huge or 4 KiB pages, written or
@@ -127,14 +129,18 @@ fn main() {
             let vars: Vec<String> = var.split(',').map(String::from).collect();
             // In the order ABBA, so neither arm always runs right after the other's drop.
             let a_arm = |k: usize| matches!(k % 4, 0 | 3);
+            // `TT_AB=NAME=VALUE` sets NAME to VALUE in the B arm (default 1); `TT_PAUSE_MS` sleeps before each basis.
+            let pause = std::env::var("TT_PAUSE_MS").ok().and_then(|p| p.parse().ok()).unwrap_or(0u64);
             for k in 0..reps(12) {
                 for v in &vars {
+                    let (name, value) = v.split_once('=').unwrap_or((v, "1"));
                     if a_arm(k) {
-                        std::env::remove_var(v);
+                        std::env::remove_var(name);
                     } else {
-                        std::env::set_var(v, "1");
+                        std::env::set_var(name, value);
                     }
                 }
+                std::thread::sleep(std::time::Duration::from_millis(pause));
                 let st = Instant::now();
                 drop(tt_core::basis::tensortextures_basis(Source::Data(&d), &f.u).expect("basis"));
                 let el = st.elapsed().as_secs_f64();

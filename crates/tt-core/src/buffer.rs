@@ -1,49 +1,46 @@
 //! Large zeroed f32 buffers for the basis.
 //!
-//! The basis is the one large allocation of a fit (up to gigabytes). It is an anonymous mapping of ordinary 4 KiB
-//! pages (advised `MADV_NOHUGEPAGE`, so also where transparent huge pages are on for every mapping), all backed up
-//! front (`MADV_POPULATE_WRITE`, Linux 5.14+, each rayon thread populating one part) before the basis loop writes
-//! it. Where populating is unsupported, the pages fault in as they are written; where mapping fails, the buffer is
-//! a `Vec`.
+//! The basis is the one large allocation of a fit (up to gigabytes). It is an anonymous mapping, rounded up to whole 2
+//! MB huge pages and advised `MADV_HUGEPAGE` (so that it gets transparent huge pages where they are on only on request,
+//! as on Debian), and all of it is backed up front (`MADV_POPULATE_WRITE`, Linux 5.14+, each rayon thread populating
+//! one part) before the basis loop writes it. Where huge pages are off, it is made of 4 KiB pages; where populating is
+//! unsupported, the pages fault in as they are written; where mapping fails, the buffer is a `Vec`.
 //!
 //! Why populate: faulting the pages in from inside the basis loop interrupts its kernels, and each fault zeroes its
 //! page through the caches the loop is working in. With huge pages in both arms (16 Dec 2026, alternating in one
-//! session through the internal switch `TT_BASIS_NO_POPULATE`), populating gave a median basis stage of 0.144 s
-//! against 0.194 s (`perf_probe fitrep`, 196608 × 21 × 37 at 11 × 37, 18 fits each), and `perf_probe fitratio`
-//! medians of 1.43×, 1.45×, 1.56× and 1.54× against 1.50×, 1.72×, 1.92× and 1.65×. Without populating, 4 KiB
-//! pages were slower still: repeated fits took a median 0.39 s against 0.32 s with huge pages (18 fits each).
+//! session through the internal switch `TT_BASIS_NO_POPULATE`), populating gave a median basis stage of 0.144 s against
+//! 0.194 s (`perf_probe fitrep`, 196608 × 21 × 37 at 11 × 37, 18 fits each).
 //!
-//! Why not transparent huge pages: on a virtual machine they have a slow case. The development VM reports freed 2 MB
-//! blocks back to its host (virtio-balloon free page reporting, `page_reporting_order` 9) a few seconds after they
-//! are freed, and a huge page on such a block must be backed again by the host when it is first written.
-//! `perf_probe touch 320 PAUSE_MS` (fresh 320 MB mappings advised for huge or 4 KiB pages and backed by 2 threads,
-//! medians of 6, 16 Dec 2026, 06:20):
+//! Why huge pages: one fault zeroes 2 MB instead of 4 KiB, and the kernel's cost per fault (memory-cgroup charging,
+//! page-table locks, LRU insertion; about 1.2–1.8 µs per 4 KiB page on the development VM) is paid 512 times less
+//! often. Backing the 320 MB basis of a 196608 × 21 × 37 fit at 11 × 37 took 0.015–0.021 s with huge pages against
+//! 0.07–0.09 s with 4 KiB pages (`TT_REPS=6 perf_probe touch 320 0`, 16 Dec 2026, 8th session), and, alternating in one
+//! session through the internal switch `TT_BASIS_PAGES=4k`:
 //!
-//! | pause before each mapping | huge, written | 4 KiB, written | huge, populated | 4 KiB, populated |
-//! |---|---|---|---|---|
-//! | none (blocks freed just before are reused) | 0.028 s (0.027–0.45) | 0.074 s | 0.028 s (0.025–0.038) | 0.057 s |
-//! | 3 s (the freed blocks have been reported) | 0.451 s | 0.097 s | 0.443 s | 0.078 s (0.047–0.103) |
+//! - `cargo bench --bench core -- "^fit/(gram_pass|paper_11x37)"`, three runs each, 11:11–11:17: `fit/paper_11x37`
+//!   240.3, 250.5 and 245.6 ms against 292.1, 300.9 and 293.9 ms, so a fit ratio (against the adjacent Gram pass) of
+//!   1.536×, 1.529× and 1.531× against 1.865×, 1.872× and 1.823×;
+//! - the basis stage alone (`TT_AB=TT_BASIS_PAGES=4k TT_REPS=16 perf_probe basis`, in one process): medians 0.175 s
+//!   against 0.226 s;
+//! - one cold fit per process (`perf_probe fit 196608 21 37 11 37`, three each, alternating): basis stage 0.316–0.334 s
+//!   against 0.290–0.319 s, the same within the noise; at Bonn size (`perf_probe fit 196608 81 81 27 61`, two each)
+//!   2.06 and 2.11 s against 2.25 and 2.34 s.
 //!
-//! Populated 4 KiB pages cost about 0.03 s more than huge pages in the good case and 0.37 s less in the bad one,
-//! which whole fits hit often. Populated both ways, alternating in one session (through a temporary switch), the
-//! interleaved probe's medians slightly favoured huge pages and the other measurements favoured 4 KiB pages:
+//! The slow case is virtual machines that report freed memory back to their host (virtio-balloon free page reporting,
+//! which the development VM does for free 2 MB blocks a few seconds after they are freed): a huge page on such a block
+//! must be backed again by the host when it is first written, about ten times as slowly. `perf_probe touch 320 3000` (a
+//! 3 s pause before each mapping) took 0.19–0.20 s with huge pages against 0.08 s with 4 KiB pages, and the first fits
+//! of a new process, whose memory the host took back long before, are slow with either (0.3–0.45 s for the 320 MB). A
+//! scheme that populated huge pages in timed steps and switched to 4 KiB pages after a slow one was tried and dropped:
+//! the 4 KiB pages that followed came from the same cold memory, and the fit bench gave 1.75×, 1.66× and 1.63× in the
+//! runs above.
 //!
-//! - `perf_probe fitratio`, four runs each: medians 1.73×, 1.52×, 1.60× and 1.52× with 4 KiB pages, against
-//!   1.40×, 1.54×, 1.58× and 1.51× with huge pages, and 5 of 40 pairs above 2.5× with either;
-//! - `cargo bench --bench core -- "paper_21x37|paper_11x37"`: `fit/paper_11x37` 245.6, 255.3 and 253.3 ms against
-//!   257.9, 261.9 and 258.7 ms;
-//! - the Bonn-size fit (`perf_probe fit 196608 81 81 27 61`): basis stage 3.06 and 2.99 s against 3.45 and 3.41 s;
-//! - one-shot `tt fit` on a 256² folder of the paper's 777 directions: basis stage 0.129–0.147 s against
-//!   0.120–0.413 s (four runs each).
+//! The same A/B earlier the same day had favoured 4 KiB pages slightly (`fit/paper_11x37` 245.6, 255.3 and 253.3 ms
+//! against 257.9, 261.9 and 258.7 ms), and the basis was made of them until then. The host's 4 KiB faults were faster
+//! that morning (0.05–0.06 s per 320 MB).
 //!
-//! Fresh memory can be slow to back with either page size. In a new process, whose first allocations come from
-//! memory the VM reported to its host long before, populating the 4 KiB basis took 0.45 s and 0.43 s in the first
-//! two fits, 0.19 s in the third, and 0.046–0.053 s from then on (`TT_REPS=8 perf_probe fitrep`, timing the
-//! populate call, 16 Dec 2026). The benches warm up for this; a one-fit process such as `tt fit` pays it when the
-//! host has taken the memory back.
-//!
-//! The buffer is not cached across fits: a one-fit process (`tt fit`) could not gain from it, and a library should
-//! not hold hundreds of megabytes after its model is dropped.
+//! The buffer is not cached across fits: a one-fit process (`tt fit`) could not gain from it, and a library should not
+//! hold hundreds of megabytes after its model is dropped.
 
 use memmap2::MmapMut;
 
@@ -59,16 +56,17 @@ impl LargeF32 {
     /// `len` zeros.
     pub fn zeroed(len: usize) -> Self {
         let bytes = len.saturating_mul(4);
-        if bytes >= 1 << 21 {
-            if let Ok(map) = MmapMut::map_anon(bytes) {
-                // 4 KiB pages even where transparent huge pages are on for every mapping (see the module docs).
+        if bytes >= HUGE {
+            // Whole huge pages, so that the kernel aligns the mapping to them (the tail past `len` is never touched).
+            if let Ok(map) = MmapMut::map_anon(bytes.div_ceil(HUGE) * HUGE) {
+                // `TT_BASIS_PAGES=4k` and `TT_BASIS_NO_POPULATE` are internal knobs for A/B probes, not an interface.
                 #[cfg(target_os = "linux")]
-                let _ = map.advise(memmap2::Advice::NoHugePage);
-                // `TT_BASIS_NO_POPULATE` leaves the pages to fault in (an internal knob for A/B probes, not an
-                // interface).
-                #[cfg(target_os = "linux")]
-                if std::env::var_os("TT_BASIS_NO_POPULATE").is_none() {
-                    populate(&map);
+                {
+                    let small = std::env::var("TT_BASIS_PAGES").is_ok_and(|p| p == "4k");
+                    let _ = map.advise(if small { memmap2::Advice::NoHugePage } else { memmap2::Advice::HugePage });
+                    if std::env::var_os("TT_BASIS_NO_POPULATE").is_none() {
+                        populate(&map, bytes);
+                    }
                 }
                 return LargeF32::Mapped { map, len };
             }
@@ -89,13 +87,16 @@ impl LargeF32 {
     }
 }
 
-/// Backs every page of `map` now, the current rayon pool's threads each populating a part (a multiple of 2 MB). An
-/// error (a kernel older than 5.14, or memory pressure) only leaves the remaining pages to fault in when written.
+/// One transparent huge page (x86-64, and aarch64 with 4 KiB base pages).
+const HUGE: usize = 1 << 21;
+
+/// Backs the first `bytes` of `map` now, the current rayon pool's threads each populating a part (a multiple of
+/// 2 MB). An error (a kernel older than 5.14, or memory pressure) only leaves the remaining pages to fault in when
+/// written.
 #[cfg(target_os = "linux")]
-fn populate(map: &MmapMut) {
-    let bytes = map.len();
+fn populate(map: &MmapMut, bytes: usize) {
     let threads = rayon::current_num_threads().max(1);
-    let part = bytes.div_ceil(threads).div_ceil(1 << 21) << 21;
+    let part = bytes.div_ceil(threads).div_ceil(HUGE) * HUGE;
     rayon::scope(|s| {
         for off in (0..bytes).step_by(part.max(1)) {
             s.spawn(move |_| {
