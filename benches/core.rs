@@ -106,9 +106,9 @@ fn bench_fit(c: &mut Criterion) {
         let opts = FitOptions { ranks: Some(vec![ri, rv]), max_iter: 3, tol: 0.0 };
         let sweeps = if ri < i && rv < v { 3 } else { 0 };
         g.throughput(Throughput::Elements(support::fit_flops(t, [i, v], [ri, rv], sweeps) as u64));
-        // The fit is timed, not the freeing of the model it returns: dropping the 320 MB basis (unmapping 78,000
-        // pages) took about 0.01 s, 4% of a fit, and `PerIteration` drops each model outside the timed section
-        // before the next fit starts (criterion's `iter_with_large_drop` could hold several models at once).
+        // The fit is timed, not the freeing of the model it returns (about 1 ms for the 320 MB basis of huge pages,
+        // 0.02 s were it made of 4 KiB pages): `PerIteration` drops each model outside the timed section before the
+        // next fit starts (criterion's `iter_with_large_drop` could hold several models at once).
         g.bench_function(BenchmarkId::from_parameter(format!("paper_{ri}x{rv}")), |b| {
             b.iter_batched(|| (), |()| fit(&d, &opts).expect("fit"), BatchSize::PerIteration)
         });
