@@ -14,8 +14,8 @@ use crate::source::{transpose_f32, Source};
 /// layout.
 ///
 /// The products are streamed over texel chunks in parallel, in the cheapest order; the last one writes each chunk's
-/// slice of the texel-major output directly (a fused AVX-512 kernel where the CPU has one), so the only large
-/// allocation is the basis itself.
+/// slice of the texel-major output directly (a fused AVX-512 or AVX2 kernel where the CPU has one), so the only
+/// large allocation is the basis itself.
 pub fn tensortextures_basis(src: Source<'_>, u: &[DMatrix<f64>]) -> Result<Basis> {
     let dims = src.factor_dims();
     if u.len() != dims.len() {
@@ -62,31 +62,39 @@ pub fn tensortextures_basis(src: Source<'_>, u: &[DMatrix<f64>]) -> Result<Basis
 ///
 /// The products before it leave a factor-major block Y (one row of texels per factor multi-index), but the basis
 /// stores each texel's coefficients together (the layout eq. 8 reads). When n is the innermost mode, the output of
-/// texel t for outer index o is the row vector `Y[o, :, t]ᵀ Û_n`: an AVX-512 tile ([`crate::tile`]) broadcasts 8
-/// texels' values of Y and multiplies them with rows of Û_n into a small staging tile (the few columns past the
-/// last full vector, 5 of 37 for the paper's views, go through a tile with texels in the lanes), which is streamed
+/// texel t for outer index o is the row vector `Y[o, :, t]ᵀ Û_n`: a register tile ([`crate::tile`]) broadcasts 8
+/// texels' values of Y (AVX-512; 6 or 4 with AVX2) and multiplies them with rows of Û_n into a small staging tile (with
+/// AVX-512, the few columns past the last full vector, 5 of 37 for the paper's views, go through a tile with
+/// texels in the lanes; with AVX2 they are a masked vector), which is streamed
 /// to the basis with non-temporal stores (the basis is written once here and not read back, so its lines need not
 /// be fetched first; plain copies measured the same on the development machine, and writing the tiles straight
 /// into the basis was 6–12% slower). This replaces a factor-major product, its store and reload, and a transpose.
 /// Alternating the two paths in one process (`perf_probe basis`, 196608 × 21 × 37 at 11 × 37, 16 Dec 2026), the
 /// median basis stage took 0.143 and 0.149 s against 0.196 and 0.206 s (1.37× and 1.38×). With n not innermost
-/// (an order chosen for its cost), or without AVX-512, the product goes into a block that is transposed; both paths
-/// give the same bits (the same products, and the same order of fused multiply-adds).
+/// (an order chosen for its cost), or without AVX-512 or AVX2, the product goes into a block that is transposed;
+/// both paths give the same bits where the tiles run (the same products, and the same order of fused
+/// multiply-adds).
 struct LastProduct<'a> {
     proj: &'a Projection,
-    /// Û_n as `I_n × jp` (columns padded with zeros to a multiple of 16), when the fused kernel runs. A block, so
-    /// that its rows start on cache lines: the kernel loads each row as whole vectors, and a 16-byte-aligned `Vec`
-    /// could leave each of those loads spanning two lines.
-    fused: Option<block::Block>,
+    /// Û_n as `I_n × jp` (columns padded with zeros to a multiple of 16), when the fused kernel runs, and the
+    /// instruction set it runs with. A block, so that its rows start on cache lines: the kernel loads each row as
+    /// whole vectors, and a 16-byte-aligned `Vec` could leave each of those loads spanning two lines.
+    fused: Option<(block::Block, crate::tile::Isa)>,
 }
 
 impl<'a> LastProduct<'a> {
     /// The last product `proj` of a tensor with `modes` factor modes; `fuse` allows the fused kernel (where the CPU
     /// supports it).
     fn new(proj: &'a Projection, modes: usize, fuse: bool) -> Self {
+        Self::with_isa(proj, modes, fuse.then(crate::tile::best).flatten())
+    }
+
+    /// [`LastProduct::new`] with the fused kernel's instruction set given (`None`: the transposing path).
+    fn with_isa(proj: &'a Projection, modes: usize, isa: Option<crate::tile::Isa>) -> Self {
         let (j, i_n) = (proj.ut.nrows(), proj.ut.ncols());
         let jp = j.div_ceil(16) * 16;
-        let fused = (fuse && proj.mode + 1 == modes && crate::tile::supported()).then(|| {
+        let isa = isa.filter(|isa| proj.mode + 1 == modes && isa.runs());
+        let fused = isa.map(|isa| {
             let mut b = block::Block::new();
             b.reshape(&[i_n], jp);
             let m = b.values_mut();
@@ -96,7 +104,7 @@ impl<'a> LastProduct<'a> {
                     m[i * jp + r] = proj.ut[(r, i)];
                 }
             }
-            b
+            (b, isa)
         });
         Self { proj, fused }
     }
@@ -110,7 +118,7 @@ impl<'a> LastProduct<'a> {
         let p = y.dims.iter().product::<usize>() / i_n * j;
         let out = &mut out[..c * p];
         match &self.fused {
-            Some(m) => kernel::last_product(y, outer, i_n, m.values(), j, out, stage),
+            Some((m, isa)) => kernel::last_product(*isa, y, outer, i_n, m.values(), j, out, stage),
             None => {
                 block::mode_dot_into(y, self.proj.mode, self.proj.ut.as_ref(), tmp);
                 // tmp is `p × c` (factor-major); the basis wants `c × p` (texel-major).
@@ -158,7 +166,7 @@ pub fn reconstruct(b: &Basis, u: &[DMatrix<f64>], idx: &[usize]) -> Result<Vec<f
 /// The fused texel-major last product (see [`LastProduct`]).
 mod kernel {
     use crate::block::{self, BlockRef};
-    use crate::tile;
+    use crate::tile::{self, Isa};
 
     /// Texels per staging tile: 16 rows of `p` floats are `64·p` bytes, so every tile of the basis starts on a
     /// cache line when the basis does, as non-temporal stores need.
@@ -179,11 +187,12 @@ mod kernel {
     }
 
     /// `out[t·p + o·j + r] = Σ_i m[i·jp + r] · y[(o·i_n + i)·rs + t]` for `t < y.cols`, `o < outer`, `r < j`, with
-    /// `p = outer·j` and `jp = j` rounded up to 16 (`m` is Û_n, `i_n × jp`, zero-padded).
+    /// `p = outer·j` and `jp = j` rounded up to 16 (`m` is Û_n, `i_n × jp`, zero-padded), in the tiles of `isa`.
     ///
-    /// Panics (before any unsafe code) if the buffers are too small or the CPU lacks the kernel: internal
-    /// invariants.
+    /// Panics (before any unsafe code) if the buffers are too small or the CPU lacks `isa`: internal invariants.
+    #[allow(clippy::too_many_arguments)]
     pub(super) fn last_product(
+        isa: Isa,
         y: &BlockRef<'_>,
         outer: usize,
         i_n: usize,
@@ -194,43 +203,76 @@ mod kernel {
     ) {
         let (c, rs) = (y.cols, y.row_stride);
         let (jp, p) = (j.div_ceil(16) * 16, outer * j);
-        assert!(tile::supported(), "last_product: AVX-512 required");
+        assert!(isa.runs(), "last_product: the CPU lacks {isa:?}");
         assert!(y.dims.iter().product::<usize>() == outer * i_n && i_n > 0 && j > 0, "last_product: shape");
         assert!(c == 0 || (outer * i_n - 1) * rs + c <= y.data.len(), "last_product: block out of bounds");
         assert!(m.len() >= i_n * jp && out.len() == c * p, "last_product: buffers too small");
         let rem = j % 16;
-        let lanes = use_texel_lanes(rem, i_n, p);
+        let lanes = isa == Isa::Avx512 && use_texel_lanes(rem, i_n, p);
+        // Columns per tile (its vectors: at most three of 16 lanes, or two of 8).
+        let group = match isa {
+            Isa::Avx512 => 48,
+            Isa::Avx2 => 16,
+        };
         let st = block::aligned(stage, TILE * p);
         for t0 in (0..c).step_by(TILE) {
             let tt = (c - t0).min(TILE);
-            // Columns below jv go through the 8 × 16·NV tiles, the rest (in full tiles only) through texel lanes.
+            // Columns below jv go through the row tiles, the rest (in full tiles only) through texel lanes.
             let jv = if tt == TILE && lanes { j - rem } else { j };
             for o in 0..outer {
                 let base = o * i_n * rs + t0;
-                for g0 in (0..jv).step_by(48) {
-                    let w = (jv - g0).min(48);
+                for g0 in (0..jv).step_by(group) {
+                    let w = (jv - g0).min(group);
                     #[cfg(target_arch = "x86_64")]
-                    let (mk, mp) = (tile::lane_masks::<4>(w), m[g0..].as_ptr());
+                    let (mk, lc, mp) = (tile::lane_masks::<4>(w), tile::lane_counts::<4>(w), m[g0..].as_ptr());
                     let mut h = 0;
-                    while h + 8 <= tt {
+                    loop {
+                        // Texels per tile (its rows): 8 with AVX-512; 6, then 4, with AVX2.
+                        let step = match isa {
+                            Isa::Avx512 => 8,
+                            Isa::Avx2 if tt - h >= 6 => 6,
+                            Isa::Avx2 => 4,
+                        };
+                        if h + step > tt {
+                            break;
+                        }
                         #[cfg(target_arch = "x86_64")]
                         {
                             let yp = y.data[base + h..].as_ptr();
-                            let a: [*const f32; 8] = std::array::from_fn(|t| yp.wrapping_add(t));
                             let d = st[h * p + o * j + g0..].as_mut_ptr();
-                            // SAFETY: the CPU runs the tiles (asserted above). a[t] + i·rs is texel base + h + t
-                            // (h + 8 <= tt) of row o·i_n + i < outer·i_n, inside the block (bounds asserted above);
-                            // row i of m is read at g0 + c for unmasked c < w, inside its jp columns; stage rows
-                            // h + t < TILE are written at o·j + g0 + c, c < w, inside their p columns.
+                            // SAFETY: the CPU runs the tiles of `isa` (asserted above). a[t] + i·rs is texel
+                            // base + h + t (h + step <= tt) of row o·i_n + i < outer·i_n, inside the block (bounds
+                            // asserted above); row i of m is read at g0 + c for covered c < w, inside its jp
+                            // columns; stage rows h + t < TILE are written at o·j + g0 + c, c < w, inside their p
+                            // columns.
                             unsafe {
-                                match w.div_ceil(16) {
-                                    1 => tile::t8x1(&a, rs, mp, jp, i_n, &mk, d, p, 8),
-                                    2 => tile::t8x2(&a, rs, mp, jp, i_n, &mk, d, p, 8),
-                                    _ => tile::t8x3(&a, rs, mp, jp, i_n, &mk, d, p, 8),
+                                match (isa, step) {
+                                    (Isa::Avx512, _) => {
+                                        let a: [*const f32; 8] = std::array::from_fn(|t| yp.wrapping_add(t));
+                                        match w.div_ceil(16) {
+                                            1 => tile::t8x1(&a, rs, mp, jp, i_n, &mk, d, p, 8),
+                                            2 => tile::t8x2(&a, rs, mp, jp, i_n, &mk, d, p, 8),
+                                            _ => tile::t8x3(&a, rs, mp, jp, i_n, &mk, d, p, 8),
+                                        }
+                                    }
+                                    (Isa::Avx2, 6) => {
+                                        let a: [*const f32; 6] = std::array::from_fn(|t| yp.wrapping_add(t));
+                                        match w.div_ceil(8) {
+                                            1 => tile::u6x1(&a, rs, mp, jp, i_n, &lc, d, p, 6),
+                                            _ => tile::u6x2(&a, rs, mp, jp, i_n, &lc, d, p, 6),
+                                        }
+                                    }
+                                    (Isa::Avx2, _) => {
+                                        let a: [*const f32; 4] = std::array::from_fn(|t| yp.wrapping_add(t));
+                                        match w.div_ceil(8) {
+                                            1 => tile::u4x1(&a, rs, mp, jp, i_n, &lc, d, p, 4),
+                                            _ => tile::u4x2(&a, rs, mp, jp, i_n, &lc, d, p, 4),
+                                        }
+                                    }
                                 }
                             };
                         }
-                        h += 8;
+                        h += step;
                     }
                     // The last few texels of the chunk, in the same order of operations (fused multiply-adds over
                     // i), so a texel's value does not depend on where its chunk ends.
@@ -262,9 +304,14 @@ mod kernel {
             let dst = &mut out[t0 * p..(t0 + tt) * p];
             #[cfg(target_arch = "x86_64")]
             if tt == TILE && (dst.as_ptr() as usize) & 63 == 0 {
-                // SAFETY: AVX-512F is supported; both buffers hold TILE·p floats (a multiple of 16) and start on a
-                // 64-byte line (stage from `aligned`, dst checked just above).
-                unsafe { tile::stream_copy(st.as_ptr(), dst.as_mut_ptr(), TILE * p) };
+                // SAFETY: the CPU runs `isa` (so AVX-512F, or AVX); both buffers hold TILE·p floats (a multiple of
+                // 16) and start on a 64-byte line (stage from `aligned`, dst checked just above).
+                unsafe {
+                    match isa {
+                        Isa::Avx512 => tile::stream_copy(st.as_ptr(), dst.as_mut_ptr(), TILE * p),
+                        Isa::Avx2 => tile::stream_copy_avx(st.as_ptr(), dst.as_mut_ptr(), TILE * p),
+                    }
+                };
                 continue;
             }
             dst.copy_from_slice(&st[..tt * p]);
@@ -312,6 +359,7 @@ mod kernel {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::tile::Isa;
 
     /// A deterministic pseudo-random value in [-1, 1).
     fn rnd(k: usize) -> f32 {
@@ -354,14 +402,22 @@ mod tests {
             let u = DMatrix::from_fn(i_n, j, |i, r| f64::from(rnd(1000 + i * j + r)));
             let proj = Projection::new(1, &u);
             let p = outer * j;
-            let run = |fuse: bool| {
+            let run = |isa: Option<Isa>| {
+                let lp = LastProduct::with_isa(&proj, 2, isa);
+                assert_eq!(lp.fused.is_some(), isa.is_some());
                 let mut out = vec![f32::NAN; c * p];
                 let (mut tmp, mut stage) = (block::Block::new(), Vec::new());
-                LastProduct::new(&proj, 2, fuse).apply(&y, &mut out, &mut tmp, &mut stage);
+                lp.apply(&y, &mut out, &mut tmp, &mut stage);
                 out
             };
-            let (a, b) = (run(true), run(false));
-            assert!(a.iter().zip(&b).all(|(x, y)| x.to_bits() == y.to_bits()), "paths differ at {outer}×{i_n}→{j}");
+            // The transposing path, then the fused kernel in each instruction set this CPU runs.
+            let b = run(None);
+            let mut a = b.clone();
+            for isa in [Isa::Avx512, Isa::Avx2].into_iter().filter(|isa| isa.runs()) {
+                a = run(Some(isa));
+                let same = a.iter().zip(&b).all(|(x, y)| x.to_bits() == y.to_bits());
+                assert!(same, "{isa:?} and the transposing path differ at {outer}×{i_n}→{j}");
+            }
             for t in 0..c {
                 for o in 0..outer {
                     for r in 0..j {

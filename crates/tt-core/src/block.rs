@@ -4,8 +4,9 @@
 //! factor multi-indices (row-major over `dims`) and whose columns are texels, stored with a row stride. In the data
 //! tensor's layout ([`crate::tensor`]) a texel range of D is such a block with row stride T, so a block is a view,
 //! never a copy. Mode-n products and Gram matrices of a block are sums of small GEMMs on strided sub-matrices with
-//! unit column stride: hand-written AVX-512 kernels (a lower-triangle SYRK for the Grams, a 6 × 64 tile for the
-//! mode products) where the CPU has them, faer's single-threaded f32 GEMM or portable code elsewhere. Parallelism
+//! unit column stride: hand-written AVX-512 or AVX2 kernels (a lower-triangle SYRK for the Grams, a 6 × 64 or
+//! 6 × 16 tile for the mode products) where the CPU has them, faer's single-threaded f32 GEMM or portable code
+//! elsewhere. Parallelism
 //! comes from running blocks on rayon threads, which scales better than a multithreaded GEMM on these
 //! tall-and-skinny shapes. Strided parts are copied into 64-byte-aligned buffers before they are multiplied (see
 //! [`aligned`] and [`Prefetch`]).
@@ -130,12 +131,12 @@ pub(crate) fn mode_dot_into(b: &BlockRef<'_>, n: usize, m: MatRef<'_, f32>, out:
     let i_n = b.dims[n];
     let (cols, rs) = (b.cols, b.row_stride);
     let outer: usize = b.dims[..n].iter().product();
-    let simd = crate::tile::supported();
+    let simd = crate::tile::best();
     let mrow: Vec<f32> = (0..j * i_n).map(|k| m[(k / i_n, k % i_n)]).collect();
     // One strided product `dst (J × width) = M · src (I_n × width)` per part.
     let mut part = |src_off: usize, src_stride: usize, dst_off: usize, dst_stride: usize, width: usize| {
-        if simd {
-            small_gemm(&mrow, j, i_n, b.data, src_off, src_stride, out.values_mut(), dst_off, dst_stride, width);
+        if let Some(isa) = simd {
+            small_gemm(isa, &mrow, j, i_n, b.data, src_off, src_stride, out.values_mut(), dst_off, dst_stride, width);
         } else {
             let src = sub(b.data, src_off, i_n, width, src_stride);
             let dst = sub_mut(out.values_mut(), dst_off, j, width, dst_stride);
@@ -154,10 +155,11 @@ pub(crate) fn mode_dot_into(b: &BlockRef<'_>, n: usize, m: MatRef<'_, f32>, out:
 }
 
 /// `dst[dst_off + r·dst_stride + c] = Σ_i m[r·i_n + i] · src[src_off + i·src_stride + c]` for `r < j`, `c < width`
-/// (a small matrix times a strided block with unit column stride). Bounds are checked here, before the AVX-512
-/// kernel runs; callers must have checked [`crate::tile::supported`].
+/// (a small matrix times a strided block with unit column stride), with the tiles of `isa`. Bounds are checked
+/// here, before the kernel runs; callers must have checked that the CPU runs `isa`.
 #[allow(clippy::too_many_arguments)]
 fn small_gemm(
+    isa: crate::tile::Isa,
     m: &[f32],
     j: usize,
     i_n: usize,
@@ -175,20 +177,15 @@ fn small_gemm(
     assert!(m.len() >= j * i_n && i_n > 0, "small_gemm: matrix too small");
     assert!(src_off + (i_n - 1) * src_stride + width <= src.len(), "small_gemm: source out of bounds");
     assert!(dst_off + (j - 1) * dst_stride + width <= dst.len(), "small_gemm: destination out of bounds");
-    assert!(crate::tile::supported(), "small_gemm: AVX-512 required");
+    assert!(isa.runs(), "small_gemm: the CPU lacks {isa:?}");
     #[cfg(target_arch = "x86_64")]
-    // SAFETY: AVX-512F/VL are supported (asserted above), and every access lies inside the bounds checked above.
+    // SAFETY: the CPU runs `isa` (asserted above), and every access lies inside the bounds checked above.
     unsafe {
-        x86::small_gemm_avx512(
-            m.as_ptr(),
-            j,
-            i_n,
-            src.as_ptr().add(src_off),
-            src_stride,
-            dst.as_mut_ptr().add(dst_off),
-            dst_stride,
-            width,
-        );
+        let (mp, sp, dp) = (m.as_ptr(), src.as_ptr().add(src_off), dst.as_mut_ptr().add(dst_off));
+        match isa {
+            crate::tile::Isa::Avx512 => x86::small_gemm_avx512(mp, j, i_n, sp, src_stride, dp, dst_stride, width),
+            crate::tile::Isa::Avx2 => x86::small_gemm_avx2(mp, j, i_n, sp, src_stride, dp, dst_stride, width),
+        }
     }
 }
 
@@ -716,6 +713,52 @@ mod x86 {
         }
     }
 
+    /// [`small_gemm_avx512`] in the 6-row × 16-column AVX2 tiles (the right edge masked).
+    ///
+    /// # Safety
+    /// The CPU must support AVX2 and FMA; `m` must hold `j·i_n` values, `src` rows `0..i_n` and `dst` rows `0..j`
+    /// must be valid for `width` values at the given strides.
+    #[allow(clippy::too_many_arguments)]
+    #[target_feature(enable = "avx2,fma")]
+    pub(super) unsafe fn small_gemm_avx2(
+        m: *const f32,
+        j: usize,
+        i_n: usize,
+        src: *const f32,
+        src_stride: usize,
+        dst: *mut f32,
+        dst_stride: usize,
+        width: usize,
+    ) {
+        let mut c0 = 0;
+        while c0 < width {
+            let lanes = crate::tile::lane_counts::<4>((width - c0).min(16));
+            let mut r0 = 0;
+            while r0 < j {
+                let rows = (j - r0).min(6);
+                // Rows past j repeat row j − 1 (valid pointers; their results are not stored).
+                let mp: [*const f32; 6] = std::array::from_fn(|r| m.wrapping_add((r0 + r).min(j - 1) * i_n));
+                // SAFETY: AVX2/FMA are available (caller's contract); mp[r] is read at i < i_n inside a row of m;
+                // src rows i < i_n and dst rows r0 + r < j are accessed at the covered columns c0 + c < width only.
+                unsafe {
+                    crate::tile::u6x2(
+                        &mp,
+                        1,
+                        src.add(c0),
+                        src_stride,
+                        i_n,
+                        &lanes,
+                        dst.add(r0 * dst_stride + c0),
+                        dst_stride,
+                        rows,
+                    );
+                }
+                r0 += 6;
+            }
+            c0 += 16;
+        }
+    }
+
     /// 4 × 3 tile of dot products of length `k`.
     ///
     /// # Safety
@@ -850,17 +893,26 @@ mod tests {
 
     #[test]
     fn small_gemm_matches_f64_reference() {
-        if !crate::tile::supported() {
-            return;
-        }
+        // Each instruction set this CPU runs, and the same bits from each (both sum over i in order with FMAs).
+        let isas: Vec<_> =
+            [crate::tile::Isa::Avx512, crate::tile::Isa::Avx2].into_iter().filter(|isa| isa.runs()).collect();
         let buf: Vec<f32> = (0..100_000).map(|k| ((k * 7919 % 1009) as f32 - 504.0) / 300.0).collect();
         for (j, i_n) in [(1usize, 1usize), (5, 3), (6, 21), (7, 37), (11, 21), (13, 37), (37, 37)] {
             for width in [1usize, 15, 16, 17, 63, 64, 65, 130, 200] {
                 let m: Vec<f32> = (0..j * i_n).map(|k| ((k * 31 % 17) as f32 - 8.0) / 5.0).collect();
                 let (src_off, src_stride) = (3, width + 5);
                 let (dst_off, dst_stride) = (2, width + 7);
-                let mut dst = vec![f32::NAN; dst_off + j * dst_stride];
-                small_gemm(&m, j, i_n, &buf, src_off, src_stride, &mut dst, dst_off, dst_stride, width);
+                let run = |isa| {
+                    let mut dst = vec![f32::NAN; dst_off + j * dst_stride];
+                    small_gemm(isa, &m, j, i_n, &buf, src_off, src_stride, &mut dst, dst_off, dst_stride, width);
+                    dst
+                };
+                let Some((&first, rest)) = isas.split_first() else { return };
+                let dst = run(first);
+                for &isa in rest {
+                    let other = run(isa);
+                    assert!(dst.iter().zip(&other).all(|(a, b)| a.to_bits() == b.to_bits()), "{isa:?} differs");
+                }
                 for r in 0..j {
                     for c in 0..width {
                         let mut s = 0f64;
