@@ -111,35 +111,47 @@ pub fn texel_value(basis: &Basis, t: usize, w: &[f32], scratch: &mut [f32]) -> f
     }
 }
 
-/// Dot product with independent accumulators, so the loop vectorises and is bound by memory, not by the add
-/// latency chain.
-#[inline(always)]
-fn dot_body(a: &[f32], b: &[f32]) -> f32 {
-    const L: usize = 32;
-    let mut acc = [0f32; L];
-    let (ca, ra) = (a.chunks_exact(L), a.len() % L);
-    let cb = b.chunks_exact(L);
-    for (x, y) in ca.zip(cb) {
-        for k in 0..L {
-            acc[k] = x[k].mul_add(y[k], acc[k]);
-        }
-    }
-    let n = a.len() - ra;
-    let mut tail = 0f32;
-    for k in n..a.len() {
-        tail += a[k] * b[k];
-    }
-    let mut s = [0f32; 8];
-    for k in 0..L {
-        s[k % 8] += acc[k];
-    }
-    (s[0] + s[4]) + (s[1] + s[5]) + ((s[2] + s[6]) + (s[3] + s[7])) + tail
-}
-
+/// AVX2 dot product: 4 × 8 lanes, then one vector at a time, then a masked tail (no scalar loop).
+///
+/// Written with intrinsics: the compiler vectorised the portable 32-accumulator loop of `dot_plain` with `mul_add`,
+/// compiled for AVX2, into 128-bit multiply-adds and shuffles,
+/// and the eq. 8 contraction ran at 26.3 GB/s against 35.5 GB/s for a plain parallel sum of the same bytes (AMD
+/// EPYC, 2 threads, `perf_probe contract`, 16 Dec 2026).
+///
+/// # Safety
+/// The CPU must support AVX2 and FMA.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 unsafe fn dot_avx2(a: &[f32], b: &[f32]) -> f32 {
-    dot_body(a, b)
+    use std::arch::x86_64::*;
+    let n = a.len().min(b.len());
+    let (pa, pb) = (a.as_ptr(), b.as_ptr());
+    let (mut c0, mut c1, mut c2, mut c3) =
+        (_mm256_setzero_ps(), _mm256_setzero_ps(), _mm256_setzero_ps(), _mm256_setzero_ps());
+    let mut k = 0;
+    // SAFETY (all loads below): k + 32 <= n (resp. k + 8 <= n, or the masked lanes below n), and both slices hold
+    // at least n values.
+    while k + 32 <= n {
+        unsafe {
+            c0 = _mm256_fmadd_ps(_mm256_loadu_ps(pa.add(k)), _mm256_loadu_ps(pb.add(k)), c0);
+            c1 = _mm256_fmadd_ps(_mm256_loadu_ps(pa.add(k + 8)), _mm256_loadu_ps(pb.add(k + 8)), c1);
+            c2 = _mm256_fmadd_ps(_mm256_loadu_ps(pa.add(k + 16)), _mm256_loadu_ps(pb.add(k + 16)), c2);
+            c3 = _mm256_fmadd_ps(_mm256_loadu_ps(pa.add(k + 24)), _mm256_loadu_ps(pb.add(k + 24)), c3);
+        }
+        k += 32;
+    }
+    while k + 8 <= n {
+        unsafe { c0 = _mm256_fmadd_ps(_mm256_loadu_ps(pa.add(k)), _mm256_loadu_ps(pb.add(k)), c0) };
+        k += 8;
+    }
+    if k < n {
+        let m = _mm256_cmpgt_epi32(_mm256_set1_epi32((n - k) as i32), _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7));
+        unsafe { c1 = _mm256_fmadd_ps(_mm256_maskload_ps(pa.add(k), m), _mm256_maskload_ps(pb.add(k), m), c1) };
+    }
+    let v = _mm256_add_ps(_mm256_add_ps(c0, c1), _mm256_add_ps(c2, c3));
+    let s = _mm_add_ps(_mm256_castps256_ps128(v), _mm256_extractf128_ps::<1>(v));
+    let s = _mm_add_ps(s, _mm_movehl_ps(s, s));
+    _mm_cvtss_f32(_mm_add_ss(s, _mm_movehdup_ps(s)))
 }
 
 /// AVX-512 dot product: 4 × 16 lanes, masked tail (no scalar loop).
