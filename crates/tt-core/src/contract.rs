@@ -294,15 +294,24 @@ unsafe fn dot_f16_f16c(a: &[f16], b: &[f32]) -> f32 {
         }
         k += 8;
     }
+    if k < n {
+        // The last n − k < 8 values through one vector: the f16 values copied into a zero-padded buffer (AVX2 has
+        // no 16-bit masked load), the weights loaded under a mask, rather than up to 7 scalar conversions per
+        // texel.
+        let mut h = [0u16; 8];
+        // SAFETY: a holds n >= k + (n − k) values, and h has room for n − k < 8.
+        unsafe { std::ptr::copy_nonoverlapping(pa.add(k), h.as_mut_ptr(), n - k) };
+        let m = _mm256_cmpgt_epi32(_mm256_set1_epi32((n - k) as i32), _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7));
+        // SAFETY: h holds 8 values; the masked lanes of b lie below n.
+        unsafe {
+            let x = _mm256_cvtph_ps(_mm_loadu_si128(h.as_ptr().cast::<__m128i>()));
+            c1 = _mm256_fmadd_ps(x, _mm256_maskload_ps(pb.add(k), m), c1);
+        }
+    }
     let v = _mm256_add_ps(_mm256_add_ps(c0, c1), _mm256_add_ps(c2, c3));
     let s = _mm_add_ps(_mm256_castps256_ps128(v), _mm256_extractf128_ps::<1>(v));
     let s = _mm_add_ps(s, _mm_movehl_ps(s, s));
-    let s = _mm_add_ss(s, _mm_movehdup_ps(s));
-    let mut t = _mm_cvtss_f32(s);
-    for (x, y) in a[k..n].iter().zip(&b[k..n]) {
-        t += x.to_f32() * y;
-    }
-    t
+    _mm_cvtss_f32(_mm_add_ss(s, _mm_movehdup_ps(s)))
 }
 
 /// AVX-512 fused f16 → f32 conversion and dot product, 4 × 16 lanes, masked tail.
