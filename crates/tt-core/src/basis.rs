@@ -70,7 +70,10 @@ pub fn tensortextures_basis(src: Source<'_>, u: &[DMatrix<f64>]) -> Result<Basis
 /// be fetched first; plain copies measured the same on the development machine, and writing the tiles straight
 /// into the basis was 6–12% slower). This replaces a factor-major product, its store and reload, and a transpose.
 /// Alternating the two paths in one process (`perf_probe basis`, 196608 × 21 × 37 at 11 × 37, 16 Dec 2026), the
-/// median basis stage took 0.143 and 0.149 s against 0.196 and 0.206 s (1.37× and 1.38×). With n not innermost
+/// median basis stage took 0.143 and 0.149 s against 0.196 and 0.206 s (1.37× and 1.38×). With AVX2 (an AMD EPYC,
+/// no AVX-512, 16 alternating runs each): 0.138 s against 0.153 s for the transposing path through faer's GEMM,
+/// which the CPUs without AVX-512 took until then, and 0.140 s against 0.150 s for the transposing path through
+/// the AVX2 mode-product tile. With n not innermost
 /// (an order chosen for its cost), or without AVX-512 or AVX2, the product goes into a block that is transposed;
 /// both paths give the same bits where the tiles run (the same products, and the same order of fused
 /// multiply-adds).

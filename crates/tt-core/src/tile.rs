@@ -12,8 +12,9 @@
 //!
 //! The AVX2 tiles have half the lanes and half the registers (16 ymm against 32 zmm), so they hold at most 12
 //! accumulators where the AVX-512 ones hold 24: a 4 × 24 tile (12 accumulators, 3 row vectors and a broadcast) left
-//! the compiler one register short, and the accumulator it spilled made the basis slower than faer's GEMM. A third kind, [`texel_lanes`] (AVX-512 only), puts 16 texels in the lanes
-//! instead, for the last product's few columns past its last full vector.
+//! the compiler one register short, and the accumulator it spilled made the basis slower than faer's GEMM. A third
+//! kind, [`texel_lanes`] (AVX-512 only), puts 16 texels in the lanes instead, for the last product's few columns
+//! past its last full vector.
 //!
 //! Every tile sums each product over i in order, from zero, with fused multiply-adds, so the two instruction sets
 //! (and the scalar tails, which use `f32::mul_add`) give the same bits.
@@ -24,7 +25,7 @@
 #[cfg(target_arch = "x86_64")]
 pub(crate) use x86::*;
 
-/// Whether the CPU runs these tiles (AVX-512F and VL).
+/// Whether the CPU runs the AVX-512 tiles (AVX-512F and VL).
 pub(crate) fn supported() -> bool {
     #[cfg(target_arch = "x86_64")]
     {
