@@ -63,7 +63,7 @@ pub fn tensortextures_basis(src: Source<'_>, u: &[DMatrix<f64>]) -> Result<Basis
 /// The products before it leave a factor-major block Y (one row of texels per factor multi-index), but the basis
 /// stores each texel's coefficients together (the layout eq. 8 reads). When n is the innermost mode, the output of
 /// texel t for outer index o is the row vector `Y[o, :, t]ᵀ Û_n`: a register tile ([`crate::tile`]) broadcasts 8
-/// texels' values of Y (AVX-512; 6 or 4 with AVX2) and multiplies them with rows of Û_n into a small staging tile (with
+/// texels' values of Y (AVX-512; 12, 6 or 4 with AVX2) and multiplies them with rows of Û_n into a small staging tile (with
 /// AVX-512, the few columns past the last full vector, 5 of 37 for the paper's views, go through a tile with
 /// texels in the lanes; with AVX2 they are a masked vector), which is streamed
 /// to the basis with non-temporal stores (the basis is written once here and not read back, so its lines need not
@@ -230,9 +230,12 @@ mod kernel {
                     let (mk, lc, mp) = (tile::lane_masks::<4>(w), tile::lane_counts::<4>(w), m[g0..].as_ptr());
                     let mut h = 0;
                     loop {
-                        // Texels per tile (its rows): 8 with AVX-512; 6, then 4, with AVX2.
+                        // Texels per tile (its rows): 8 with AVX-512; with AVX2, 12 for a single vector of
+                        // columns (so that its accumulators cover the FMA latency; against 6, the basis stage took
+                        // 0.155 and 0.144 s against 0.158 and 0.151 s, 16 alternating runs each), else 6, then 4.
                         let step = match isa {
                             Isa::Avx512 => 8,
+                            Isa::Avx2 if w <= 8 && tt - h >= 12 => 12,
                             Isa::Avx2 if tt - h >= 6 => 6,
                             Isa::Avx2 => 4,
                         };
@@ -257,6 +260,10 @@ mod kernel {
                                             2 => tile::t8x2(&a, rs, mp, jp, i_n, &mk, d, p, 8),
                                             _ => tile::t8x3(&a, rs, mp, jp, i_n, &mk, d, p, 8),
                                         }
+                                    }
+                                    (Isa::Avx2, 12) => {
+                                        let a: [*const f32; 12] = std::array::from_fn(|t| yp.wrapping_add(t));
+                                        tile::u12x1(&a, rs, mp, jp, i_n, &lc, d, p, 12)
                                     }
                                     (Isa::Avx2, 6) => {
                                         let a: [*const f32; 6] = std::array::from_fn(|t| yp.wrapping_add(t));

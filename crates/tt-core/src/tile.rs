@@ -6,9 +6,9 @@
 //!
 //! - the mode products of a block ([`crate::block`]), 6 × 64 (AVX-512) or 6 × 16 (AVX2): A is the small mode
 //!   matrix, B the block's rows;
-//! - the last product of the basis ([`crate::basis`]), 8 × up to 48 (AVX-512) or 6 (and 4) × up to 16 (AVX2): A
-//!   is a few texels of the factor-major block and B the mode matrix, so that it writes texel-major output
-//!   directly.
+//! - the last product of the basis ([`crate::basis`]), 8 × up to 48 (AVX-512) or 6 (and 4) × 16 and 12 × 8
+//!   (AVX2): A is a few texels of the factor-major block and B the mode matrix, so that it writes texel-major
+//!   output directly.
 //!
 //! The AVX2 tiles have half the lanes and half the registers (16 ymm against 32 zmm), so they hold at most 12
 //! accumulators where the AVX-512 ones hold 24: a 4 × 24 tile (12 accumulators, 3 row vectors and a broadcast) left
@@ -314,6 +314,11 @@ mod x86 {
         /// 6 rows × 16 columns, AVX2 (the mode products of [`crate::block`]).
         u6x2, 6, [0, 1], 0 => [a0 @ 0, b0 @ 1], 1 => [a1 @ 0, b1 @ 1], 2 => [a2 @ 0, b2 @ 1],
         3 => [a3 @ 0, b3 @ 1], 4 => [a4 @ 0, b4 @ 1], 5 => [a5 @ 0, b5 @ 1]
+    );
+    tile8!(
+        /// 12 rows × 8 columns, AVX2 (12 accumulators for a single vector of columns).
+        u12x1, 12, [0], 0 => [a0 @ 0], 1 => [a1 @ 0], 2 => [a2 @ 0], 3 => [a3 @ 0], 4 => [a4 @ 0], 5 => [a5 @ 0],
+        6 => [a6 @ 0], 7 => [a7 @ 0], 8 => [a8 @ 0], 9 => [a9 @ 0], 10 => [a10 @ 0], 11 => [a11 @ 0]
     );
     tile8!(
         /// 6 rows × 8 columns, AVX2.
