@@ -63,12 +63,11 @@ pub fn tensortextures_basis(src: Source<'_>, u: &[DMatrix<f64>]) -> Result<Basis
 /// The products before it leave a factor-major block Y (one row of texels per factor multi-index), but the basis
 /// stores each texel's coefficients together (the layout eq. 8 reads). When n is the innermost mode, the output of
 /// texel t for outer index o is the row vector `Y[o, :, t]ᵀ Û_n`: a register tile ([`crate::tile`]) broadcasts 8
-/// texels' values of Y (AVX-512; 12, 6 or 4 with AVX2) and multiplies them with rows of Û_n into a small staging tile (with
-/// AVX-512, the few columns past the last full vector, 5 of 37 for the paper's views, go through a tile with
-/// texels in the lanes; with AVX2 they are a masked vector), which is streamed
-/// to the basis with non-temporal stores (the basis is written once here and not read back, so its lines need not
-/// be fetched first; plain copies measured the same on the development machine, and writing the tiles straight
-/// into the basis was 6–12% slower). This replaces a factor-major product, its store and reload, and a transpose.
+/// texels' values of Y (AVX-512; 12, 6 or 4 with AVX2) and multiplies them with rows of Û_n into a small staging
+/// tile (with AVX-512, the few columns past the last full vector, 5 of 37 for the paper's views, go through a tile
+/// with texels in the lanes; with AVX2 they are a masked vector), which is streamed to the basis with non-temporal
+/// stores (the basis is written once here and not read back, so its lines need not be fetched first; plain copies
+/// measured the same on the development machine, and writing the tiles straight into the basis was 6–12% slower). This replaces a factor-major product, its store and reload, and a transpose.
 /// Alternating the two paths in one process (`perf_probe basis`, 196608 × 21 × 37 at 11 × 37, 16 Dec 2026), the
 /// median basis stage took 0.143 and 0.149 s against 0.196 and 0.206 s (1.37× and 1.38×). With AVX2 (an AMD EPYC,
 /// no AVX-512, 16 alternating runs each): 0.138 s against 0.153 s for the transposing path through faer's GEMM,
