@@ -60,22 +60,21 @@ pub fn tensortextures_basis(src: Source<'_>, u: &[DMatrix<f64>]) -> Result<Basis
 
 /// The last mode product of eq. (7), `Y ×_n Û_nᵀ`, written straight into the texel-major basis.
 ///
-/// The products before it leave a factor-major block Y (one row of texels per factor multi-index), but the basis
-/// stores each texel's coefficients together (the layout eq. 8 reads). When n is the innermost mode, the output of
-/// texel t for outer index o is the row vector `Y[o, :, t]ᵀ Û_n`: a register tile ([`crate::tile`]) broadcasts 8
-/// texels' values of Y (AVX-512; 12, 6 or 4 with AVX2) and multiplies them with rows of Û_n into a small staging
-/// tile (with AVX-512, the few columns past the last full vector, 5 of 37 for the paper's views, go through a tile
-/// with texels in the lanes; with AVX2 they are a masked vector), which is streamed to the basis with non-temporal
-/// stores (the basis is written once here and not read back, so its lines need not be fetched first; plain copies
-/// measured the same on the development machine, and writing the tiles straight into the basis was 6–12% slower). This replaces a factor-major product, its store and reload, and a transpose.
-/// Alternating the two paths in one process (`perf_probe basis`, 196608 × 21 × 37 at 11 × 37, 16 Dec 2026), the
-/// median basis stage took 0.143 and 0.149 s against 0.196 and 0.206 s (1.37× and 1.38×). With AVX2 (an AMD EPYC,
-/// no AVX-512, 16 alternating runs each): 0.138 s against 0.153 s for the transposing path through faer's GEMM,
-/// which the CPUs without AVX-512 took until then, and 0.140 s against 0.150 s for the transposing path through
-/// the AVX2 mode-product tile. With n not innermost
-/// (an order chosen for its cost), or without AVX-512 or AVX2, the product goes into a block that is transposed;
-/// both paths give the same bits where the tiles run (the same products, and the same order of fused
-/// multiply-adds).
+/// The products before it leave a factor-major block Y (one row of texels per factor multi-index), but the basis stores
+/// each texel's coefficients together (the layout eq. 8 reads). When n is the innermost mode, the output of texel t for
+/// outer index o is the row vector `Y[o, :, t]ᵀ Û_n`: a register tile ([`crate::tile`]) broadcasts 8 texels' values of
+/// Y (AVX-512; 12, 6 or 4 with AVX2) and multiplies them with rows of Û_n into a small staging tile (with AVX-512, the
+/// few columns past the last full vector, 5 of 37 for the paper's views, go through a tile with texels in the lanes;
+/// with AVX2 they are a masked vector), which is streamed to the basis with non-temporal stores (the basis is written
+/// once here and not read back, so its lines need not be fetched first; plain copies measured the same on the
+/// development machine, and writing the tiles straight into the basis was 6–12% slower). This replaces a factor-major
+/// product, its store and reload, and a transpose. Alternating the two paths in one process (`perf_probe basis`, 196608
+/// × 21 × 37 at 11 × 37, 16 Dec 2026), the median basis stage took 0.143 and 0.149 s against 0.196 and 0.206 s (1.37×
+/// and 1.38×). With AVX2 (an AMD EPYC, no AVX-512, 16 alternating runs each): 0.138 s against 0.153 s for the
+/// transposing path through faer's GEMM, which the CPUs without AVX-512 took until then, and 0.140 s against 0.150 s
+/// for the transposing path through the AVX2 mode-product tile. With n not innermost (an order chosen for its cost), or
+/// without AVX-512 or AVX2, the product goes into a block that is transposed; both paths give the same bits where the
+/// tiles run (the same products, and the same order of fused multiply-adds).
 struct LastProduct<'a> {
     proj: &'a Projection,
     /// Û_n as `I_n × jp` (columns padded with zeros to a multiple of 16), when the fused kernel runs, and the
