@@ -58,7 +58,7 @@ impl LargeF32 {
         let bytes = len.saturating_mul(4);
         if bytes >= HUGE {
             // Whole huge pages, so that the kernel aligns the mapping to them (the tail past `len` is never touched).
-            if let Ok(map) = MmapMut::map_anon(bytes.div_ceil(HUGE) * HUGE) {
+            if let Some(map) = bytes.checked_next_multiple_of(HUGE).and_then(|m| MmapMut::map_anon(m).ok()) {
                 // `TT_BASIS_PAGES=4k` and `TT_BASIS_NO_POPULATE` are internal knobs for A/B probes, not an interface.
                 #[cfg(target_os = "linux")]
                 {
