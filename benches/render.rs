@@ -2,6 +2,8 @@
 //! bytes, and the curved-surface render (eq. 9) in pixels per second, for a 256² RGB model at ranks 27 × 61 (the
 //! paper's Bonn ranks; 1.3 GB of f32 basis), in f32 and f16.
 
+mod support;
+
 use std::sync::Arc;
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
@@ -43,21 +45,6 @@ fn model() -> TensorTexture {
     TensorTexture { format, modes: vec![mode("illum", RI), mode("view", RV)], basis, stats: FitStats::default() }
 }
 
-/// The reference: a parallel sum of the same bytes with independent accumulators (vectorised, memory-bound).
-fn read_sum(v: &[f32]) -> f32 {
-    v.par_chunks(1 << 16)
-        .map(|c| {
-            let mut acc = [0f32; 32];
-            for ch in c.chunks_exact(32) {
-                for k in 0..32 {
-                    acc[k] += ch[k];
-                }
-            }
-            acc.iter().sum::<f32>()
-        })
-        .sum()
-}
-
 fn benches(c: &mut Criterion) {
     let m = model();
     let bytes = m.basis.size_bytes() as u64;
@@ -68,7 +55,7 @@ fn benches(c: &mut Criterion) {
     let mut g = c.benchmark_group("render");
     g.sample_size(10).measurement_time(std::time::Duration::from_secs(4));
     g.throughput(Throughput::Bytes(bytes));
-    g.bench_function("read_sum_reference_f32", |b| b.iter(|| read_sum(vals.as_ref().as_ref())));
+    g.bench_function("read_sum_reference_f32", |b| b.iter(|| support::plain_sum(vals.as_ref().as_ref())));
     let view = tt_core::Direction::from_degrees(37.0, 23.0).expect("valid");
     let light = tt_core::Direction::from_degrees(52.0, 211.0).expect("valid");
     let mut out = vec![0f32; m.basis.texels()];

@@ -237,23 +237,7 @@ fn main() {
             let mut out = vec![0f32; t];
             let mut sink = 0f32;
             let tr = best_of(7, || sink += support::read_sum(&vals));
-            // A second reference: a plain parallel sum (32 accumulators, baseline x86-64 code), which on some
-            // CPUs reads faster than a dot kernel against ones.
-            let plain = |v: &[f32]| -> f32 {
-                use rayon::prelude::*;
-                v.par_chunks(1 << 16)
-                    .map(|c| {
-                        let mut acc = [0f32; 32];
-                        for ch in c.chunks_exact(32) {
-                            for k in 0..32 {
-                                acc[k] += ch[k];
-                            }
-                        }
-                        acc.iter().sum::<f32>()
-                    })
-                    .sum()
-            };
-            let tp = best_of(7, || sink += plain(&vals));
+            let tp = best_of(7, || sink += support::plain_sum(&vals));
             let t32 = best_of(7, || contract::contract_weights(&b, &w, &mut out).expect("contract"));
             let t16 = best_of(7, || contract::contract_weights(&b16, &w, &mut out).expect("contract"));
             println!(

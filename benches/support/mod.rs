@@ -103,3 +103,19 @@ pub fn read_sum(v: &[f32]) -> f32 {
         .map(|c| c.chunks(4096).map(|p| tt_core::contract::dot_f32(p, &ones[..p.len()])).sum::<f32>())
         .sum()
 }
+
+/// A second same-bytes reference: a plain parallel sum with 32 independent accumulators, in portable code (baseline
+/// x86-64 there), which reads at the memory's bandwidth on CPUs where a dot kernel against ones does not.
+pub fn plain_sum(v: &[f32]) -> f32 {
+    v.par_chunks(1 << 16)
+        .map(|c| {
+            let mut acc = [0f32; 32];
+            for ch in c.chunks_exact(32) {
+                for k in 0..32 {
+                    acc[k] += ch[k];
+                }
+            }
+            acc.iter().sum::<f32>()
+        })
+        .sum()
+}

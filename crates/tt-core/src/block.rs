@@ -178,13 +178,36 @@ fn small_gemm(
     assert!(src_off + (i_n - 1) * src_stride + width <= src.len(), "small_gemm: source out of bounds");
     assert!(dst_off + (j - 1) * dst_stride + width <= dst.len(), "small_gemm: destination out of bounds");
     assert!(isa.runs(), "small_gemm: the CPU lacks {isa:?}");
+    // 6-row register tiles of 64 columns (AVX-512) or 16 (AVX2), masked at the right edge.
     #[cfg(target_arch = "x86_64")]
-    // SAFETY: the CPU runs `isa` (asserted above), and every access lies inside the bounds checked above.
-    unsafe {
-        let (mp, sp, dp) = (m.as_ptr(), src.as_ptr().add(src_off), dst.as_mut_ptr().add(dst_off));
-        match isa {
-            crate::tile::Isa::Avx512 => x86::small_gemm_avx512(mp, j, i_n, sp, src_stride, dp, dst_stride, width),
-            crate::tile::Isa::Avx2 => x86::small_gemm_avx2(mp, j, i_n, sp, src_stride, dp, dst_stride, width),
+    {
+        use crate::tile::Isa;
+        let cols = match isa {
+            Isa::Avx512 => 64,
+            Isa::Avx2 => 16,
+        };
+        // Raw pointers, not slices (the bounds are asserted above): the tiles are short (21 steps for the paper's
+        // illuminations), and with bounds-checked slices here the basis stage took medians of 0.139–0.142 s against
+        // 0.132–0.139 s (`perf_probe basis`, three processes each, 16 Dec 2026).
+        let (mb, sb, db) = (m.as_ptr(), src.as_ptr().wrapping_add(src_off), dst.as_mut_ptr().wrapping_add(dst_off));
+        for c0 in (0..width).step_by(cols) {
+            let w = (width - c0).min(cols);
+            let (mk, lanes) = (crate::tile::lane_masks::<4>(w), crate::tile::lane_counts::<4>(w));
+            for r0 in (0..j).step_by(6) {
+                let rows = (j - r0).min(6);
+                // Rows past j repeat row j − 1 (valid pointers; their results are not stored).
+                let mp: [*const f32; 6] = std::array::from_fn(|r| mb.wrapping_add((r0 + r).min(j - 1) * i_n));
+                let (sp, dp) = (sb.wrapping_add(c0), db.wrapping_add(r0 * dst_stride + c0));
+                // SAFETY: the CPU runs `isa` (asserted above); mp[r] is read at i < i_n inside a row of m; src rows
+                // i < i_n and dst rows r0 + r < j are accessed at the covered columns c0 + c < width only, inside
+                // the bounds asserted above.
+                unsafe {
+                    match isa {
+                        Isa::Avx512 => crate::tile::t6x4(&mp, 1, sp, src_stride, i_n, &mk, dp, dst_stride, rows),
+                        Isa::Avx2 => crate::tile::u6x2(&mp, 1, sp, src_stride, i_n, &lanes, dp, dst_stride, rows),
+                    }
+                }
+            }
         }
     }
 }
@@ -665,100 +688,6 @@ mod x86 {
         r
     }
 
-    /// `dst (j × width, row stride dst_stride) = m (j × i_n, row-major) · src (i_n × width, row stride
-    /// src_stride)`, in 6-row × 64-column register tiles (masked at the right edge).
-    ///
-    /// # Safety
-    /// The CPU must support AVX-512F and VL; `m` must hold `j·i_n` values, `src` rows `0..i_n` and `dst` rows
-    /// `0..j` must be valid for `width` values at the given strides.
-    #[allow(clippy::too_many_arguments)]
-    #[target_feature(enable = "avx512f,avx512vl")]
-    pub(super) unsafe fn small_gemm_avx512(
-        m: *const f32,
-        j: usize,
-        i_n: usize,
-        src: *const f32,
-        src_stride: usize,
-        dst: *mut f32,
-        dst_stride: usize,
-        width: usize,
-    ) {
-        let mut c0 = 0;
-        while c0 < width {
-            let w = (width - c0).min(64);
-            let mk = crate::tile::lane_masks::<4>(w);
-            let mut r0 = 0;
-            while r0 < j {
-                let rows = (j - r0).min(6);
-                // Rows past j repeat row j − 1 (valid pointers; their results are not stored).
-                let mp: [*const f32; 6] = std::array::from_fn(|r| m.wrapping_add((r0 + r).min(j - 1) * i_n));
-                // SAFETY: AVX-512F/VL are available (caller's contract); mp[r] is read at i < i_n inside a row of m;
-                // src rows i < i_n and dst rows r0 + r < j are accessed at the unmasked lanes c0 + c < width only.
-                unsafe {
-                    crate::tile::t6x4(
-                        &mp,
-                        1,
-                        src.add(c0),
-                        src_stride,
-                        i_n,
-                        &mk,
-                        dst.add(r0 * dst_stride + c0),
-                        dst_stride,
-                        rows,
-                    );
-                }
-                r0 += 6;
-            }
-            c0 += 64;
-        }
-    }
-
-    /// [`small_gemm_avx512`] in the 6-row × 16-column AVX2 tiles (the right edge masked).
-    ///
-    /// # Safety
-    /// The CPU must support AVX2 and FMA; `m` must hold `j·i_n` values, `src` rows `0..i_n` and `dst` rows `0..j`
-    /// must be valid for `width` values at the given strides.
-    #[allow(clippy::too_many_arguments)]
-    #[target_feature(enable = "avx2,fma")]
-    pub(super) unsafe fn small_gemm_avx2(
-        m: *const f32,
-        j: usize,
-        i_n: usize,
-        src: *const f32,
-        src_stride: usize,
-        dst: *mut f32,
-        dst_stride: usize,
-        width: usize,
-    ) {
-        let mut c0 = 0;
-        while c0 < width {
-            let lanes = crate::tile::lane_counts::<4>((width - c0).min(16));
-            let mut r0 = 0;
-            while r0 < j {
-                let rows = (j - r0).min(6);
-                // Rows past j repeat row j − 1 (valid pointers; their results are not stored).
-                let mp: [*const f32; 6] = std::array::from_fn(|r| m.wrapping_add((r0 + r).min(j - 1) * i_n));
-                // SAFETY: AVX2/FMA are available (caller's contract); mp[r] is read at i < i_n inside a row of m;
-                // src rows i < i_n and dst rows r0 + r < j are accessed at the covered columns c0 + c < width only.
-                unsafe {
-                    crate::tile::u6x2(
-                        &mp,
-                        1,
-                        src.add(c0),
-                        src_stride,
-                        i_n,
-                        &lanes,
-                        dst.add(r0 * dst_stride + c0),
-                        dst_stride,
-                        rows,
-                    );
-                }
-                r0 += 6;
-            }
-            c0 += 16;
-        }
-    }
-
     /// 4 × 3 tile of dot products of length `k`.
     ///
     /// # Safety
@@ -783,11 +712,7 @@ mod x86 {
         let mut r = [[0f32; 3]; 4];
         for i in 0..4 {
             for j in 0..3 {
-                let v = acc[i][j];
-                let s = _mm_add_ps(_mm256_castps256_ps128(v), _mm256_extractf128_ps::<1>(v));
-                let s = _mm_add_ps(s, _mm_movehl_ps(s, s));
-                let s = _mm_add_ss(s, _mm_movehdup_ps(s));
-                let mut t = _mm_cvtss_f32(s);
+                let mut t = crate::tile::hsum_avx(acc[i][j]);
                 for q in p..k {
                     // SAFETY: q < k.
                     t += unsafe { *a[i].add(q) * *b[j].add(q) };

@@ -148,10 +148,7 @@ unsafe fn dot_avx2(a: &[f32], b: &[f32]) -> f32 {
         let m = _mm256_cmpgt_epi32(_mm256_set1_epi32((n - k) as i32), _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7));
         unsafe { c1 = _mm256_fmadd_ps(_mm256_maskload_ps(pa.add(k), m), _mm256_maskload_ps(pb.add(k), m), c1) };
     }
-    let v = _mm256_add_ps(_mm256_add_ps(c0, c1), _mm256_add_ps(c2, c3));
-    let s = _mm_add_ps(_mm256_castps256_ps128(v), _mm256_extractf128_ps::<1>(v));
-    let s = _mm_add_ps(s, _mm_movehl_ps(s, s));
-    _mm_cvtss_f32(_mm_add_ss(s, _mm_movehdup_ps(s)))
+    crate::tile::hsum_avx(_mm256_add_ps(_mm256_add_ps(c0, c1), _mm256_add_ps(c2, c3)))
 }
 
 /// AVX-512 dot product: 4 × 16 lanes, masked tail (no scalar loop).
@@ -308,10 +305,7 @@ unsafe fn dot_f16_f16c(a: &[f16], b: &[f32]) -> f32 {
             c1 = _mm256_fmadd_ps(x, _mm256_maskload_ps(pb.add(k), m), c1);
         }
     }
-    let v = _mm256_add_ps(_mm256_add_ps(c0, c1), _mm256_add_ps(c2, c3));
-    let s = _mm_add_ps(_mm256_castps256_ps128(v), _mm256_extractf128_ps::<1>(v));
-    let s = _mm_add_ps(s, _mm_movehl_ps(s, s));
-    _mm_cvtss_f32(_mm_add_ss(s, _mm_movehdup_ps(s)))
+    crate::tile::hsum_avx(_mm256_add_ps(_mm256_add_ps(c0, c1), _mm256_add_ps(c2, c3)))
 }
 
 /// AVX-512 fused f16 → f32 conversion and dot product, 4 × 16 lanes, masked tail.

@@ -333,6 +333,14 @@ mod x86 {
         u4x2, 4, [0, 1], 0 => [a0 @ 0, b0 @ 1], 1 => [a1 @ 0, b1 @ 1], 2 => [a2 @ 0, b2 @ 1], 3 => [a3 @ 0, b3 @ 1]
     );
 
+    /// The sum of a vector's 8 lanes, in a fixed order (the halves, then pairs, then the last two).
+    #[target_feature(enable = "avx")]
+    pub(crate) fn hsum_avx(v: __m256) -> f32 {
+        let s = _mm_add_ps(_mm256_castps256_ps128(v), _mm256_extractf128_ps::<1>(v));
+        let s = _mm_add_ps(s, _mm_movehl_ps(s, s));
+        _mm_cvtss_f32(_mm_add_ss(s, _mm_movehdup_ps(s)))
+    }
+
     /// Copies `n` floats (a multiple of 8) from `src` to `dst` with non-temporal stores (AVX).
     ///
     /// # Safety
