@@ -134,6 +134,11 @@ fn compress_equals_fit_at_the_same_ranks() {
     let (x, y) = (read(&ra), read(&rb));
     let diff = x.iter().zip(&y).map(|(a, b)| (a - b).abs()).fold(0f32, f32::max);
     assert!(diff < 2e-3, "renders differ by {diff}");
+    // A rank left out keeps the model's: compressing the 6 × 9 model's light mode alone to 4 keeps its view rank 9.
+    let lights = t.path().join("lights.safetensors");
+    let jl = ok(&["compress", s(&direct), "-o", s(&lights), "--illum-rank", "4", "--json"]);
+    assert_eq!((json_num(&jl, "illum_rank"), json_num(&jl, "view_rank")), (4.0, 9.0), "{jl}");
+    fails(&["compress", s(&direct), "-o", s(&lights), "--view-rank", "10"], "the model's view rank 9");
 }
 
 #[test]

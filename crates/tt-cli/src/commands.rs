@@ -228,8 +228,8 @@ pub fn fit(a: &FitArgs, p: Progress) -> Result<Json> {
     let load_s = start.elapsed().as_secs_f64();
     let (nl, nv) = (ds.lights.len(), ds.views.len());
     let ranks = vec![
-        check_rank("--illum-rank", a.illum_rank, nl, "light")?,
-        check_rank("--view-rank", a.view_rank, nv, "view")?,
+        check_rank("--illum-rank", a.illum_rank, nl, &format!("the {nl} light directions of the data"))?,
+        check_rank("--view-rank", a.view_rank, nv, &format!("the {nv} view directions of the data"))?,
     ];
     let sp = p.spinner("Gram matrices and N-mode SVD");
     let opts = FitOptions { ranks: Some(ranks), max_iter: a.max_iter, tol: a.tol };
@@ -264,11 +264,12 @@ pub fn fit(a: &FitArgs, p: Progress) -> Result<Json> {
     Ok(s.json)
 }
 
-fn check_rank(arg: &str, r: Option<usize>, max: usize, what: &str) -> Result<usize> {
+/// The rank given for `arg` (`max` when it is not given), at least 1 and at most `max`, which `limit` describes.
+fn check_rank(arg: &str, r: Option<usize>, max: usize, limit: &str) -> Result<usize> {
     match r {
         None => Ok(max),
         Some(0) => bail!("rank must be at least 1 ({arg} 0)"),
-        Some(r) if r > max => bail!("rank {r} is larger than the {max} {what} directions of the data ({arg} {r})"),
+        Some(r) if r > max => bail!("rank {r} is larger than {limit} ({arg} {r})"),
         Some(r) => Ok(r),
     }
 }
@@ -293,8 +294,8 @@ pub fn compress_cmd(a: &CompressArgs, p: Progress) -> Result<Json> {
         bail!("the model needs exactly the modes illum and view ({})", a.model.display());
     }
     let ranks = vec![
-        check_rank("--illum-rank", Some(a.illum_rank), ni, "illumination basis")?,
-        check_rank("--view-rank", Some(a.view_rank), nv, "view basis")?,
+        check_rank("--illum-rank", a.illum_rank, ni, &format!("the model's illumination rank {ni}"))?,
+        check_rank("--view-rank", a.view_rank, nv, &format!("the model's view rank {nv}"))?,
     ];
     let sp = p.spinner("N-mode SVD of the basis");
     let hooi = HooiOptions { max_iter: a.max_iter, tol: a.tol };

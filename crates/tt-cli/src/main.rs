@@ -93,12 +93,12 @@ pub struct CompressArgs {
     /// Output model file.
     #[arg(short, long)]
     pub output: PathBuf,
-    /// New rank of the illumination mode.
+    /// New rank of the illumination mode (default: the model's).
     #[arg(long)]
-    pub illum_rank: usize,
-    /// New rank of the view mode.
+    pub illum_rank: Option<usize>,
+    /// New rank of the view mode (default: the model's).
     #[arg(long)]
-    pub view_rank: usize,
+    pub view_rank: Option<usize>,
     /// At most this many HOOI sweeps.
     #[arg(long, default_value_t = 25)]
     pub max_iter: usize,

@@ -286,8 +286,8 @@ pub fn demo(a: &DemoArgs, p: Progress) -> Result<()> {
             &CompressArgs {
                 model: full.clone(),
                 output: small.clone(),
-                illum_rank: 11,
-                view_rank: 37,
+                illum_rank: Some(11),
+                view_rank: Some(37),
                 max_iter: 25,
                 tol: 1e-6,
                 f16: false,
