@@ -63,9 +63,9 @@ pub fn tensortextures_basis(src: Source<'_>, u: &[DMatrix<f64>]) -> Result<Basis
 /// The products before it leave a factor-major block Y (one row of texels per factor multi-index), but the basis stores
 /// each texel's coefficients together (the layout eq. 8 reads). When n is the innermost mode, the output of texel t for
 /// outer index o is the row vector `Y[o, :, t]ᵀ Û_n`: a register tile ([`crate::tile`]) broadcasts 8 texels' values of
-/// Y (AVX-512; 12, 6 or 4 with AVX2) and multiplies them with rows of Û_n into a small staging tile (with AVX-512, the
-/// few columns past the last full vector, 5 of 37 for the paper's views, go through a tile with texels in the lanes;
-/// with AVX2 they are a masked vector), which is streamed to the basis with non-temporal stores (the basis is written
+/// Y (AVX-512; 12, 6 or 4 with AVX2) and multiplies them with rows of Û_n into a small staging tile (the few columns
+/// past the last full vector, 5 of 37 for the paper's views, go through a tile with texels in the lanes), which is
+/// streamed to the basis with non-temporal stores (the basis is written
 /// once here and not read back, so its lines need not be fetched first; plain copies measured the same on the
 /// development machine, and writing the tiles straight into the basis was 6–12% slower). This replaces a factor-major
 /// product, its store and reload, and a transpose. Alternating the two paths in one process (`perf_probe basis`, 196608
@@ -187,6 +187,18 @@ mod kernel {
             && TILE * p <= i32::MAX as usize
     }
 
+    /// [`use_texel_lanes`] for the AVX2 tiles: whether the `rem` columns past the last full vector of 8 lanes go
+    /// through [`tile::texel_lanes8`] (8 texels in the lanes, then stored through the stack) rather than a vector
+    /// of 8 column lanes with `8 − rem` of them unused. That saves `i_n·(8 − rem)` multiply-adds per 8 texels and
+    /// costs `8·rem` scalar stores (the compiler transposes the accumulators with shuffles first): the rule asks
+    /// for 12 saved per column (it holds for the paper's 37 views, rem 5, and for 61 at Bonn size). For the paper's
+    /// shape at 11 × 37, these columns took 4.8% of a `perf record` of `perf_probe basis` against 7.2% for the 12-
+    /// and 4-texel tiles of one vector before, and the basis stage took medians 5–7% lower (1.05–1.16 in five runs
+    /// of 16 or 24 alternating, AMD EPYC, 16 Dec 2026).
+    pub(super) fn use_texel_lanes8(rem: usize, i_n: usize) -> bool {
+        cfg!(target_arch = "x86_64") && (1..8).contains(&rem) && i_n * (8 - rem) >= 12 * rem
+    }
+
     /// `out[t·p + o·j + r] = Σ_i m[i·jp + r] · y[(o·i_n + i)·rs + t]` for `t < y.cols`, `o < outer`, `r < j`, with
     /// `p = outer·j` and `jp = j` rounded up to 16 (`m` is Û_n, `i_n × jp`, zero-padded), in the tiles of `isa`.
     ///
@@ -208,8 +220,11 @@ mod kernel {
         assert!(y.dims.iter().product::<usize>() == outer * i_n && i_n > 0 && j > 0, "last_product: shape");
         assert!(c == 0 || (outer * i_n - 1) * rs + c <= y.data.len(), "last_product: block out of bounds");
         assert!(m.len() >= i_n * jp && out.len() == c * p, "last_product: buffers too small");
-        let rem = j % 16;
-        let lanes = isa == Isa::Avx512 && use_texel_lanes(rem, i_n, p);
+        // The columns past the last full vector (of 16 lanes, or 8), and whether they go through texel lanes.
+        let (rem, lanes) = match isa {
+            Isa::Avx512 => (j % 16, use_texel_lanes(j % 16, i_n, p)),
+            Isa::Avx2 => (j % 8, use_texel_lanes8(j % 8, i_n)),
+        };
         // Columns per tile (its vectors: at most three of 16 lanes, or two of 8).
         let group = match isa {
             Isa::Avx512 => 48,
@@ -298,15 +313,23 @@ mod kernel {
             #[cfg(target_arch = "x86_64")]
             if jv < j {
                 let st = &mut *st;
-                match rem {
-                    1 => remainder::<8, 1>(y, t0, i_n, m, j, st),
-                    2 => remainder::<8, 2>(y, t0, i_n, m, j, st),
-                    3 => remainder::<8, 3>(y, t0, i_n, m, j, st),
-                    4 => remainder::<6, 4>(y, t0, i_n, m, j, st),
-                    5 => remainder::<4, 5>(y, t0, i_n, m, j, st),
-                    6 => remainder::<4, 6>(y, t0, i_n, m, j, st),
-                    7 => remainder::<3, 7>(y, t0, i_n, m, j, st),
-                    _ => remainder::<3, 8>(y, t0, i_n, m, j, st),
+                match (isa, rem) {
+                    (Isa::Avx512, 1) => remainder::<8, 1>(y, t0, i_n, m, j, st),
+                    (Isa::Avx512, 2) => remainder::<8, 2>(y, t0, i_n, m, j, st),
+                    (Isa::Avx512, 3) => remainder::<8, 3>(y, t0, i_n, m, j, st),
+                    (Isa::Avx512, 4) => remainder::<6, 4>(y, t0, i_n, m, j, st),
+                    (Isa::Avx512, 5) => remainder::<4, 5>(y, t0, i_n, m, j, st),
+                    (Isa::Avx512, 6) => remainder::<4, 6>(y, t0, i_n, m, j, st),
+                    (Isa::Avx512, 7) => remainder::<3, 7>(y, t0, i_n, m, j, st),
+                    (Isa::Avx512, _) => remainder::<3, 8>(y, t0, i_n, m, j, st),
+                    // G·(S + 1) + 1 ≤ 16 ymm registers (see `tile::texel_lanes8`).
+                    (Isa::Avx2, 1) => remainder8::<7, 1>(y, t0, i_n, m, j, st),
+                    (Isa::Avx2, 2) => remainder8::<5, 2>(y, t0, i_n, m, j, st),
+                    (Isa::Avx2, 3) => remainder8::<3, 3>(y, t0, i_n, m, j, st),
+                    (Isa::Avx2, 4) => remainder8::<3, 4>(y, t0, i_n, m, j, st),
+                    (Isa::Avx2, 5) => remainder8::<2, 5>(y, t0, i_n, m, j, st),
+                    (Isa::Avx2, 6) => remainder8::<2, 6>(y, t0, i_n, m, j, st),
+                    (Isa::Avx2, _) => remainder8::<1, 7>(y, t0, i_n, m, j, st),
                 }
             }
             let dst = &mut out[t0 * p..(t0 + tt) * p];
@@ -362,6 +385,38 @@ mod kernel {
             unsafe { tile::texel_lanes::<G, S>(&yp, rs, m.as_ptr().wrapping_add(jv), jp, i_n, &dp, p, rows) };
         }
     }
+
+    /// [`remainder`] for AVX2: the last `S` columns of J for the full tile at texel `t0`, through
+    /// [`tile::texel_lanes8`], `G` outer indices and 8 texels per call.
+    #[cfg(target_arch = "x86_64")]
+    fn remainder8<const G: usize, const S: usize>(
+        y: &BlockRef<'_>,
+        t0: usize,
+        i_n: usize,
+        m: &[f32],
+        j: usize,
+        st: &mut [f32],
+    ) {
+        let outer = y.dims.iter().product::<usize>() / i_n;
+        let (rs, p, jp, jv) = (y.row_stride, outer * j, j.div_ceil(16) * 16, j - S);
+        assert!(tile::avx2_supported(), "remainder8: AVX2 and FMA");
+        assert!(S <= j && t0 + TILE <= y.cols && st.len() >= TILE * p && m.len() >= i_n * jp, "remainder8: bounds");
+        assert!(outer > 0 && (outer * i_n - 1) * rs + y.cols <= y.data.len(), "remainder8: block out of bounds");
+        let (yb, sb) = (y.data.as_ptr(), st.as_mut_ptr());
+        for o0 in (0..outer).step_by(G) {
+            let rows = (outer - o0).min(G);
+            // Indices past outer repeat the last one (valid pointers; their results are not stored).
+            let o = |g: usize| (o0 + g).min(outer - 1);
+            for h in (0..TILE).step_by(8) {
+                let yp: [*const f32; G] = std::array::from_fn(|g| yb.wrapping_add(o(g) * i_n * rs + t0 + h));
+                let dp: [*mut f32; G] = std::array::from_fn(|g| sb.wrapping_add(h * p + o(g) * j + jv));
+                // SAFETY: the CPU runs the AVX2 tiles (asserted above). yp[g] + i·rs + l is texel t0 + h + l <
+                // t0 + TILE <= cols of row o·i_n + i < outer·i_n, inside the block (asserted above); m is read at
+                // i·jp + jv + s < i·jp + j; the staging tile is written at (h + l)·p + o·j + jv + s < TILE·p.
+                unsafe { tile::texel_lanes8::<G, S>(&yp, rs, m.as_ptr().wrapping_add(jv), jp, i_n, &dp, p, rows) };
+            }
+        }
+    }
 }
 
 #[cfg(test)]
@@ -395,12 +450,21 @@ mod tests {
             (5, 30, 38, 32, 32),
             (3, 40, 7, 16, 16),
             (7, 30, 24, 33, 40),
+            (3, 90, 15, 16, 16),
+            (2, 40, 14, 32, 32),
         ];
         // (The cases cover every remainder count the texel lanes take; they take none off x86-64.)
         for rem in (1..=8).filter(|_| cfg!(target_arch = "x86_64")) {
             assert!(
                 cases.iter().any(|&(o, i, j, c, _)| j % 16 == rem && c >= 16 && kernel::use_texel_lanes(rem, i, o * j)),
                 "no case for {rem} remainder columns"
+            );
+        }
+        // The same for the AVX2 texel lanes (J mod 8), for every count the rule lets through at some I_n.
+        for rem in (1..8).filter(|&r| (1..=256).any(|i| kernel::use_texel_lanes8(r, i))) {
+            assert!(
+                cases.iter().any(|&(_, i, j, c, _)| j % 8 == rem && c >= 16 && kernel::use_texel_lanes8(rem, i)),
+                "no case for {rem} remainder columns of the AVX2 tiles"
             );
         }
         for &(outer, i_n, j, c, rs) in &cases {

@@ -4,8 +4,8 @@
 //! ymm one): per step i it loads NV vectors of row i of B and broadcasts each of the R values A[a, i]. Two products
 //! use them:
 //!
-//! - the mode products of a block ([`crate::block`]), 6 × 64 (AVX-512) or 6 × 16 (AVX2): A is the small mode
-//!   matrix, B the block's rows;
+//! - the mode products of a block ([`crate::block`]), 6 × 64 (AVX-512) or 6, 5 and 4 × 16 (AVX2): A is the small
+//!   mode matrix, B the block's rows;
 //! - the last product of the basis ([`crate::basis`]), 8 × up to 48 (AVX-512) or 6 (and 4) × 16 and 12 × 8
 //!   (AVX2): A is a few texels of the factor-major block and B the mode matrix, so that it writes texel-major
 //!   output directly.
@@ -13,8 +13,8 @@
 //! The AVX2 tiles have half the lanes and half the registers (16 ymm against 32 zmm), so they hold at most 12
 //! accumulators where the AVX-512 ones hold 24: a 4 × 24 tile (12 accumulators, 3 row vectors and a broadcast) left
 //! the compiler one register short, and the accumulator it spilled made the basis slower than faer's GEMM. A third
-//! kind, [`texel_lanes`] (AVX-512 only), puts 16 texels in the lanes instead, for the last product's few columns
-//! past its last full vector.
+//! kind, [`texel_lanes`] (16 texels) and [`texel_lanes8`] (8, AVX2), puts texels in the lanes instead, for the last
+//! product's few columns past its last full vector.
 //!
 //! Every tile sums each product over i in order, from zero, with fused multiply-adds, so the two instruction sets
 //! (and the scalar tails, which use `f32::mul_add`) give the same bits.
@@ -231,6 +231,59 @@ mod x86 {
         }
     }
 
+    /// [`texel_lanes`] for AVX2: 8 texels in the lanes of a ymm register, `dst[g][s + l·lane_stride] = Σ_{i<k}
+    /// y[g][i·y_step + l] · m[i·m_step + s]` for `g < rows`, `s < S`, `l < 8`. AVX2 has no scatter, so each
+    /// accumulator goes through the stack. `G·(S + 1) + 1` must be at most 16 (the ymm registers: the
+    /// accumulators, one row of Y per g and a broadcast), which the compiler then keeps in registers: the
+    /// disassembly of the 2 × 5 instance has no stack access in its loop. The sums run over i in order, from zero,
+    /// with fused multiply-adds, as in the other tiles, so this gives the same bits as the row tiles.
+    ///
+    /// # Safety
+    /// AVX2 and FMA must be available. For every `g < G` (not only `g < rows`), `y[g]` must be readable at
+    /// `i·y_step + l` for `i < k` and `l < 8`; `m` must be readable at `i·m_step + s` for `i < k`, `s < S`;
+    /// `dst[g]` must be writable at `s + l·lane_stride` for `g < rows`, `s < S`, `l < 8`.
+    // Indexed loops: s runs outside g, so that one broadcast is live at a time.
+    #[allow(clippy::too_many_arguments, clippy::needless_range_loop)]
+    #[inline(never)]
+    #[target_feature(enable = "avx2,fma")]
+    pub(crate) unsafe fn texel_lanes8<const G: usize, const S: usize>(
+        y: &[*const f32; G],
+        y_step: usize,
+        m: *const f32,
+        m_step: usize,
+        k: usize,
+        dst: &[*mut f32; G],
+        lane_stride: usize,
+        rows: usize,
+    ) {
+        let mut acc = [[_mm256_setzero_ps(); S]; G];
+        for i in 0..k {
+            // SAFETY: i < k, so every read is inside the regions of the caller's contract.
+            unsafe {
+                let yv: [__m256; G] = std::array::from_fn(|g| _mm256_loadu_ps(y[g].add(i * y_step)));
+                for s in 0..S {
+                    let mv = _mm256_set1_ps(*m.add(i * m_step + s));
+                    for g in 0..G {
+                        acc[g][s] = _mm256_fmadd_ps(yv[g], mv, acc[g][s]);
+                    }
+                }
+            }
+        }
+        for (&d, acc_g) in dst.iter().zip(&acc).take(rows) {
+            let mut t = [[0f32; 8]; S];
+            for (ts, &v) in t.iter_mut().zip(acc_g) {
+                // SAFETY: ts holds 8 floats.
+                unsafe { _mm256_storeu_ps(ts.as_mut_ptr(), v) };
+            }
+            for l in 0..8 {
+                for (s, ts) in t.iter().enumerate() {
+                    // SAFETY: lane l < 8 of column s < S goes to dst[g] + s + l·lane_stride (caller's contract).
+                    unsafe { *d.add(s + l * lane_stride) = ts[l] };
+                }
+            }
+        }
+    }
+
     /// Defines an `R × 8·NV` AVX2 tile: `dst[a·dst_stride + c] = Σ_{i<k} a_ptr[a][i·a_step] · b[i·b_step + c]` for
     /// `a < rows`, where vector v covers columns `8v..8v + lanes[v]` (the lanes past those are neither read nor
     /// written). A tile whose vectors are all full loads B with plain loads; any other masks them.
@@ -327,6 +380,11 @@ mod x86 {
     tile8!(
         /// 4 rows × 8 columns, AVX2.
         u4x1, 4, [0], 0 => [a0 @ 0], 1 => [a1 @ 0], 2 => [a2 @ 0], 3 => [a3 @ 0]
+    );
+    tile8!(
+        /// 5 rows × 16 columns, AVX2 (the mode products' last rows: 11 = 6 + 5 for the paper's illuminations).
+        u5x2, 5, [0, 1], 0 => [a0 @ 0, b0 @ 1], 1 => [a1 @ 0, b1 @ 1], 2 => [a2 @ 0, b2 @ 1],
+        3 => [a3 @ 0, b3 @ 1], 4 => [a4 @ 0, b4 @ 1]
     );
     tile8!(
         /// 4 rows × 16 columns, AVX2.
