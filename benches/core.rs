@@ -11,7 +11,9 @@
 //!   81 tensor, i.e. the 81 × 1,990,656 unfoldings), `paper_21x37` (196608 × 21 × 37). Throughput = GEMM flops
 //!   (2·T·F·ΣI_n for the Grams), printed as elements/s ≈ FLOP/s.
 //! - `contract`: eq. 8 on a 196608 × 27 × 61 basis (1.3 GB f32): `read_sum` (a parallel SIMD sum of the same bytes:
-//!   the reference), `f32`, `f16` (throughput in f32-equivalent bytes, so the f16 speed-up is the rate ratio).
+//!   the reference), `f32`, `f16` (throughput in f32-equivalent bytes, so the f16 speed-up is the rate ratio), then
+//!   `read_sum_after` (the reference again: compare f32 with the mean of the two reference rates, which cancels a
+//!   steady drift of the host's bandwidth across the group).
 //! - `gram_scaling`: the Bonn-shape Grams on the global pool (`bonn_81x81_all_threads`) and on a 1-thread rayon
 //!   pool (`bonn_81x81_1_thread`, the reference): the same kernel's scaling with threads.
 //!
@@ -131,6 +133,10 @@ fn bench_contract(c: &mut Criterion) {
     g.bench_function("read_sum", |b| b.iter(|| black_box(support::read_sum(&vals))));
     g.bench_function("f32", |b| b.iter(|| contract::contract_weights(&b32, &w, &mut out).expect("contract")));
     g.bench_function("f16", |b| b.iter(|| contract::contract_weights(&b16, &w, &mut out).expect("contract")));
+    // The reference again, so that it brackets the kernels: the host's read bandwidth drifts by more than the
+    // kernels differ within the group's 12 s (31–38 GiB/s between runs minutes apart), so take the f32 ratio
+    // against the mean of the two reference rates.
+    g.bench_function("read_sum_after", |b| b.iter(|| black_box(support::read_sum(&vals))));
     g.finish();
 }
 
