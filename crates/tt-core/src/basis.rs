@@ -65,15 +65,14 @@ pub fn tensortextures_basis(src: Source<'_>, u: &[DMatrix<f64>]) -> Result<Basis
 /// outer index o is the row vector `Y[o, :, t]ᵀ Û_n`: a register tile ([`crate::tile`]) broadcasts 8 texels' values of
 /// Y (AVX-512; 12, 6 or 4 with AVX2) and multiplies them with rows of Û_n into a small staging tile (the few columns
 /// past the last full vector, 5 of 37 for the paper's views, go through a tile with texels in the lanes), which is
-/// streamed to the basis with non-temporal stores (the basis is written
-/// once here and not read back, so its lines need not be fetched first; plain copies measured the same on the
-/// development machine, and writing the tiles straight into the basis was 6–12% slower). This replaces a factor-major
-/// product, its store and reload, and a transpose. Alternating the two paths in one process (`perf_probe basis`, 196608
-/// × 21 × 37 at 11 × 37, 16 Dec 2026), the median basis stage took 0.143 and 0.149 s against 0.196 and 0.206 s (1.37×
-/// and 1.38×). With AVX2 (an AMD EPYC, no AVX-512, 16 alternating runs each): 0.138 s against 0.153 s for the
-/// transposing path through faer's GEMM, which the CPUs without AVX-512 took until then, and 0.140 s against 0.150 s
-/// for the transposing path through the AVX2 mode-product tile. With n not innermost (an order chosen for its cost), or
-/// without AVX-512 or AVX2, the product goes into a block that is transposed; both paths give the same bits where the
+/// streamed to the basis with non-temporal stores (the basis is written once here and not read back, so its lines
+/// need not be fetched first; plain copies measured the same on the development machine, and writing the tiles
+/// straight into the basis was 6–12% slower). This replaces a factor-major product, its store and reload, and a
+/// transpose. Alternating the two paths in one process (`perf_probe basis`, 196608 × 21 × 37 at 11 × 37, 16 Dec
+/// 2026), the median basis stage took 0.143 and 0.149 s against 0.196 and 0.206 s (1.37× and 1.38×). With AVX2 (an
+/// AMD EPYC, no AVX-512, 16 alternating runs each): 0.138 s against 0.153 s for the transposing path through faer's
+/// GEMM, which the CPUs without AVX-512 took until then, and 0.140 s against 0.150 s for the transposing path through
+/// the AVX2 mode-product tile. With n not innermost (an order chosen for its cost), or without AVX-512 or AVX2, the product goes into a block that is transposed; both paths give the same bits where the
 /// tiles run (the same products, and the same order of fused multiply-adds).
 struct LastProduct<'a> {
     proj: &'a Projection,
@@ -322,11 +321,11 @@ mod kernel {
                     (Isa::Avx512, 6) => remainder::<4, 6>(y, t0, i_n, m, j, st),
                     (Isa::Avx512, 7) => remainder::<3, 7>(y, t0, i_n, m, j, st),
                     (Isa::Avx512, _) => remainder::<3, 8>(y, t0, i_n, m, j, st),
-                    // G·(S + 1) + 1 ≤ 16 ymm registers (see `tile::texel_lanes8`).
+                    // G·(S + 1) + 1 ≤ 15 ymm registers (see `tile::texel_lanes8`).
                     (Isa::Avx2, 1) => remainder8::<7, 1>(y, t0, i_n, m, j, st),
-                    (Isa::Avx2, 2) => remainder8::<5, 2>(y, t0, i_n, m, j, st),
+                    (Isa::Avx2, 2) => remainder8::<4, 2>(y, t0, i_n, m, j, st),
                     (Isa::Avx2, 3) => remainder8::<3, 3>(y, t0, i_n, m, j, st),
-                    (Isa::Avx2, 4) => remainder8::<3, 4>(y, t0, i_n, m, j, st),
+                    (Isa::Avx2, 4) => remainder8::<2, 4>(y, t0, i_n, m, j, st),
                     (Isa::Avx2, 5) => remainder8::<2, 5>(y, t0, i_n, m, j, st),
                     (Isa::Avx2, 6) => remainder8::<2, 6>(y, t0, i_n, m, j, st),
                     (Isa::Avx2, _) => remainder8::<1, 7>(y, t0, i_n, m, j, st),

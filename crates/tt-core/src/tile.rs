@@ -233,9 +233,10 @@ mod x86 {
 
     /// [`texel_lanes`] for AVX2: 8 texels in the lanes of a ymm register, `dst[g][s + l·lane_stride] = Σ_{i<k}
     /// y[g][i·y_step + l] · m[i·m_step + s]` for `g < rows`, `s < S`, `l < 8`. AVX2 has no scatter, so each
-    /// accumulator goes through the stack. `G·(S + 1) + 1` must be at most 16 (the ymm registers: the
-    /// accumulators, one row of Y per g and a broadcast), which the compiler then keeps in registers: the
-    /// disassembly of the 2 × 5 instance has no stack access in its loop. The sums run over i in order, from zero,
+    /// accumulator goes through the stack. Keep `G·(S + 1) + 1` (the accumulators, one row of Y per g and a
+    /// broadcast) at most 15 of the 16 ymm registers: the compiler then keeps them all in registers (the
+    /// disassembly of every instance the basis uses has no stack access in its loop), where a 3 × 4 instance, at
+    /// 16, spilled an accumulator. The sums run over i in order, from zero,
     /// with fused multiply-adds, as in the other tiles, so this gives the same bits as the row tiles.
     ///
     /// # Safety
