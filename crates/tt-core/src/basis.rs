@@ -313,22 +313,22 @@ mod kernel {
             if jv < j {
                 let st = &mut *st;
                 match (isa, rem) {
-                    (Isa::Avx512, 1) => remainder::<8, 1>(y, t0, i_n, m, j, st),
-                    (Isa::Avx512, 2) => remainder::<8, 2>(y, t0, i_n, m, j, st),
-                    (Isa::Avx512, 3) => remainder::<8, 3>(y, t0, i_n, m, j, st),
-                    (Isa::Avx512, 4) => remainder::<6, 4>(y, t0, i_n, m, j, st),
-                    (Isa::Avx512, 5) => remainder::<4, 5>(y, t0, i_n, m, j, st),
-                    (Isa::Avx512, 6) => remainder::<4, 6>(y, t0, i_n, m, j, st),
-                    (Isa::Avx512, 7) => remainder::<3, 7>(y, t0, i_n, m, j, st),
-                    (Isa::Avx512, _) => remainder::<3, 8>(y, t0, i_n, m, j, st),
+                    (Isa::Avx512, 1) => remainder::<8, 1>(isa, y, t0, i_n, m, j, st),
+                    (Isa::Avx512, 2) => remainder::<8, 2>(isa, y, t0, i_n, m, j, st),
+                    (Isa::Avx512, 3) => remainder::<8, 3>(isa, y, t0, i_n, m, j, st),
+                    (Isa::Avx512, 4) => remainder::<6, 4>(isa, y, t0, i_n, m, j, st),
+                    (Isa::Avx512, 5) => remainder::<4, 5>(isa, y, t0, i_n, m, j, st),
+                    (Isa::Avx512, 6) => remainder::<4, 6>(isa, y, t0, i_n, m, j, st),
+                    (Isa::Avx512, 7) => remainder::<3, 7>(isa, y, t0, i_n, m, j, st),
+                    (Isa::Avx512, _) => remainder::<3, 8>(isa, y, t0, i_n, m, j, st),
                     // G·(S + 1) + 1 ≤ 15 ymm registers (see `tile::texel_lanes8`).
-                    (Isa::Avx2, 1) => remainder8::<7, 1>(y, t0, i_n, m, j, st),
-                    (Isa::Avx2, 2) => remainder8::<4, 2>(y, t0, i_n, m, j, st),
-                    (Isa::Avx2, 3) => remainder8::<3, 3>(y, t0, i_n, m, j, st),
-                    (Isa::Avx2, 4) => remainder8::<2, 4>(y, t0, i_n, m, j, st),
-                    (Isa::Avx2, 5) => remainder8::<2, 5>(y, t0, i_n, m, j, st),
-                    (Isa::Avx2, 6) => remainder8::<2, 6>(y, t0, i_n, m, j, st),
-                    (Isa::Avx2, _) => remainder8::<1, 7>(y, t0, i_n, m, j, st),
+                    (Isa::Avx2, 1) => remainder::<7, 1>(isa, y, t0, i_n, m, j, st),
+                    (Isa::Avx2, 2) => remainder::<4, 2>(isa, y, t0, i_n, m, j, st),
+                    (Isa::Avx2, 3) => remainder::<3, 3>(isa, y, t0, i_n, m, j, st),
+                    (Isa::Avx2, 4) => remainder::<2, 4>(isa, y, t0, i_n, m, j, st),
+                    (Isa::Avx2, 5) => remainder::<2, 5>(isa, y, t0, i_n, m, j, st),
+                    (Isa::Avx2, 6) => remainder::<2, 6>(isa, y, t0, i_n, m, j, st),
+                    (Isa::Avx2, _) => remainder::<1, 7>(isa, y, t0, i_n, m, j, st),
                 }
             }
             let dst = &mut out[t0 * p..(t0 + tt) * p];
@@ -355,10 +355,12 @@ mod kernel {
     }
 
     /// The last `S` columns of J (`m` is Û_n, padded to rows of J rounded up to 16) for the full tile at texel `t0`
-    /// of the block `y` (`outer·i_n` rows), written into the staging tile `st`: `G` outer indices per
-    /// [`tile::texel_lanes`] call, with accumulators for G·S vectors (at most 24, as the other tiles).
+    /// of the block `y` (`outer·i_n` rows), written into the staging tile `st`: `G` outer indices per texel-lane call
+    /// ([`tile::texel_lanes`], 16 texels, with AVX-512; [`tile::texel_lanes8`], 8 texels, with AVX2), with
+    /// accumulators for G·S vectors (at most 24 zmm, or 15 ymm registers with the rows of Y and a broadcast).
     #[cfg(target_arch = "x86_64")]
     fn remainder<const G: usize, const S: usize>(
+        isa: Isa,
         y: &BlockRef<'_>,
         t0: usize,
         i_n: usize,
@@ -368,51 +370,33 @@ mod kernel {
     ) {
         let outer = y.dims.iter().product::<usize>() / i_n;
         let (rs, p, jp, jv) = (y.row_stride, outer * j, j.div_ceil(16) * 16, j - S);
-        assert!(tile::supported() && TILE * p <= i32::MAX as usize, "remainder: AVX-512 and an i32 lane stride");
+        // Texels per call; the AVX-512 scatter takes i32 lane offsets.
+        let lanes = match isa {
+            Isa::Avx512 => 16,
+            Isa::Avx2 => 8,
+        };
+        assert!(isa.runs(), "remainder: the CPU lacks {isa:?}");
+        assert!(isa == Isa::Avx2 || TILE * p <= i32::MAX as usize, "remainder: an i32 lane stride");
         assert!(S <= j && t0 + TILE <= y.cols && st.len() >= TILE * p && m.len() >= i_n * jp, "remainder: bounds");
         assert!(outer > 0 && (outer * i_n - 1) * rs + y.cols <= y.data.len(), "remainder: block out of bounds");
-        let (yb, sb) = (y.data.as_ptr(), st.as_mut_ptr());
+        let (yb, sb, mb) = (y.data.as_ptr(), st.as_mut_ptr(), m.as_ptr().wrapping_add(jv));
         for o0 in (0..outer).step_by(G) {
             let rows = (outer - o0).min(G);
             // Indices past outer repeat the last one (valid pointers; their results are not stored).
             let o = |g: usize| (o0 + g).min(outer - 1);
-            let yp: [*const f32; G] = std::array::from_fn(|g| yb.wrapping_add(o(g) * i_n * rs + t0));
-            let dp: [*mut f32; G] = std::array::from_fn(|g| sb.wrapping_add(o(g) * j + jv));
-            // SAFETY: the CPU runs the tiles (asserted above). yp[g] + i·rs + l is texel t0 + l < t0 + TILE <= cols
-            // of row o·i_n + i < outer·i_n, inside the block (asserted above); m is read at i·jp + jv + s < i·jp + j;
-            // the staging tile is written at o·j + jv + s + l·p < TILE·p; and 15·p < TILE·p fits in an i32.
-            unsafe { tile::texel_lanes::<G, S>(&yp, rs, m.as_ptr().wrapping_add(jv), jp, i_n, &dp, p, rows) };
-        }
-    }
-
-    /// [`remainder`] for AVX2: the last `S` columns of J for the full tile at texel `t0`, through
-    /// [`tile::texel_lanes8`], `G` outer indices and 8 texels per call.
-    #[cfg(target_arch = "x86_64")]
-    fn remainder8<const G: usize, const S: usize>(
-        y: &BlockRef<'_>,
-        t0: usize,
-        i_n: usize,
-        m: &[f32],
-        j: usize,
-        st: &mut [f32],
-    ) {
-        let outer = y.dims.iter().product::<usize>() / i_n;
-        let (rs, p, jp, jv) = (y.row_stride, outer * j, j.div_ceil(16) * 16, j - S);
-        assert!(tile::avx2_supported(), "remainder8: AVX2 and FMA");
-        assert!(S <= j && t0 + TILE <= y.cols && st.len() >= TILE * p && m.len() >= i_n * jp, "remainder8: bounds");
-        assert!(outer > 0 && (outer * i_n - 1) * rs + y.cols <= y.data.len(), "remainder8: block out of bounds");
-        let (yb, sb) = (y.data.as_ptr(), st.as_mut_ptr());
-        for o0 in (0..outer).step_by(G) {
-            let rows = (outer - o0).min(G);
-            // Indices past outer repeat the last one (valid pointers; their results are not stored).
-            let o = |g: usize| (o0 + g).min(outer - 1);
-            for h in (0..TILE).step_by(8) {
+            for h in (0..TILE).step_by(lanes) {
                 let yp: [*const f32; G] = std::array::from_fn(|g| yb.wrapping_add(o(g) * i_n * rs + t0 + h));
                 let dp: [*mut f32; G] = std::array::from_fn(|g| sb.wrapping_add(h * p + o(g) * j + jv));
-                // SAFETY: the CPU runs the AVX2 tiles (asserted above). yp[g] + i·rs + l is texel t0 + h + l <
+                // SAFETY: the CPU runs the tiles of `isa` (asserted above). yp[g] + i·rs + l is texel t0 + h + l <
                 // t0 + TILE <= cols of row o·i_n + i < outer·i_n, inside the block (asserted above); m is read at
-                // i·jp + jv + s < i·jp + j; the staging tile is written at (h + l)·p + o·j + jv + s < TILE·p.
-                unsafe { tile::texel_lanes8::<G, S>(&yp, rs, m.as_ptr().wrapping_add(jv), jp, i_n, &dp, p, rows) };
+                // i·jp + jv + s < i·jp + j; the staging tile is written at (h + l)·p + o·j + jv + s < TILE·p; and
+                // for the AVX-512 scatter, 15·p < TILE·p fits in an i32.
+                unsafe {
+                    match isa {
+                        Isa::Avx512 => tile::texel_lanes::<G, S>(&yp, rs, mb, jp, i_n, &dp, p, rows),
+                        Isa::Avx2 => tile::texel_lanes8::<G, S>(&yp, rs, mb, jp, i_n, &dp, p, rows),
+                    }
+                }
             }
         }
     }
