@@ -114,8 +114,8 @@ pub fn texel_value(basis: &Basis, t: usize, w: &[f32], scratch: &mut [f32]) -> f
 /// AVX2 dot product: 4 × 8 lanes, then one vector at a time, then a masked tail (no scalar loop).
 ///
 /// Written with intrinsics: the compiler vectorised the portable 32-accumulator loop of `dot_plain` with `mul_add`,
-/// compiled for AVX2, into 128-bit multiply-adds and shuffles, and the eq. 8 contraction ran at 26.3 GB/s against 35.5 GB/s for a plain parallel sum of the same bytes (AMD
-/// EPYC, 2 threads, `perf_probe contract`, 16 Dec 2026).
+/// compiled for AVX2, into 128-bit multiply-adds and shuffles, and the eq. 8 contraction ran at 26.3 GB/s against
+/// 35.5 GB/s for a plain parallel sum of the same bytes (AMD EPYC, 2 threads, `perf_probe contract`, 16 Dec 2026).
 ///
 /// # Safety
 /// The CPU must support AVX2 and FMA.
