@@ -24,6 +24,22 @@ fn exr_block_sized_by_width_is_over_budget() {
     tt_fuzz::cleanup();
 }
 
+/// A 714-byte JPEG whose header says 65288 × 251 pixels: the decoder filled the missing blocks with grey and took
+/// seconds to make 49 MB of made-up samples. Found by the `image` target (AFL++, a 2 s "hang"). It is now refused
+/// from its length before decoding.
+#[test]
+fn jpeg_too_short_for_its_size_is_truncated() {
+    tt_fuzz::init();
+    let dir = tempfile_dir();
+    let p = dir.join("short.jpg");
+    std::fs::write(&p, input("image", "slow-truncated-jpeg-1")).unwrap();
+    let e = tt_io::dataset::probe_image(&p).unwrap_err();
+    assert!(matches!(e, tt_io::dataset::DatasetError::Corrupt { .. }), "{e}");
+    assert!(e.to_string().contains("short.jpg") && e.to_string().contains("truncated"), "{e}");
+    std::fs::remove_dir_all(&dir).unwrap();
+    tt_fuzz::cleanup();
+}
+
 fn tempfile_dir() -> std::path::PathBuf {
     let d = std::env::temp_dir().join(format!("tt-fuzz-regr-{}", std::process::id()));
     std::fs::create_dir_all(&d).unwrap();

@@ -1,15 +1,19 @@
 //! The CI smoke pass of the fuzz harnesses: every committed seed (`corpus/<target>/`) and every input a fuzzer
 //! found (`regressions/<target>/`) is replayed through its harness, then a few thousand mutations of the seeds
-//! (bit flips, interesting values, cuts, splices: what AFL's havoc stage does, without coverage feedback).
-//! A harness that panics fails the test; one that allocates over `tt_fuzz::MAX_ALLOC` aborts it.
+//! (bit flips, interesting values, cuts, splices: what AFL's havoc stage does, without coverage feedback) for
+//! [`SMOKE_SECS`] seconds per target (30 s in all). A harness that panics fails the test, after writing its input
+//! to `$TMPDIR/tt-fuzz-crash-<target>`; one that allocates over `tt_fuzz::MAX_ALLOC` aborts it.
 
 use std::path::Path;
 
 #[global_allocator]
 static ALLOC: tt_fuzz::LimitAlloc = tt_fuzz::LimitAlloc;
 
-/// Mutations per target; `TT_FUZZ_SMOKE_ITERS` overrides.
-const ITERS: usize = 4000;
+/// Seconds of mutations per target in CI; `TT_FUZZ_SMOKE_SECS` overrides (a long run).
+const SMOKE_SECS: u64 = 6;
+
+/// Mutations per target at least, however slow the machine; `TT_FUZZ_SMOKE_ITERS` runs exactly this many instead.
+const MIN_ITERS: u64 = 1000;
 
 struct Rng(u64);
 
@@ -98,25 +102,33 @@ fn smoke(target: &str, harness: fn(&[u8])) {
         eprintln!("{target}: {name}");
         harness(data);
     }
-    let iters = std::env::var("TT_FUZZ_SMOKE_ITERS").ok().and_then(|s| s.parse().ok()).unwrap_or(ITERS);
-    // A long run (docs/fuzzing.md): TT_FUZZ_SMOKE_SECS seconds instead of a count, seeded by TT_FUZZ_SEED.
-    let secs: Option<u64> = std::env::var("TT_FUZZ_SMOKE_SECS").ok().and_then(|s| s.parse().ok());
+    let iters: Option<u64> = std::env::var("TT_FUZZ_SMOKE_ITERS").ok().and_then(|s| s.parse().ok());
+    // A long run (docs/fuzzing.md): TT_FUZZ_SMOKE_SECS seconds, seeded by TT_FUZZ_SEED.
+    let long: Option<u64> = std::env::var("TT_FUZZ_SMOKE_SECS").ok().and_then(|s| s.parse().ok());
+    let secs = long.unwrap_or(SMOKE_SECS);
     let seed: u64 = std::env::var("TT_FUZZ_SEED").ok().and_then(|s| s.parse().ok()).unwrap_or(0);
     let mut rng = Rng(0x9e37_79b9_7f4a_7c15 ^ target.len() as u64 ^ seed.wrapping_mul(0x1000_0001));
     let start = std::time::Instant::now();
     let mut done = 0u64;
-    while secs.map_or(done < iters as u64, |s| start.elapsed().as_secs() < s) {
+    let more = |done: u64| match iters {
+        Some(n) => done < n,
+        None => done < MIN_ITERS || start.elapsed().as_secs() < secs,
+    };
+    while more(done) {
         let input = mutate(&mut rng, &seeds);
-        if secs.is_some() {
-            // Kept so that a crash's input can be found: the last input is in the scratch folder, and here.
+        if long.is_some() {
+            // An abort (an over-budget allocation) cannot be caught: a long run keeps every input until the next.
             let _ = std::fs::write(std::env::temp_dir().join(format!("tt-fuzz-last-{target}")), &input);
         }
-        harness(&input);
+        if let Err(panic) = std::panic::catch_unwind(|| harness(&input)) {
+            let path = std::env::temp_dir().join(format!("tt-fuzz-crash-{target}"));
+            let _ = std::fs::write(&path, &input);
+            eprintln!("{target}: mutation {done} panicked; its input is in {}", path.display());
+            std::panic::resume_unwind(panic);
+        }
         done += 1;
     }
-    if secs.is_some() {
-        eprintln!("{target}: {done} executions in {:.0} s", start.elapsed().as_secs_f64());
-    }
+    eprintln!("{target}: {done} executions in {:.1} s", start.elapsed().as_secs_f64());
     tt_fuzz::cleanup();
 }
 

@@ -141,6 +141,25 @@ fn truncated_image_fails_during_decode_with_decoder_message() {
     assert!(msg.contains("tv30_pv0_tl0_pl0.png"), "{msg}");
 }
 
+/// A JPEG cut just after its scan header decodes without an error (the decoder fills the missing blocks with
+/// grey), so the loader refuses it by its length before decoding, naming the file.
+#[test]
+fn jpeg_cut_in_its_scan_is_refused_as_truncated() {
+    let tmp = tempfile::tempdir().unwrap();
+    let flat = RgbImage::from_pixel(1024, 1024, image::Rgb([90, 120, 150]));
+    for tv in [0, 30] {
+        flat.save(tmp.path().join(format!("tv{tv}_pv0_tl0_pl0.jpg"))).unwrap();
+    }
+    let p = tmp.path().join("tv30_pv0_tl0_pl0.jpg");
+    let bytes = std::fs::read(&p).unwrap();
+    let sos = bytes.windows(2).position(|w| w == [0xff, 0xda]).expect("a scan header");
+    std::fs::write(&p, &bytes[..sos + 64]).unwrap();
+    let (e, msg) = load_err(tmp.path());
+    let DatasetError::Corrupt { file, detail } = &e else { panic!("{msg}") };
+    assert_eq!(file, &p);
+    assert!(detail.contains("truncated"), "{msg}");
+}
+
 #[test]
 fn nan_in_exr() {
     let tmp = tempfile::tempdir().unwrap();

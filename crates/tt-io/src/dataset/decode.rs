@@ -50,7 +50,8 @@ fn raster_decoder(path: &Path) -> Result<impl ImageDecoder, DatasetError> {
     let mut reader =
         image::ImageReader::open(path).map_err(io_err(path))?.with_guessed_format().map_err(io_err(path))?;
     reader.limits(crate::budget::process_budget().image_limits());
-    match reader.format() {
+    let format = reader.format();
+    match format {
         Some(image::ImageFormat::Png | image::ImageFormat::Jpeg) => {}
         Some(f) => {
             return Err(DatasetError::Unsupported {
@@ -60,7 +61,25 @@ fn raster_decoder(path: &Path) -> Result<impl ImageDecoder, DatasetError> {
         }
         None => return Err(corrupt(path)("not a PNG, JPEG or OpenEXR file (unrecognised header)".into())),
     }
-    reader.into_decoder().map_err(|e| corrupt(path)(e.to_string()))
+    let dec = reader.into_decoder().map_err(|e| corrupt(path)(e.to_string()))?;
+    if format == Some(image::ImageFormat::Jpeg) {
+        check_jpeg_length(path, dec.dimensions())?;
+    }
+    Ok(dec)
+}
+
+/// Refuses a JPEG too short for its header's size. Every 8 × 8 luma block costs at least one bit (its DC
+/// difference's Huffman code, in baseline and progressive scans alike), so a file under `pixels / 512` bytes is
+/// truncated; the decoder would fill the missing blocks with grey instead of failing.
+fn check_jpeg_length(path: &Path, (w, h): (u32, u32)) -> Result<(), DatasetError> {
+    let len = std::fs::metadata(path).map_err(io_err(path))?.len();
+    let min = u64::from(w) * u64::from(h) / 512;
+    if len < min {
+        return Err(corrupt(path)(format!(
+            "{len} bytes cannot hold a {w} × {h} JPEG (at least {min}: one bit per 8 × 8 block); the file is truncated"
+        )));
+    }
+    Ok(())
 }
 
 fn raster_info(path: &Path, dec: &impl ImageDecoder) -> Result<(ImageInfo, usize, usize), DatasetError> {
