@@ -25,42 +25,112 @@ pub fn tensortextures_basis(src: Source<'_>, u: &[DMatrix<f64>]) -> Result<Basis
 /// [`tensortextures_basis`] with explicit tuning (for benchmarks and probes).
 #[doc(hidden)]
 pub fn tensortextures_basis_tuned(src: Source<'_>, u: &[DMatrix<f64>], tuning: &Tuning) -> Result<Basis> {
-    let dims = src.factor_dims();
-    if u.len() != dims.len() {
-        return Err(TtError::Shape { arg: "u", detail: format!("{} mode matrices for {} modes", u.len(), dims.len()) });
+    let plan = Plan::new(&src, u, tuning)?;
+    let texels = src.texels();
+    let mut storage =
+        crate::buffer::LargeF32::zeroed_tuned(texels * plan.p, tuning.basis_huge_pages, tuning.basis_populate);
+    plan.fill(&src, 0, storage.as_mut_slice());
+    Basis::new(texels, plan.ranks, BasisValues::F32(std::sync::Arc::new(storage)))
+}
+
+/// Where [`tensortextures_basis_into`] puts the basis as it is computed: consecutive texel-major pieces, in
+/// texel order (a model file writer, so that a basis larger than memory is never held).
+pub trait BasisSink {
+    /// Takes the coefficients of texels `t0 .. t0 + values.len() / p` (texel-major, `p = R_1⋯R_N` values per
+    /// texel); `t0` is where the previous piece ended (0 for the first).
+    fn write(&mut self, t0: usize, values: &[f32]) -> Result<()>;
+}
+
+/// [`tensortextures_basis`] handed to `sink` in texel order, piece by piece, holding at most about `max_bytes` of
+/// it at a time (at least one chunk of texels): each piece is computed in parallel, exactly as the in-memory basis
+/// (the same chunks, so the same values bit for bit), then written.
+///
+/// A block read error of a [`Source::Blocks`] source is returned before the piece it spoilt is written.
+pub fn tensortextures_basis_into(
+    src: Source<'_>,
+    u: &[DMatrix<f64>],
+    sink: &mut dyn BasisSink,
+    max_bytes: usize,
+) -> Result<()> {
+    let plan = Plan::new(&src, u, &Tuning::default())?;
+    let texels = src.texels();
+    // Whole chunks per piece, so the chunk boundaries are those of the in-memory basis.
+    let per_piece = (max_bytes / (4 * plan.p * plan.chunk)).max(1) * plan.chunk;
+    let mut buf = vec![0f32; per_piece.min(texels) * plan.p];
+    let mut t0 = 0;
+    while t0 < texels {
+        let t1 = (t0 + per_piece).min(texels);
+        let out = &mut buf[..(t1 - t0) * plan.p];
+        plan.fill(&src, t0, out);
+        src.check()?;
+        sink.write(t0, out)?;
+        t0 = t1;
     }
-    for (m, (um, &d)) in u.iter().zip(dims).enumerate() {
-        if um.nrows() != d || um.ncols() == 0 || um.ncols() > d {
+    Ok(())
+}
+
+/// The products of eq. (7) for given mode matrices, in the cheapest order, and the texel chunk each thread takes.
+struct Plan {
+    /// The projections in the order they run; the last one writes the texel-major output.
+    proj: Vec<Projection>,
+    modes: usize,
+    fuse: bool,
+    ranks: Vec<usize>,
+    /// Values per texel, R_1⋯R_N.
+    p: usize,
+    chunk: usize,
+}
+
+impl Plan {
+    fn new(src: &Source<'_>, u: &[DMatrix<f64>], tuning: &Tuning) -> Result<Plan> {
+        let dims = src.factor_dims();
+        if u.len() != dims.len() {
             return Err(TtError::Shape {
                 arg: "u",
-                detail: format!("mode matrix {m} is {}×{} for a mode of size {d}", um.nrows(), um.ncols()),
+                detail: format!("{} mode matrices for {} modes", u.len(), dims.len()),
             });
         }
+        for (m, (um, &d)) in u.iter().zip(dims).enumerate() {
+            if um.nrows() != d || um.ncols() == 0 || um.ncols() > d {
+                return Err(TtError::Shape {
+                    arg: "u",
+                    detail: format!("mode matrix {m} is {}×{} for a mode of size {d}", um.nrows(), um.ncols()),
+                });
+            }
+        }
+        if u.is_empty() {
+            return Err(TtError::Shape { arg: "u", detail: "no factor modes".into() });
+        }
+        let ranks: Vec<usize> = u.iter().map(|m| m.ncols()).collect();
+        let p: usize = ranks.iter().product();
+        let proj = order_projections(u.iter().enumerate().map(|(m, um)| Projection::new(m, um)).collect(), dims);
+        // About 1 MiB of scratch per thread, so the chunk's intermediate blocks stay in L2, and at least one
+        // 64-texel tile of the AVX-512 mode-product kernel: with many images the budget alone gives 16-texel
+        // chunks, which waste most of the kernel's lanes and read every image row one cache line at a time.
+        let chunk = block::chunk_size(scratch_per_texel(src, &proj) + p, 1 << 18).max(64);
+        Ok(Plan { proj, modes: dims.len(), fuse: tuning.basis_fused, ranks, p, chunk })
     }
-    let ranks: Vec<usize> = u.iter().map(|m| m.ncols()).collect();
-    let p: usize = ranks.iter().product();
-    let proj = order_projections(u.iter().enumerate().map(|(m, um)| Projection::new(m, um)).collect(), dims);
-    let (last, first) = proj.split_last().ok_or(TtError::Shape { arg: "u", detail: "no factor modes".into() })?;
-    let last = LastProduct::new(last, dims.len(), Isa::active(), tuning.basis_fused);
-    // About 1 MiB of scratch per thread, so the chunk's intermediate blocks stay in L2, and at least one 64-texel
-    // tile of the AVX-512 mode-product kernel: with many images the budget alone gives 16-texel chunks, which waste
-    // most of the kernel's lanes and read every image row one cache line at a time.
-    let chunk = block::chunk_size(scratch_per_texel(&src, &proj) + p, 1 << 18).max(64);
-    let texels = src.texels();
-    let mut storage = crate::buffer::LargeF32::zeroed_tuned(texels * p, tuning.basis_huge_pages, tuning.basis_populate);
-    let values = storage.as_mut_slice();
-    values.par_chunks_mut(chunk * p).enumerate().for_each_init(
-        || (Vec::new(), block::Block::new(), Vec::new()),
-        |(bufs, tmp, stage), (k, out)| {
-            let t0 = k * chunk;
-            let t1 = (t0 + chunk).min(texels);
-            src.with_block(t0, t1, |b| {
-                let y = prepare(b, first, bufs);
-                last.apply(&y, out, tmp, stage)
-            })
-        },
-    );
-    Basis::new(texels, ranks, BasisValues::F32(std::sync::Arc::new(storage)))
+
+    /// Fills `out` with the basis of texels `t0 .. t0 + out.len() / p`, chunk by chunk in parallel (chunks counted
+    /// from `t0`, which callers keep a multiple of the chunk size).
+    fn fill(&self, src: &Source<'_>, t0: usize, out: &mut [f32]) {
+        // (Never empty: `Plan::new` refuses a model without factor modes.)
+        let Some((last, first)) = self.proj.split_last() else { return };
+        let last = LastProduct::new(last, self.modes, Isa::active(), self.fuse);
+        let (chunk, p) = (self.chunk, self.p);
+        let end = t0 + out.len() / p;
+        out.par_chunks_mut(chunk * p).enumerate().for_each_init(
+            || (Vec::new(), block::Block::new(), Vec::new()),
+            |(bufs, tmp, stage), (k, out)| {
+                let a = t0 + k * chunk;
+                let b = (a + chunk).min(end);
+                src.with_block(a, b, |blk| {
+                    let y = prepare(blk, first, bufs);
+                    last.apply(&y, out, tmp, stage)
+                })
+            },
+        );
+    }
 }
 
 /// The last mode product of eq. (7), `Y ×_n Û_nᵀ`, written straight into the texel-major basis.

@@ -83,45 +83,59 @@ impl Fit {
     /// order); the model keeps the fit's mode order. Errors with [`TtError::UnknownMode`] or
     /// [`TtError::DuplicateMode`] when the names are not exactly the fit's.
     pub fn into_model(self, format: ImageFormat, directions: Vec<(String, Vec<Direction>)>) -> Result<TensorTexture> {
-        if directions.len() != self.modes.len() {
-            return Err(TtError::Shape {
-                arg: "modes",
-                detail: format!(
-                    "directions of {} modes for a fit with {} factor modes",
-                    directions.len(),
-                    self.modes.len()
-                ),
-            });
-        }
-        // Each name must be one of the fit's, and only once; with as many names as modes, every mode gets its own.
-        let mut by_mode: Vec<Option<Vec<Direction>>> = vec![None; self.modes.len()];
-        for (name, dirs) in directions {
-            let k = self
-                .modes
-                .iter()
-                .position(|m| *m == name)
-                .ok_or_else(|| TtError::UnknownMode { name: name.clone(), known: self.modes.clone() })?;
-            if by_mode[k].replace(dirs).is_some() {
-                return Err(TtError::DuplicateMode { name });
-            }
-        }
-        let modes = self
-            .modes
-            .into_iter()
-            .zip(by_mode)
-            .zip(self.u)
-            .zip(self.svd.sigma)
-            .map(|(((name, directions), u), sigma)| FactorMode {
-                name,
-                directions: directions.unwrap_or_default(),
-                u,
-                sigma,
-            })
-            .collect();
+        let modes = factor_modes(self.modes, self.u, self.svd.sigma, directions)?;
         let model = TensorTexture { format, modes, basis: self.basis, stats: self.stats };
         model.validate()?;
         Ok(model)
     }
+}
+
+impl Decomposition {
+    /// The factor modes of the model, given the sampled directions of each mode by name (as
+    /// [`Fit::into_model`]).
+    pub fn into_modes(self, directions: Vec<(String, Vec<Direction>)>) -> Result<Vec<FactorMode>> {
+        factor_modes(self.modes, self.u, self.svd.sigma, directions)
+    }
+}
+
+/// The factor modes named `names` with their mode matrices and singular values, and `directions` matched by name
+/// (in any order). Errors with [`TtError::UnknownMode`] or [`TtError::DuplicateMode`] when the names are not
+/// exactly `names`.
+fn factor_modes(
+    names: Vec<String>,
+    u: Vec<DMatrix<f64>>,
+    sigma: Vec<Vec<f64>>,
+    directions: Vec<(String, Vec<Direction>)>,
+) -> Result<Vec<FactorMode>> {
+    if directions.len() != names.len() {
+        return Err(TtError::Shape {
+            arg: "modes",
+            detail: format!("directions of {} modes for a fit with {} factor modes", directions.len(), names.len()),
+        });
+    }
+    // Each name must be one of the fit's, and only once; with as many names as modes, every mode gets its own.
+    let mut by_mode: Vec<Option<Vec<Direction>>> = vec![None; names.len()];
+    for (name, dirs) in directions {
+        let k = names
+            .iter()
+            .position(|m| *m == name)
+            .ok_or_else(|| TtError::UnknownMode { name: name.clone(), known: names.clone() })?;
+        if by_mode[k].replace(dirs).is_some() {
+            return Err(TtError::DuplicateMode { name });
+        }
+    }
+    Ok(names
+        .into_iter()
+        .zip(by_mode)
+        .zip(u)
+        .zip(sigma)
+        .map(|(((name, directions), u), sigma)| FactorMode {
+            name,
+            directions: directions.unwrap_or_default(),
+            u,
+            sigma,
+        })
+        .collect())
 }
 
 /// Fits a TensorTexture to the data tensor D, whose factor modes are named `modes` (in data-tensor order, for a
@@ -141,6 +155,47 @@ pub fn fit_source(
     opts: &FitOptions,
     progress: &(dyn Fn(FitStage) + Sync),
 ) -> Result<Fit> {
+    let d = decompose_source(src, modes, opts, progress)?;
+    let start = Instant::now();
+    let basis = tensortextures_basis(src, &d.u)?;
+    src.check()?;
+    progress(FitStage::Basis);
+    Ok(Fit {
+        modes: d.modes,
+        u: d.u,
+        basis,
+        stats: d.stats,
+        errors: d.errors,
+        svd: d.svd,
+        timings: Timings { decompose: d.decompose_seconds, basis: start.elapsed().as_secs_f64() },
+    })
+}
+
+/// A fit up to its basis: what [`decompose_source`] returns, for callers that stream the basis (eq. 7) somewhere
+/// with [`crate::basis::tensortextures_basis_into`] rather than hold it.
+#[derive(Debug, Clone)]
+pub struct Decomposition {
+    /// The names of the factor modes, in data-tensor order.
+    pub modes: Vec<String>,
+    /// The full N-mode SVD (before truncation).
+    pub svd: NModeSvd,
+    /// The (truncated, HOOI-refined) mode matrices Û_n.
+    pub u: Vec<DMatrix<f64>>,
+    /// ‖D‖², eq. (3) error and eq. (4) bound, HOOI iterations.
+    pub stats: FitStats,
+    /// ‖D − D̂‖² of the truncated N-mode SVD and after each HOOI sweep.
+    pub errors: Vec<f64>,
+    /// Seconds for the Grams, N-mode SVD and HOOI.
+    pub decompose_seconds: f64,
+}
+
+/// [`fit_source`] without the basis: Grams, N-mode SVD, truncation and HOOI.
+pub fn decompose_source(
+    src: Source<'_>,
+    modes: &[&str],
+    opts: &FitOptions,
+    progress: &(dyn Fn(FitStage) + Sync),
+) -> Result<Decomposition> {
     let dims = src.factor_dims().to_vec();
     let ranks = opts.ranks.resolve(modes, &dims)?;
     let start = Instant::now();
@@ -160,25 +215,19 @@ pub fn fit_source(
     let tr = hooi(src, &svd, &ranks, &HooiOptions { max_iter: opts.max_iter, tol: opts.tol })?;
     src.check()?;
     progress(FitStage::Truncated { iterations: tr.iterations, error_sq: tr.error_sq });
-    let decompose = start.elapsed().as_secs_f64();
-    let start = Instant::now();
-    let basis = tensortextures_basis(src, &tr.u)?;
-    src.check()?;
-    progress(FitStage::Basis);
     let stats = FitStats {
         data_norm_sq: svd.norm_sq,
         error_sq: tr.error_sq,
         error_bound_sq: svd.error_bound_sq(&ranks),
         iterations: tr.iterations,
     };
-    Ok(Fit {
+    Ok(Decomposition {
         modes: modes.iter().map(|m| m.to_string()).collect(),
         u: tr.u,
-        basis,
         stats,
         errors: tr.errors,
         svd,
-        timings: Timings { decompose, basis: start.elapsed().as_secs_f64() },
+        decompose_seconds: start.elapsed().as_secs_f64(),
     })
 }
 

@@ -80,6 +80,7 @@ pub mod tensor;
 pub mod tuning;
 pub mod unfold;
 
+pub use basis::BasisSink;
 pub use direction::Direction;
 pub use error::{Result, TtError};
 pub use mode::Ranks;

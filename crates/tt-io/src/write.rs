@@ -77,21 +77,7 @@ pub fn write_atomic<F>(path: &Path, f: F) -> Result<(), WriteError>
 where
     F: FnOnce(&mut BufWriter<File>) -> Result<(), WriteError>,
 {
-    let name = path.file_name().ok_or_else(|| WriteError::shape(path, "the path has no file name".into()))?;
-    let parent = match path.parent() {
-        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
-        _ => PathBuf::from("."),
-    };
-    if !parent.is_dir() {
-        return Err(WriteError::MissingParent { path: path.to_path_buf(), parent });
-    }
-    remove_stale_temporaries(&parent, name);
-    let counter = TMP_COUNTER.fetch_add(1, Ordering::Relaxed);
-    let mut tmp_name = std::ffi::OsString::from(".");
-    tmp_name.push(name);
-    tmp_name.push(format!(".tmp-{}-{}", std::process::id(), counter));
-    let tmp = parent.join(tmp_name);
-
+    let tmp = temporary_path(path)?;
     let result = (|| {
         let file = File::create(&tmp).map_err(|e| WriteError::io(path, "creating the temporary file", e))?;
         let mut w = BufWriter::new(file);
@@ -106,6 +92,27 @@ where
         let _ = std::fs::remove_file(&tmp);
     }
     result
+}
+
+/// A fresh temporary path for writing `path` atomically: `.<name>.tmp-<pid>-<counter>` in `path`'s folder, which
+/// must exist (stale temporaries of the same name are removed first, see [`remove_stale_temporaries`]). For
+/// writers that cannot use [`write_atomic`]'s closure (the model writer, which seeks back to its header); they
+/// sync and rename the file themselves and remove it on failure.
+pub fn temporary_path(path: &Path) -> Result<PathBuf, WriteError> {
+    let name = path.file_name().ok_or_else(|| WriteError::shape(path, "the path has no file name".into()))?;
+    let parent = match path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    if !parent.is_dir() {
+        return Err(WriteError::MissingParent { path: path.to_path_buf(), parent });
+    }
+    remove_stale_temporaries(&parent, name);
+    let counter = TMP_COUNTER.fetch_add(1, Ordering::Relaxed);
+    let mut tmp_name = std::ffi::OsString::from(".");
+    tmp_name.push(name);
+    tmp_name.push(format!(".tmp-{}-{}", std::process::id(), counter));
+    Ok(parent.join(tmp_name))
 }
 
 /// Removes the temporary files `.<name>.tmp-<pid>-<counter>` in `parent` left by processes that no longer run

@@ -3,10 +3,9 @@
 
 use std::path::Path;
 use std::sync::atomic::{AtomicU64, Ordering};
-use std::sync::Mutex;
 use std::time::Instant;
 
-use tt_core::fit::{fit_source, FitOptions, FitStage};
+use tt_core::fit::FitOptions;
 use tt_core::source::{BlockSource, TexelBlocks};
 use tt_core::Source;
 use tt_io::btf::BtfFile;
@@ -15,7 +14,7 @@ use tt_render::{Interp, Renderer};
 
 use crate::error::{ReportError, Result};
 use crate::eval::{EvalSummary, Tally};
-use crate::fit::{data_ranks, ended, save_fit, stage_message, FitJob, ModelSummary, StageSeconds};
+use crate::fit::{data_ranks, fit_to_file, FitJob, ModelSummary, StageSeconds};
 use crate::metrics::to_stored;
 use crate::progress::Progress;
 use crate::{ILLUM, VIEW};
@@ -58,34 +57,24 @@ pub fn fit_btf(job: &FitJob, progress: &dyn Progress) -> Result<ModelSummary> {
     let timed = Timed { file: &file, nanos: AtomicU64::new(0) };
     let blocks = BlockSource::new(&timed);
     let opts = FitOptions { ranks, max_iter: job.hooi.max_iter, tol: job.hooi.tol };
-    let grams_done = Mutex::new(None);
     progress.begin("Gram matrices and N-mode SVD (streamed)", None);
-    let fit_start = Instant::now();
-    let fit = fit_source(Source::Blocks(&blocks), &names, &opts, &|s: FitStage| {
-        if matches!(s, FitStage::NModeSvd) {
-            if let Ok(mut g) = grams_done.lock() {
-                *g = Some(fit_start.elapsed().as_secs_f64());
-            }
-        }
-        progress.message(&stage_message(s));
-    });
-    let fit = ended(progress, fit)?;
-    let timings = fit.timings;
-    let mut model =
-        fit.into_model(info.image_format(), vec![(ILLUM.into(), info.lights), (VIEW.into(), info.views)])?;
-    save_fit(&mut model, job, start, Vec::new(), progress)?;
+    let dirs = vec![(ILLUM.into(), info.lights.clone()), (VIEW.into(), info.views.clone())];
+    let fmt = info.image_format();
+    let fit = fit_to_file(Source::Blocks(&blocks), &names, &opts, fmt, dirs, job, start, Vec::new(), progress)?;
     let stages = StageSeconds {
         load: Some(load_s),
-        decompose: timings.decompose,
-        basis: Some(timings.basis),
-        grams: grams_done.into_inner().unwrap_or(None),
+        decompose: fit.decompose,
+        basis: Some(fit.basis),
+        grams: fit.grams,
         decode_threads: Some(timed.nanos.load(Ordering::Relaxed) as f64 / 1e9),
     };
-    let mut s = ModelSummary::of(&model, &job.output, start.elapsed().as_secs_f64(), stages);
+    let mut s = ModelSummary::of(&fit.model, &job.output, start.elapsed().as_secs_f64(), stages);
     s.data_path = Some(format!(
-        "streamed block by block from {} ({:.2} GB decoded, never held whole)",
+        "streamed block by block from {} ({:.2} GB decoded, never held whole); basis written to the model file as \
+         computed ({:.2} GB, never held)",
         job.dir.display(),
-        decoded_gb
+        decoded_gb,
+        fit.basis_bytes as f64 / 1e9
     ));
     Ok(s)
 }

@@ -4,11 +4,11 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use tt_core::fit::{compress, fit_source, FitOptions, FitStage};
+use tt_core::fit::{compress, decompose_source, fit_source, FitOptions, FitStage};
 use tt_core::hooi::HooiOptions;
 use tt_core::{ImageFormat, Ranks, Source, TensorTexture};
 use tt_io::dataset::{self, Dataset, LoadOptions};
-use tt_io::model_file::{load_model, save_model, ModelMeta};
+use tt_io::model_file::{load_model, save_model, BasisPrecision, ModelHead, ModelMeta, ModelWriter};
 
 use crate::error::{ReportError, Result};
 use crate::fig8::{self, Fig8Report};
@@ -239,6 +239,100 @@ pub(crate) fn save_fit(
     let saved = save_model(model, &job.output, &meta);
     progress.end();
     Ok(saved?)
+}
+
+/// Bytes of the basis a streamed fit computes and writes at a time: an eighth of the memory budget, at most
+/// 256 MiB (the tensortextures_basis_into piece).
+fn basis_piece_bytes() -> usize {
+    let budget = tt_io::budget::process_budget().bytes() / 8;
+    budget.clamp(1 << 20, 256 << 20) as usize
+}
+
+/// A fit whose basis went straight into the model file: the model as loaded back from it (the basis memory-mapped,
+/// never held), and the stage seconds.
+pub struct StreamedFit {
+    /// The saved model, loaded back.
+    pub model: TensorTexture,
+    /// Seconds to the end of the Gram pass and N-mode SVD.
+    pub grams: Option<f64>,
+    /// Grams, N-mode SVD and HOOI, in seconds.
+    pub decompose: f64,
+    /// The basis computed and written, in seconds.
+    pub basis: f64,
+    /// Bytes of the basis, written as computed.
+    pub basis_bytes: u64,
+}
+
+/// A fit of any [`Source`] whose basis (eq. 7) is written to `job.output` as it is computed, piece by piece
+/// ([`tt_core::basis::tensortextures_basis_into`] into a [`ModelWriter`]), so a model larger than memory is never
+/// held: Grams, N-mode SVD and HOOI as [`fit_source`], then the basis, then the header with `fit_seconds` (from
+/// `start`) and `extra`. The progress display ends either way; on any error nothing is left at the output.
+#[allow(clippy::too_many_arguments)]
+pub fn fit_to_file(
+    src: Source<'_>,
+    names: &[&str],
+    opts: &FitOptions,
+    format: ImageFormat,
+    directions: Vec<(String, Vec<tt_core::Direction>)>,
+    job: &FitJob,
+    start: Instant,
+    extra: Vec<(String, String)>,
+    progress: &dyn Progress,
+) -> Result<StreamedFit> {
+    let fit_start = Instant::now();
+    let grams = std::sync::Mutex::new(None);
+    let stage = |s: FitStage| {
+        if matches!(s, FitStage::NModeSvd) {
+            if let Ok(mut g) = grams.lock() {
+                *g = Some(fit_start.elapsed().as_secs_f64());
+            }
+        }
+        progress.message(&stage_message(s));
+    };
+    let d = ended(progress, decompose_source(src, names, opts, &stage))?;
+    let grams = grams.into_inner().unwrap_or(None);
+    let decompose = d.decompose_seconds;
+    let stats = d.stats;
+    let u = d.u.clone();
+    let modes = ended(progress, d.into_modes(directions))?;
+    let precision = if job.f16 { BasisPrecision::F16 } else { BasisPrecision::F32 };
+    let head = ModelHead { format, modes: &modes, stats, precision };
+    let meta = ModelMeta { tool_version: TOOL_VERSION.to_string(), source: Some(job.dir.display().to_string()), extra };
+    let basis_start = Instant::now();
+    let written = (|| -> Result<u64> {
+        let mut w = ModelWriter::create(&job.output, &head, &meta)?;
+        let basis_bytes = w.remaining() as u64;
+        let mut sink = Sink { writer: &mut w, error: None };
+        let r = tt_core::basis::tensortextures_basis_into(src, &u, &mut sink, basis_piece_bytes());
+        if let Some(e) = sink.error.take() {
+            return Err(e.into());
+        }
+        r?;
+        progress.message(&stage_message(FitStage::Basis));
+        w.finish(&[("fit_seconds".into(), format!("{:.3}", start.elapsed().as_secs_f64()))])?;
+        Ok(basis_bytes)
+    })();
+    let basis = basis_start.elapsed().as_secs_f64();
+    progress.end();
+    let basis_bytes = written?;
+    let model = load_model(&job.output)?.model;
+    Ok(StreamedFit { model, grams, decompose, basis, basis_bytes })
+}
+
+/// A [`ModelWriter`] as the basis's sink, keeping its typed error.
+struct Sink<'a> {
+    writer: &'a mut ModelWriter,
+    error: Option<tt_io::model_file::ModelFileError>,
+}
+
+impl tt_core::BasisSink for Sink<'_> {
+    fn write(&mut self, _t0: usize, values: &[f32]) -> tt_core::Result<()> {
+        self.writer.write_f32(values).map_err(|e| {
+            let detail = e.to_string();
+            self.error = Some(e);
+            tt_core::TtError::Read { what: "the model file".into(), detail }
+        })
+    }
 }
 
 /// A stage's result, with the progress display ended first when it failed.

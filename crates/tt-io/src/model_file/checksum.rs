@@ -1,7 +1,5 @@
 //! The model file's checksum (see [`super::spec`]): XXH64 over the metadata and the per-chunk hashes of the tensors.
 
-use std::collections::HashMap;
-
 use rayon::prelude::*;
 use safetensors::Dtype;
 use xxhash_rust::xxh64::xxh64;
@@ -32,14 +30,14 @@ fn push_str(m: &mut Vec<u8>, s: &str) {
 }
 
 /// The checksum of the module docs, as 16 lowercase hex digits.
-pub(super) fn checksum(meta: &HashMap<String, String>, digests: &mut [Digest]) -> String {
+pub(super) fn checksum<'a>(meta: impl IntoIterator<Item = (&'a String, &'a String)>, digests: &mut [Digest]) -> String {
     let mut m = Vec::new();
     push_str(&mut m, CHECKSUM_DOMAIN);
-    let mut keys: Vec<&String> = meta.keys().filter(|k| k.as_str() != KEY_CHECKSUM).collect();
-    keys.sort();
-    for k in keys {
+    let mut kv: Vec<(&String, &String)> = meta.into_iter().filter(|(k, _)| k.as_str() != KEY_CHECKSUM).collect();
+    kv.sort();
+    for (k, v) in kv {
         push_str(&mut m, k);
-        push_str(&mut m, meta.get(k).map(String::as_str).unwrap_or(""));
+        push_str(&mut m, v);
     }
     digests.sort_by(|a, b| a.name.cmp(&b.name));
     for d in digests.iter() {
@@ -58,34 +56,57 @@ pub(super) fn checksum(meta: &HashMap<String, String>, digests: &mut [Digest]) -
 }
 
 /// Non-finite count and first flat index of a basis stored as little-endian bytes, plus its chunk hashes: one
-/// parallel pass over the data.
-pub(super) fn scan_basis(bytes: &[u8], dtype: Dtype) -> (Vec<u64>, usize, usize) {
+/// parallel pass over the data, in windows of [`WINDOW`] bytes; `release(offset, len)` is called after each
+/// window is done with (a loader drops the window's pages of a memory-mapped basis, so that checking a basis
+/// larger than the memory budget never holds it).
+pub(super) fn scan_basis(bytes: &[u8], dtype: Dtype, release: &dyn Fn(usize, usize)) -> (Vec<u64>, usize, usize) {
     let width = if dtype == Dtype::F16 { 2 } else { 4 };
-    let per_chunk = CHUNK / width;
-    let parts: Vec<(u64, usize, Option<usize>)> = bytes
-        .par_chunks(CHUNK)
-        .enumerate()
-        .map(|(ci, c)| {
-            let (count, first) = if width == 2 {
-                count_nonfinite(c.chunks_exact(2).map(|b| u16::from_le_bytes([b[0], b[1]]) & 0x7c00 == 0x7c00))
-            } else {
-                count_nonfinite(
-                    c.chunks_exact(4)
-                        .map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]) & 0x7f80_0000 == 0x7f80_0000),
-                )
-            };
-            (xxh64(c, 0), count, first.map(|f| ci * per_chunk + f))
-        })
-        .collect();
-    let mut hashes = Vec::with_capacity(parts.len());
+    let mut hashes = Vec::with_capacity(bytes.len().div_ceil(CHUNK));
     let mut count = 0;
     let mut first = None;
-    for (h, c, f) in parts {
-        hashes.push(h);
-        count += c;
-        first = first.or(f);
+    for (wi, window) in bytes.chunks(WINDOW).enumerate() {
+        let parts: Vec<(u64, usize, Option<usize>)> = window
+            .par_chunks(CHUNK)
+            .map(|c| {
+                let (n, f) = nonfinite(c, width);
+                (xxh64(c, 0), n, f)
+            })
+            .collect();
+        for (ci, (h, c, f)) in parts.into_iter().enumerate() {
+            hashes.push(h);
+            count += c;
+            first = first.or(f.map(|f| (wi * WINDOW + ci * CHUNK) / width + f));
+        }
+        release(wi * WINDOW, window.len());
     }
     (hashes, count, first.unwrap_or(0))
+}
+
+/// Bytes of a basis scanned at a time by [`scan_basis`]: 64 chunks, enough for every thread.
+pub(super) const WINDOW: usize = 64 * CHUNK;
+
+/// Non-finite count and first flat index of little-endian values (`dtype` F16 or F32), in parallel.
+pub(super) fn scan_nonfinite(bytes: &[u8], dtype: Dtype) -> (usize, usize) {
+    let width = if dtype == Dtype::F16 { 2 } else { 4 };
+    let parts: Vec<(usize, Option<usize>)> = bytes.par_chunks(CHUNK).map(|c| nonfinite(c, width)).collect();
+    let mut count = 0;
+    let mut first = None;
+    for (ci, (c, f)) in parts.into_iter().enumerate() {
+        count += c;
+        first = first.or(f.map(|f| ci * CHUNK / width + f));
+    }
+    (count, first.unwrap_or(0))
+}
+
+/// Non-finite count and first index within one piece of `width`-byte little-endian floats.
+fn nonfinite(c: &[u8], width: usize) -> (usize, Option<usize>) {
+    if width == 2 {
+        count_nonfinite(c.chunks_exact(2).map(|b| u16::from_le_bytes([b[0], b[1]]) & 0x7c00 == 0x7c00))
+    } else {
+        count_nonfinite(
+            c.chunks_exact(4).map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]) & 0x7f80_0000 == 0x7f80_0000),
+        )
+    }
 }
 
 fn count_nonfinite(flags: impl Iterator<Item = bool>) -> (usize, Option<usize>) {
@@ -119,10 +140,11 @@ mod tests {
         let mut v = vec![1.0f32; 3 * CHUNK / 4 + 5];
         v[CHUNK / 4 + 2] = f32::NAN;
         v[3 * CHUNK / 4 + 1] = f32::NEG_INFINITY;
-        let (h, count, first) = scan_basis(&f32_bytes(&v), Dtype::F32);
+        let (h, count, first) = scan_basis(&f32_bytes(&v), Dtype::F32, &|_, _| {});
+        assert_eq!(scan_nonfinite(&f32_bytes(&v), Dtype::F32), (count, first));
         assert_eq!((h.len(), count, first), (4, 2, CHUNK / 4 + 2));
         let hv: Vec<f16> = vec![f16::from_f32(0.5), f16::INFINITY, f16::NAN, f16::MAX];
-        let (_, count, first) = scan_basis(&f16_bytes(&hv), Dtype::F16);
+        let (_, count, first) = scan_basis(&f16_bytes(&hv), Dtype::F16, &|_, _| {});
         assert_eq!((count, first), (2, 1));
     }
 }

@@ -90,6 +90,20 @@ fn map_file(file: &File) -> std::io::Result<Mmap> {
     unsafe { Mmap::map(file) }
 }
 
+/// Drops the resident pages of `map[offset .. offset + len]` (they are read from the file again when touched).
+#[allow(unsafe_code)] // MADV_DONTNEED on a read-only file mapping, see the SAFETY note
+fn drop_pages(map: &Mmap, offset: usize, len: usize) {
+    #[cfg(unix)]
+    {
+        // SAFETY: the mapping is read-only and file-backed (not private-writable), so dropping its pages loses
+        // nothing: a later access reads the same bytes from the file (or the page cache) again. The range lies
+        // within the mapping (callers pass a sub-range of a tensor in it). Failure is harmless and ignored.
+        let _ = unsafe { map.unchecked_advise_range(memmap2::UncheckedAdvice::DontNeed, offset, len) };
+    }
+    #[cfg(not(unix))]
+    let _ = (map, offset, len);
+}
+
 /// Reads a model file written by [`save_model`](super::save_model), through a memory map, and validates it completely.
 ///
 /// Checks, in order: the safetensors structure (header bounds, offsets covering the file exactly), the `format`
@@ -319,7 +333,11 @@ pub fn load_model(path: &Path) -> Result<LoadedModel, ModelFileError> {
             ),
         ));
     }
-    let (bchunks, bad, first) = scan_basis(bdata, binfo.dtype);
+    // The scan drops each window's pages after it, so that checking a basis larger than the memory budget keeps
+    // at most one window resident (mapped pages count in the process's memory).
+    let base = bdata.as_ptr() as usize - map.as_ptr() as usize;
+    let release = |offset: usize, len: usize| drop_pages(&map, base + offset, len);
+    let (bchunks, bad, first) = scan_basis(bdata, binfo.dtype, &release);
     if bad > 0 {
         return Err(ModelFileError::NonFinite { path: p(), name: "basis".into(), count: bad, first });
     }

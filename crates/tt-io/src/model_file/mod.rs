@@ -21,7 +21,7 @@ use tt_core::TensorTexture;
 
 pub use error::ModelFileError;
 pub use load::load_model;
-pub use save::save_model;
+pub use save::{save_model, BasisPrecision, ModelHead, ModelWriter, META_ROOM};
 pub use spec::{FORMAT_TAG, FORMAT_VERSION};
 
 /// Descriptive metadata stored with a model, next to what [`TensorTexture`] itself holds.

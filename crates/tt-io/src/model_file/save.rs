@@ -1,42 +1,20 @@
 //! Saving: validation, metadata, checksum, and the safetensors stream written through an atomic rename.
 
 use std::borrow::Cow;
-use std::collections::HashMap;
-use std::io::Write;
-use std::path::Path;
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::{BufWriter, Seek, SeekFrom, Write};
+use std::path::{Path, PathBuf};
 
 use half::f16;
+use rayon::prelude::*;
 use safetensors::Dtype;
-#[cfg(test)]
-use safetensors::View;
-use tt_core::{BasisValues, TensorTexture};
+use tt_core::{BasisValues, FactorMode, FitStats, ImageFormat, TensorTexture, TtError};
+use xxhash_rust::xxh64::xxh64;
 
-use super::checksum::{checksum, chunk_hashes, dtype_name, scan_basis, Digest};
-use super::spec::{EXTRA_PREFIX, FORMAT_TAG, FORMAT_VERSION, KEY_CHECKSUM, KEY_FORMAT, KEY_MODES, KEY_VERSION};
+use super::checksum::{checksum, chunk_hashes, dtype_name, scan_nonfinite, Digest};
+use super::spec::{CHUNK, EXTRA_PREFIX, FORMAT_TAG, FORMAT_VERSION, KEY_CHECKSUM, KEY_FORMAT, KEY_MODES, KEY_VERSION};
 use super::{ModelFileError, ModelMeta};
-
-/// One tensor to write: its bytes are borrowed (the basis) or owned (the small F64 tensors).
-struct TensorBytes<'a> {
-    dtype: Dtype,
-    shape: Vec<usize>,
-    bytes: Cow<'a, [u8]>,
-}
-
-#[cfg(test)]
-impl View for TensorBytes<'_> {
-    fn dtype(&self) -> Dtype {
-        self.dtype
-    }
-    fn shape(&self) -> &[usize] {
-        &self.shape
-    }
-    fn data(&self) -> Cow<'_, [u8]> {
-        Cow::Borrowed(self.bytes.as_ref())
-    }
-    fn data_len(&self) -> usize {
-        self.bytes.len()
-    }
-}
 
 fn f64_bytes(values: impl Iterator<Item = f64>) -> Vec<u8> {
     values.flat_map(f64::to_le_bytes).collect()
@@ -91,132 +69,426 @@ fn rad_to_deg_exact(rad: f64) -> f64 {
 
 /// Writes `model` to `path` as a safetensors model file (see the module docs for the layout).
 ///
-/// The file is written through [`crate::write::write_atomic`] (a temporary file in the same folder, synced and
-/// renamed over `path`), so a reader never sees a partial file and nothing is left behind on failure. The basis is written straight from its storage, without
-/// a copy (on little-endian machines). The model is validated first ([`TensorTexture::validate`]), and a basis
+/// The file is written through a [`ModelWriter`] (a temporary file in the same folder, synced and renamed over
+/// `path`), so a reader never sees a partial file and nothing is left behind on failure, and a model saved here
+/// is byte for byte the file a streamed fit writes. The basis is written straight from its storage, without a
+/// copy (on little-endian machines). The model is validated first ([`TensorTexture::validate`]), and a basis
 /// holding NaN or infinity is refused, as [`load_model`](super::load_model) would refuse the file.
 ///
 /// Errors: [`ModelFileError::Model`] for an inconsistent model, [`ModelFileError::NonFinite`] for a non-finite
 /// basis, [`ModelFileError::Invalid`] for what the format cannot hold (empty, duplicate or comma-holding mode
 /// names, duplicate extra keys, directions outside θ ∈ [0, π/2), non-finite statistics, more singular values
-/// than samples), [`ModelFileError::Write`] when writing fails (for example a missing folder).
+/// than samples, metadata over [`META_ROOM`] bytes), [`ModelFileError::Write`] when writing fails (for example a
+/// missing folder).
 pub fn save_model(model: &TensorTexture, path: &Path, extra: &ModelMeta) -> Result<(), ModelFileError> {
-    let invalid = |detail: String| ModelFileError::Invalid { path: path.to_path_buf(), detail };
     model.validate().map_err(|source| ModelFileError::Model { path: path.to_path_buf(), source })?;
+    let precision = match model.basis.values() {
+        BasisValues::F32(_) => BasisPrecision::F32,
+        BasisValues::F16(_) => BasisPrecision::F16,
+    };
+    let head = ModelHead { format: model.format, modes: &model.modes, stats: model.stats, precision };
+    let mut w = ModelWriter::create(path, &head, extra)?;
+    let bytes = match model.basis.values() {
+        BasisValues::F32(v) => f32_bytes(v.as_ref().as_ref()),
+        BasisValues::F16(v) => f16_bytes(v.as_ref().as_ref()),
+    };
+    // In pieces, so that each chunk-hash pass stays parallel and a mapped basis is read once.
+    for piece in bytes.chunks(PIECE) {
+        w.write_bytes(piece)?;
+    }
+    w.finish(&[])
+}
 
-    let mut names: Vec<&str> = Vec::with_capacity(model.modes.len());
-    for m in &model.modes {
-        if m.name.is_empty() || m.name.contains(',') {
-            return Err(invalid(format!("mode name {:?} must be non-empty and hold no comma", m.name)));
-        }
-        if names.contains(&m.name.as_str()) {
-            return Err(invalid(format!("two modes are named {:?}", m.name)));
-        }
-        names.push(&m.name);
-        if m.sigma.len() > m.samples() {
-            return Err(invalid(format!(
-                "mode {} has {} singular values for {} samples",
-                m.name,
-                m.sigma.len(),
-                m.samples()
-            )));
-        }
-        for (i, d) in m.directions.iter().enumerate() {
-            if !(d.theta.is_finite() && (0.0..std::f64::consts::FRAC_PI_2).contains(&d.theta) && d.phi.is_finite()) {
+/// Bytes per piece when [`save_model`] feeds a basis held in memory to the writer.
+const PIECE: usize = 64 * CHUNK;
+
+/// Bytes the header holds for the metadata: the header is the JSON padded with spaces to a length that depends on
+/// the tensors alone (their entries plus this room, rounded up to 8), so that a streamed writer can reserve it
+/// before the metadata it learns at the end (the fit time, the checksum) and rewrite it in place.
+pub const META_ROOM: usize = 16 * 1024;
+
+/// The precision a [`ModelWriter`] stores the basis in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum BasisPrecision {
+    /// Single precision (`F32`).
+    F32,
+    /// Half precision (`F16`), converted from the f32 values written (round to nearest even).
+    F16,
+}
+
+/// What a model file holds besides its basis and its descriptive metadata: everything a fit knows before the
+/// basis (eq. 7) is computed.
+#[derive(Debug, Clone, Copy)]
+pub struct ModelHead<'a> {
+    /// The sample images' geometry and value encoding; `format.texels()` is the basis's texel count.
+    pub format: ImageFormat,
+    /// The factor modes (mode matrices, singular values, directions); their ranks are the basis's.
+    pub modes: &'a [FactorMode],
+    /// The fit's statistics.
+    pub stats: FitStats,
+    /// How the basis is stored.
+    pub precision: BasisPrecision,
+}
+
+/// One tensor's entry in the header.
+struct Entry {
+    name: String,
+    dtype: Dtype,
+    shape: Vec<usize>,
+    byte_len: usize,
+}
+
+/// A model file written as its basis is computed: the header (reserved), the small F64 tensors, then the basis
+/// in texel order through [`ModelWriter::write_f32`] (behind a [`tt_core::BasisSink`]) or [`ModelWriter::write_bytes`],
+/// then [`ModelWriter::finish`], which writes the final header in place, syncs, and renames the temporary file
+/// over the output.
+///
+/// The chunk hashes of the checksum (1 MiB chunks of the basis bytes, see [`super::spec`]) and the finiteness
+/// scan run on each piece as it is written, carrying a partial chunk to the next piece; so the basis is never
+/// held. Dropping the writer before `finish` (an error part-way) removes the temporary file: nothing is left at
+/// the output or beside it.
+pub struct ModelWriter {
+    path: PathBuf,
+    tmp: PathBuf,
+    file: Option<BufWriter<File>>,
+    entries: Vec<Entry>,
+    digests: Vec<Digest>,
+    meta: BTreeMap<String, String>,
+    header_len: usize,
+    basis_dtype: Dtype,
+    basis_bytes: usize,
+    written: usize,
+    carry: Vec<u8>,
+    chunks: Vec<u64>,
+    nonfinite: usize,
+    first_nonfinite: Option<usize>,
+}
+
+impl ModelWriter {
+    /// Validates `head` and `meta`, creates the temporary file beside `path`, and writes the reserved header and
+    /// the small tensors. Errors as [`save_model`]'s (but for the basis, which comes later).
+    pub fn create(path: &Path, head: &ModelHead<'_>, meta: &ModelMeta) -> Result<Self, ModelFileError> {
+        let invalid = |detail: String| ModelFileError::Invalid { path: path.to_path_buf(), detail };
+        let model_err = |source: TtError| ModelFileError::Model { path: path.to_path_buf(), source };
+        check_head(head).map_err(model_err)?;
+        let mut names: Vec<&str> = Vec::with_capacity(head.modes.len());
+        for m in head.modes {
+            if m.name.is_empty() || m.name.contains(',') {
+                return Err(invalid(format!("mode name {:?} must be non-empty and hold no comma", m.name)));
+            }
+            if names.contains(&m.name.as_str()) {
+                return Err(invalid(format!("two modes are named {:?}", m.name)));
+            }
+            names.push(&m.name);
+            if m.sigma.len() > m.samples() {
                 return Err(invalid(format!(
-                    "mode {} direction {i}: θ={} rad, φ={} rad is not a direction above the surface",
-                    m.name, d.theta, d.phi
+                    "mode {} has {} singular values for {} samples",
+                    m.name,
+                    m.sigma.len(),
+                    m.samples()
                 )));
             }
+            for (i, d) in m.directions.iter().enumerate() {
+                if !(d.theta.is_finite() && (0.0..std::f64::consts::FRAC_PI_2).contains(&d.theta) && d.phi.is_finite())
+                {
+                    return Err(invalid(format!(
+                        "mode {} direction {i}: θ={} rad, φ={} rad is not a direction above the surface",
+                        m.name, d.theta, d.phi
+                    )));
+                }
+            }
+        }
+        let s = &head.stats;
+        for (name, v) in
+            [("data_norm_sq", s.data_norm_sq), ("error_sq", s.error_sq), ("error_bound_sq", s.error_bound_sq)]
+        {
+            if !v.is_finite() {
+                return Err(invalid(format!("fit statistic {name} = {v} is not finite")));
+            }
+        }
+
+        // Metadata (the checksum comes at the end).
+        let f = &head.format;
+        let mut kv: BTreeMap<String, String> = BTreeMap::new();
+        kv.insert(KEY_FORMAT.into(), FORMAT_TAG.into());
+        kv.insert(KEY_VERSION.into(), FORMAT_VERSION.to_string());
+        kv.insert(KEY_MODES.into(), names.join(","));
+        kv.insert("width".into(), f.width.to_string());
+        kv.insert("height".into(), f.height.to_string());
+        kv.insert("channels".into(), f.channels.to_string());
+        kv.insert("encoding".into(), f.encoding.name().into());
+        kv.insert("linearized".into(), f.linearized.to_string());
+        kv.insert("data_norm_sq".into(), format!("{:?}", s.data_norm_sq));
+        kv.insert("error_sq".into(), format!("{:?}", s.error_sq));
+        kv.insert("error_bound_sq".into(), format!("{:?}", s.error_bound_sq));
+        kv.insert("iterations".into(), s.iterations.to_string());
+        kv.insert("tool_version".into(), meta.tool_version.clone());
+        if let Some(src) = &meta.source {
+            kv.insert("source".into(), src.clone());
+        }
+        add_extra(&mut kv, &meta.extra).map_err(invalid)?;
+
+        // The small tensors, in data order (by name; they are all F64), then the basis.
+        let mut small: Vec<(String, Vec<usize>, Vec<u8>)> = Vec::with_capacity(3 * head.modes.len());
+        for m in head.modes {
+            let (rows, cols) = m.u.shape();
+            let u = f64_bytes((0..rows).flat_map(|i| (0..cols).map(move |j| (i, j))).map(|ij| m.u[ij]));
+            small.push((format!("u.{}", m.name), vec![rows, cols], u));
+            small.push((format!("sigma.{}", m.name), vec![m.sigma.len()], f64_bytes(m.sigma.iter().copied())));
+            let dirs =
+                f64_bytes(m.directions.iter().flat_map(|d| [rad_to_deg_exact(d.theta), rad_to_deg_exact(d.phi)]));
+            small.push((format!("directions.{}", m.name), vec![m.directions.len(), 2], dirs));
+        }
+        small.sort_by(|a, b| a.0.cmp(&b.0));
+        let (basis_dtype, width) = match head.precision {
+            BasisPrecision::F32 => (Dtype::F32, 4),
+            BasisPrecision::F16 => (Dtype::F16, 2),
+        };
+        let mut basis_shape = vec![f.texels()];
+        basis_shape.extend(head.modes.iter().map(|m| m.rank()));
+        let basis_bytes = basis_shape.iter().try_fold(width, |a: usize, &d| a.checked_mul(d)).ok_or_else(|| {
+            invalid(format!("a basis of shape {basis_shape:?} does not fit in this machine's address space"))
+        })?;
+        let mut entries: Vec<Entry> = small
+            .iter()
+            .map(|(n, sh, b)| Entry { name: n.clone(), dtype: Dtype::F64, shape: sh.clone(), byte_len: b.len() })
+            .collect();
+        entries.push(Entry { name: "basis".into(), dtype: basis_dtype, shape: basis_shape, byte_len: basis_bytes });
+        let digests: Vec<Digest> = small
+            .iter()
+            .map(|(n, sh, b)| Digest {
+                name: n.clone(),
+                dtype: Dtype::F64,
+                shape: sh.clone(),
+                byte_len: b.len(),
+                chunks: chunk_hashes(b),
+            })
+            .collect();
+
+        let header_len = reserved_header_len(&entries);
+        let mut provisional = kv.clone();
+        provisional.insert(KEY_CHECKSUM.into(), "0".repeat(16));
+        let h = header_json(&entries, &provisional);
+        if h.len() > header_len {
+            return Err(invalid(format!(
+                "the metadata takes {} bytes, over the {META_ROOM} the header holds",
+                h.len() - header_json(&entries, &BTreeMap::new()).len()
+            )));
+        }
+
+        let tmp = crate::write::temporary_path(path)
+            .map_err(|source| ModelFileError::Write { path: path.to_path_buf(), source })?;
+        let file = File::create(&tmp).map_err(|e| write_err(path, "creating the temporary file", e))?;
+        let mut w = Self {
+            path: path.to_path_buf(),
+            tmp,
+            file: Some(BufWriter::with_capacity(1 << 20, file)),
+            entries,
+            digests,
+            meta: kv,
+            header_len,
+            basis_dtype,
+            basis_bytes,
+            written: 0,
+            carry: Vec::with_capacity(CHUNK),
+            chunks: Vec::with_capacity(basis_bytes.div_ceil(CHUNK)),
+            nonfinite: 0,
+            first_nonfinite: None,
+        };
+        w.put(&(header_len as u64).to_le_bytes())?;
+        w.put(pad(h, header_len).as_bytes())?;
+        for (_, _, b) in &small {
+            w.put(b)?;
+        }
+        Ok(w)
+    }
+
+    /// Bytes of basis still to come.
+    pub fn remaining(&self) -> usize {
+        self.basis_bytes - self.written
+    }
+
+    /// Writes the next basis values (texel-major, f32; stored as the head's precision asks).
+    pub fn write_f32(&mut self, values: &[f32]) -> Result<(), ModelFileError> {
+        match self.basis_dtype {
+            Dtype::F16 => {
+                let h: Vec<f16> = values.par_iter().map(|&x| f16::from_f32(x)).collect();
+                self.write_bytes(&f16_bytes(&h))
+            }
+            _ => self.write_bytes(&f32_bytes(values)),
         }
     }
-    let s = &model.stats;
-    for (name, v) in [("data_norm_sq", s.data_norm_sq), ("error_sq", s.error_sq), ("error_bound_sq", s.error_bound_sq)]
-    {
-        if !v.is_finite() {
-            return Err(invalid(format!("fit statistic {name} = {v} is not finite")));
+
+    /// Writes the next basis bytes (little-endian values of the head's precision, whole values).
+    pub fn write_bytes(&mut self, bytes: &[u8]) -> Result<(), ModelFileError> {
+        let width = if self.basis_dtype == Dtype::F16 { 2 } else { 4 };
+        if bytes.len() > self.remaining() || !bytes.len().is_multiple_of(width) {
+            return Err(ModelFileError::Invalid {
+                path: self.path.clone(),
+                detail: format!(
+                    "{} basis bytes written after {} of {} (whole {width}-byte values)",
+                    bytes.len(),
+                    self.written,
+                    self.basis_bytes
+                ),
+            });
+        }
+        // Finiteness, with the first bad value's flat index.
+        let (bad, first) = scan_nonfinite(bytes, self.basis_dtype);
+        if bad > 0 {
+            self.first_nonfinite = self.first_nonfinite.or(Some(self.written / width + first));
+            self.nonfinite += bad;
+        }
+        // Chunk hashes: complete the carried partial chunk, hash the whole chunks in parallel, carry the rest.
+        let mut rest = bytes;
+        if !self.carry.is_empty() {
+            let take = (CHUNK - self.carry.len()).min(rest.len());
+            self.carry.extend_from_slice(&rest[..take]);
+            rest = &rest[take..];
+            if self.carry.len() == CHUNK {
+                self.chunks.push(xxh64(&self.carry, 0));
+                self.carry.clear();
+            }
+        }
+        let whole = rest.len() / CHUNK * CHUNK;
+        self.chunks.extend(chunk_hashes(&rest[..whole]));
+        self.carry.extend_from_slice(&rest[whole..]);
+        self.written += bytes.len();
+        self.put(bytes)
+    }
+
+    /// Completes the file: the last chunk hash, `late` extra metadata (for example the fit time; keys as in
+    /// [`ModelMeta::extra`]), the checksum, the header rewritten in place, then sync and rename over the output.
+    /// Errors when the basis is incomplete, holds NaN or infinity, or the metadata outgrows the header; the
+    /// temporary file is then removed.
+    pub fn finish(mut self, late: &[(String, String)]) -> Result<(), ModelFileError> {
+        let invalid = |detail: String| ModelFileError::Invalid { path: self.path.clone(), detail };
+        if self.written != self.basis_bytes {
+            return Err(invalid(format!("the basis has {} of its {} bytes", self.written, self.basis_bytes)));
+        }
+        if self.nonfinite > 0 {
+            return Err(ModelFileError::NonFinite {
+                path: self.path.clone(),
+                name: "basis".into(),
+                count: self.nonfinite,
+                first: self.first_nonfinite.unwrap_or(0),
+            });
+        }
+        if !self.carry.is_empty() {
+            self.chunks.push(xxh64(&self.carry, 0));
+            self.carry.clear();
+        }
+        let mut meta = std::mem::take(&mut self.meta);
+        add_extra(&mut meta, late).map_err(invalid)?;
+        let mut digests = std::mem::take(&mut self.digests);
+        let basis = &self.entries[self.entries.len() - 1];
+        digests.push(Digest {
+            name: basis.name.clone(),
+            dtype: basis.dtype,
+            shape: basis.shape.clone(),
+            byte_len: basis.byte_len,
+            chunks: std::mem::take(&mut self.chunks),
+        });
+        let sum = checksum(meta.iter(), &mut digests);
+        meta.insert(KEY_CHECKSUM.into(), sum);
+        let h = header_json(&self.entries, &meta);
+        if h.len() > self.header_len {
+            return Err(invalid(format!("the metadata outgrows the {META_ROOM} bytes the header holds")));
+        }
+        let h = pad(h, self.header_len);
+        let path = self.path.clone();
+        let mut w = self.file.take().ok_or_else(|| invalid("the writer was already closed".into()))?;
+        w.flush().map_err(|e| write_err(&path, "flushing", e))?;
+        let mut file = w.into_inner().map_err(|e| write_err(&path, "flushing", e.into_error()))?;
+        file.seek(SeekFrom::Start(8)).map_err(|e| write_err(&path, "seeking to the header", e))?;
+        file.write_all(h.as_bytes()).map_err(|e| write_err(&path, "writing the header", e))?;
+        file.sync_all().map_err(|e| write_err(&path, "syncing", e))?;
+        drop(file);
+        std::fs::rename(&self.tmp, &path).map_err(|e| write_err(&path, "renaming the temporary file", e))?;
+        // Renamed: nothing left to remove on drop.
+        self.tmp = PathBuf::new();
+        Ok(())
+    }
+
+    fn put(&mut self, bytes: &[u8]) -> Result<(), ModelFileError> {
+        let path = &self.path;
+        match self.file.as_mut() {
+            Some(f) => f.write_all(bytes).map_err(|e| write_err(path, "writing", e)),
+            None => Err(ModelFileError::Invalid { path: path.clone(), detail: "the writer was closed".into() }),
         }
     }
+}
 
-    // Metadata.
-    let f = &model.format;
-    let mut meta: HashMap<String, String> = HashMap::new();
-    meta.insert(KEY_FORMAT.into(), FORMAT_TAG.into());
-    meta.insert(KEY_VERSION.into(), FORMAT_VERSION.to_string());
-    meta.insert(KEY_MODES.into(), names.join(","));
-    meta.insert("width".into(), f.width.to_string());
-    meta.insert("height".into(), f.height.to_string());
-    meta.insert("channels".into(), f.channels.to_string());
-    meta.insert("encoding".into(), f.encoding.name().into());
-    meta.insert("linearized".into(), f.linearized.to_string());
-    meta.insert("data_norm_sq".into(), format!("{:?}", s.data_norm_sq));
-    meta.insert("error_sq".into(), format!("{:?}", s.error_sq));
-    meta.insert("error_bound_sq".into(), format!("{:?}", s.error_bound_sq));
-    meta.insert("iterations".into(), s.iterations.to_string());
-    meta.insert("tool_version".into(), extra.tool_version.clone());
-    if let Some(src) = &extra.source {
-        meta.insert("source".into(), src.clone());
-    }
-    for (k, v) in &extra.extra {
-        if meta.insert(format!("{EXTRA_PREFIX}{k}"), v.clone()).is_some() {
-            return Err(invalid(format!("extra metadata key {k:?} is given twice")));
+impl Drop for ModelWriter {
+    fn drop(&mut self) {
+        if !self.tmp.as_os_str().is_empty() {
+            drop(self.file.take());
+            let _ = std::fs::remove_file(&self.tmp);
         }
     }
+}
 
-    // Tensors.
-    let mut tensors: Vec<(String, TensorBytes<'_>)> = Vec::with_capacity(3 * model.modes.len() + 1);
-    for m in &model.modes {
-        let (rows, cols) = m.u.shape();
-        let u = f64_bytes((0..rows).flat_map(|i| (0..cols).map(move |j| (i, j))).map(|ij| m.u[ij]));
-        tensors.push((
-            format!("u.{}", m.name),
-            TensorBytes { dtype: Dtype::F64, shape: vec![rows, cols], bytes: u.into() },
-        ));
-        let sigma = f64_bytes(m.sigma.iter().copied());
-        tensors.push((
-            format!("sigma.{}", m.name),
-            TensorBytes { dtype: Dtype::F64, shape: vec![m.sigma.len()], bytes: sigma.into() },
-        ));
-        let dirs = f64_bytes(m.directions.iter().flat_map(|d| [rad_to_deg_exact(d.theta), rad_to_deg_exact(d.phi)]));
-        tensors.push((
-            format!("directions.{}", m.name),
-            TensorBytes { dtype: Dtype::F64, shape: vec![m.directions.len(), 2], bytes: dirs.into() },
-        ));
+fn write_err(path: &Path, what: &'static str, source: std::io::Error) -> ModelFileError {
+    ModelFileError::Write {
+        path: path.to_path_buf(),
+        source: crate::write::WriteError::Io { path: path.to_path_buf(), what, source },
     }
-    let (basis_dtype, basis_bytes) = match model.basis.values() {
-        BasisValues::F32(v) => (Dtype::F32, f32_bytes(v.as_ref().as_ref())),
-        BasisValues::F16(v) => (Dtype::F16, f16_bytes(v.as_ref().as_ref())),
-    };
-    let mut basis_shape = vec![model.basis.texels()];
-    basis_shape.extend_from_slice(model.basis.ranks());
+}
 
-    // Checksum (one parallel pass over the basis, which also checks it is finite).
-    let (basis_chunks, bad, first) = scan_basis(&basis_bytes, basis_dtype);
-    if bad > 0 {
-        return Err(ModelFileError::NonFinite { path: path.to_path_buf(), name: "basis".into(), count: bad, first });
+/// `x.KEY` entries for `extra`; a key given twice (or clashing with an earlier one) is an error.
+fn add_extra(kv: &mut BTreeMap<String, String>, extra: &[(String, String)]) -> Result<(), String> {
+    for (k, v) in extra {
+        if kv.insert(format!("{EXTRA_PREFIX}{k}"), v.clone()).is_some() {
+            return Err(format!("extra metadata key {k:?} is given twice"));
+        }
     }
-    let mut digests: Vec<Digest> = tensors
-        .iter()
-        .map(|(name, t)| Digest {
-            name: name.clone(),
-            dtype: t.dtype,
-            shape: t.shape.clone(),
-            byte_len: t.bytes.len(),
-            chunks: chunk_hashes(&t.bytes),
-        })
-        .collect();
-    digests.push(Digest {
-        name: "basis".into(),
-        dtype: basis_dtype,
-        shape: basis_shape.clone(),
-        byte_len: basis_bytes.len(),
-        chunks: basis_chunks,
-    });
-    let sum = checksum(&meta, &mut digests);
-    meta.insert(KEY_CHECKSUM.into(), sum);
-    tensors.push(("basis".into(), TensorBytes { dtype: basis_dtype, shape: basis_shape, bytes: basis_bytes }));
+    Ok(())
+}
 
-    write_file(tensors, meta, path)
+/// [`TensorTexture::validate`] for a model whose basis is yet to come (its shape follows from the head).
+fn check_head(head: &ModelHead<'_>) -> tt_core::Result<()> {
+    tt_core::mode::check_names(&head.modes.iter().map(|m| m.name.as_str()).collect::<Vec<_>>())?;
+    if head.modes.is_empty() || head.format.texels() == 0 {
+        return Err(TtError::Shape { arg: "modes", detail: "a model needs texels and factor modes".into() });
+    }
+    for (n, m) in head.modes.iter().enumerate() {
+        if m.rank() == 0 || m.rank() > m.samples() {
+            return Err(TtError::Shape {
+                arg: "modes",
+                detail: format!("mode {} ({}) has a {}×{} matrix", n, m.name, m.samples(), m.rank()),
+            });
+        }
+        if m.directions.len() != m.samples() {
+            return Err(TtError::Shape {
+                arg: "modes",
+                detail: format!(
+                    "mode {} ({}) has {} directions for {} rows",
+                    n,
+                    m.name,
+                    m.directions.len(),
+                    m.samples()
+                ),
+            });
+        }
+        if m.u.iter().any(|x| !x.is_finite()) || m.sigma.iter().any(|x| !x.is_finite()) {
+            return Err(TtError::NonFinite { arg: "mode matrix", count: 1, first: 0 });
+        }
+    }
+    Ok(())
+}
+
+/// The header length for `entries`: their JSON entries plus [`META_ROOM`], rounded up to 8 (the alignment the
+/// data needs).
+fn reserved_header_len(entries: &[Entry]) -> usize {
+    (header_json(entries, &BTreeMap::new()).len() + META_ROOM).div_ceil(8) * 8
+}
+
+/// `h` padded with spaces to `len` bytes.
+fn pad(mut h: String, len: usize) -> String {
+    while h.len() < len {
+        h.push(' ');
+    }
+    h
 }
 
 /// Appends `s` as a JSON string literal, escaped as serde_json (and so safetensors) escapes it.
@@ -238,10 +510,10 @@ fn json_str(out: &mut String, s: &str) {
     out.push('"');
 }
 
-/// The safetensors header for `tensors` (already in data order) and `meta`: the JSON object with
-/// `__metadata__` first and the tensors in data order, padded with spaces to a multiple of 8 bytes, exactly as
-/// `safetensors::serialize` lays it out (a unit test compares the two byte for byte).
-fn header_json(tensors: &[(String, TensorBytes<'_>)], meta: &HashMap<String, String>) -> String {
+/// The safetensors header JSON for `entries` (in data order) and `meta`: `__metadata__` first (keys sorted), then
+/// the tensors in data order with contiguous offsets, as `safetensors::serialize` lays it out (a unit test compares
+/// the two), unpadded.
+fn header_json(entries: &[Entry], meta: &BTreeMap<String, String>) -> String {
     let mut h = String::from("{\"__metadata__\":{");
     for (i, (k, v)) in meta.iter().enumerate() {
         if i > 0 {
@@ -253,48 +525,18 @@ fn header_json(tensors: &[(String, TensorBytes<'_>)], meta: &HashMap<String, Str
     }
     h.push('}');
     let mut offset = 0usize;
-    for (name, t) in tensors {
+    for e in entries {
         h.push(',');
-        json_str(&mut h, name);
-        h.push_str(&format!(":{{\"dtype\":\"{}\",\"shape\":[", dtype_name(t.dtype)));
-        let dims: Vec<String> = t.shape.iter().map(|d| d.to_string()).collect();
+        json_str(&mut h, &e.name);
+        h.push_str(&format!(":{{\"dtype\":\"{}\",\"shape\":[", dtype_name(e.dtype)));
+        let dims: Vec<String> = e.shape.iter().map(|d| d.to_string()).collect();
         h.push_str(&dims.join(","));
-        let end = offset + t.bytes.len();
+        let end = offset + e.byte_len;
         h.push_str(&format!("],\"data_offsets\":[{offset},{end}]}}"));
         offset = end;
     }
     h.push('}');
-    while !h.len().is_multiple_of(8) {
-        h.push(' ');
-    }
     h
-}
-
-/// Orders the tensors as safetensors does (descending dtype alignment, then name): the F64 tensors first, the
-/// basis last.
-fn data_order(tensors: &mut [(String, TensorBytes<'_>)]) {
-    tensors.sort_by(|(ln, l), (rn, r)| r.dtype.cmp(&l.dtype).then(ln.cmp(rn)));
-}
-
-/// Streams header and tensors to `path` through [`crate::write::write_atomic`] (temporary file in the same
-/// folder, synced, renamed over `path`); the basis is written straight from its storage.
-fn write_file(
-    mut tensors: Vec<(String, TensorBytes<'_>)>,
-    meta: HashMap<String, String>,
-    path: &Path,
-) -> Result<(), ModelFileError> {
-    data_order(&mut tensors);
-    let header = header_json(&tensors, &meta);
-    crate::write::write_atomic(path, |w| {
-        let io = |e| crate::write::WriteError::Io { path: path.to_path_buf(), what: "writing", source: e };
-        w.write_all(&(header.len() as u64).to_le_bytes()).map_err(io)?;
-        w.write_all(header.as_bytes()).map_err(io)?;
-        for (_, t) in &tensors {
-            w.write_all(&t.bytes).map_err(io)?;
-        }
-        Ok(())
-    })
-    .map_err(|source| ModelFileError::Write { path: path.to_path_buf(), source })
 }
 
 #[cfg(test)]
@@ -310,46 +552,50 @@ mod tests {
             assert_eq!(back, deg, "the shortest exact degree value is the original");
         }
     }
+    /// A tensor for `safetensors::serialize`, the independent writer.
+    struct Raw(Dtype, Vec<usize>, Vec<u8>);
+
+    impl safetensors::View for &Raw {
+        fn dtype(&self) -> Dtype {
+            self.0
+        }
+        fn shape(&self) -> &[usize] {
+            &self.1
+        }
+        fn data(&self) -> Cow<'_, [u8]> {
+            Cow::Borrowed(&self.2)
+        }
+        fn data_len(&self) -> usize {
+            self.2.len()
+        }
+    }
+
     #[test]
-    fn stream_matches_safetensors_serialize() {
+    fn header_matches_safetensors_serialize() {
         let basis: Vec<f32> = (0..24).map(|i| i as f32 * 0.5 - 3.0).collect();
-        let mut meta = HashMap::new();
-        meta.insert("quote\"back\\slash\nnl\u{1}ctl é".to_string(), "tab\there\u{7f}/".to_string());
-        meta.insert("k".to_string(), "v".to_string());
-        meta.insert("format".to_string(), FORMAT_TAG.to_string());
-        let mk = || {
-            vec![
-                (
-                    "u.view".to_string(),
-                    TensorBytes {
-                        dtype: Dtype::F64,
-                        shape: vec![2, 3],
-                        bytes: f64_bytes((0..6).map(f64::from)).into(),
-                    },
-                ),
-                (
-                    "basis".to_string(),
-                    TensorBytes { dtype: Dtype::F32, shape: vec![2, 3, 4], bytes: f32_bytes(&basis) },
-                ),
-                (
-                    "sigma.illum".to_string(),
-                    TensorBytes {
-                        dtype: Dtype::F64,
-                        shape: vec![3],
-                        bytes: f64_bytes([3.0, 2.0, 1.0].into_iter()).into(),
-                    },
-                ),
-            ]
-        };
-        let reference = safetensors::serialize(mk(), Some(meta.clone())).unwrap();
-        let mut t = mk();
-        data_order(&mut t);
-        assert_eq!(t.last().map(|x| x.0.as_str()), Some("basis"));
-        let h = header_json(&t, &meta);
+        let tensors = [
+            ("u.view", Raw(Dtype::F64, vec![2, 3], f64_bytes((0..6).map(f64::from)))),
+            ("basis", Raw(Dtype::F32, vec![2, 3, 4], f32_bytes(&basis).into_owned())),
+            ("sigma.illum", Raw(Dtype::F64, vec![3], f64_bytes([3.0, 2.0, 1.0].into_iter()))),
+        ];
+        // One metadata entry, so that the reference's (hash map) order is the only order; the escapes are those
+        // serde_json writes.
+        let mut one = std::collections::HashMap::new();
+        one.insert("quote\"back\\slash\nnl\u{1}ctl é".to_string(), "tab\there\u{7f}/".to_string());
+        let reference = safetensors::serialize(tensors.iter().map(|(n, t)| (*n, t)), Some(one.clone())).unwrap();
+        let mut entries: Vec<Entry> = tensors
+            .iter()
+            .map(|(n, t)| Entry { name: n.to_string(), dtype: t.0, shape: t.1.clone(), byte_len: t.2.len() })
+            .collect();
+        // Data order: the F64 tensors by name, the basis last.
+        entries.sort_by(|l, r| r.dtype.cmp(&l.dtype).then(l.name.cmp(&r.name)));
+        assert_eq!(entries.last().map(|x| x.name.as_str()), Some("basis"));
+        let h = header_json(&entries, &one.into_iter().collect());
+        let h = pad(h.clone(), h.len().div_ceil(8) * 8);
         let mut mine = (h.len() as u64).to_le_bytes().to_vec();
         mine.extend_from_slice(h.as_bytes());
-        for (_, x) in &t {
-            mine.extend_from_slice(&x.bytes);
+        for e in &entries {
+            mine.extend_from_slice(&tensors.iter().find(|(n, _)| *n == e.name).unwrap().1 .2);
         }
         assert_eq!(String::from_utf8_lossy(&mine[8..]), String::from_utf8_lossy(&reference[8..]));
         assert_eq!(mine, reference);
