@@ -12,6 +12,7 @@
 //!                               $TT_PAUSE_MS (default 0)
 //! perf_probe contract T RI RV  eq. 8 GB/s / parallel read-sum GB/s, f16 speed-up over f32
 //! perf_probe kernel            SYRK kernel on cache-resident data (Gram of 81 × 2·2048)
+//! perf_probe gemm1t            the faer 1-thread 1024³ GEMM reference alone (GFLOP/s), to bracket a `tt fit` run
 //! perf_probe touch MB PAUSE_MS  backing fresh MB-sized mappings (2 threads): huge or 4 KiB pages, written or
 //!                               populated, each after a pause of PAUSE_MS (the basis's fresh-memory cost)
 //! ```
@@ -113,6 +114,7 @@ fn main() {
                 r1 / g1
             );
         }
+        Some("gemm1t") => println!("faer 1-thread GEMM reference: {:.2} GFLOP/s", support::gemm_1t_rate(1024, 5)),
         Some("kernel") => {
             let d = support::random_tensor(2048, &[81, 2]);
             let flops = 2.0 * 2048.0 * 162.0 * 81.0;
@@ -332,6 +334,8 @@ fn main() {
                 println!("  {name:22} median {:.3} s {raw:?}", median(t));
             }
         }
-        _ => eprintln!("usage: perf_probe gram|fit|fitratio|fitrep|basis|contract|kernel|touch ... (see the source)"),
+        _ => eprintln!(
+            "usage: perf_probe gram|fit|fitratio|fitrep|basis|contract|kernel|gemm1t|touch ... (see the source)"
+        ),
     }
 }

@@ -1,9 +1,12 @@
 //! Planar rendering (eq. 8): d = T ×₂ lᵀ ×₃ vᵀ with l, v the interpolated representation vectors of the light and
 //! view directions.
 
+use std::sync::Arc;
 use tt_core::contract::{contract_weights, kron};
 use tt_core::mode::{ILLUM, VIEW};
-use tt_core::{Direction, FactorMode, TensorTexture};
+
+use tt_core::model::Storage;
+use tt_core::{Basis, BasisValues, Direction, FactorMode, TensorTexture};
 
 use crate::error::{RenderError, Result};
 use crate::hemisphere::{representation_into, Hemisphere, Hint, Interp, Weights};
@@ -20,6 +23,51 @@ pub struct Renderer<'a> {
     /// What [`Interp::Auto`] stands for on the light and view modes ([`Hemisphere::choose`]).
     auto_light: Interp,
     auto_view: Interp,
+    /// Called after each window of texels is rendered (see [`Renderer::with_window_release`]).
+    release: Option<Release>,
+}
+
+/// A callback taking a window of texels `t0..t1` whose basis values were read.
+#[derive(Clone)]
+struct Release(Arc<dyn Fn(usize, usize) + Send + Sync>);
+
+impl std::fmt::Debug for Release {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("Release")
+    }
+}
+
+/// Bytes of basis rendered per window when a release callback is set.
+const WINDOW_BYTES: usize = 32 << 20;
+
+/// A window of a basis's storage, `parent[start..end]`, without a copy.
+struct Window<T: 'static> {
+    parent: Storage<T>,
+    start: usize,
+    end: usize,
+}
+
+impl AsRef<[f32]> for Window<f32> {
+    fn as_ref(&self) -> &[f32] {
+        &self.parent.as_ref().as_ref()[self.start..self.end]
+    }
+}
+
+impl AsRef<[half::f16]> for Window<half::f16> {
+    fn as_ref(&self) -> &[half::f16] {
+        &self.parent.as_ref().as_ref()[self.start..self.end]
+    }
+}
+
+/// Texels `t0..t1` of `basis` as a basis of their own (sharing the storage).
+fn window(basis: &Basis, t0: usize, t1: usize) -> tt_core::Result<Basis> {
+    let p = basis.per_texel();
+    let (start, end) = (t0 * p, t1 * p);
+    let values = match basis.values() {
+        BasisValues::F32(s) => BasisValues::F32(Arc::new(Window { parent: Arc::clone(s), start, end })),
+        BasisValues::F16(s) => BasisValues::F16(Arc::new(Window { parent: Arc::clone(s), start, end })),
+    };
+    Basis::new(t1 - t0, basis.ranks().to_vec(), values)
 }
 
 fn find_mode(model: &TensorTexture, name: &'static str) -> Result<usize> {
@@ -50,7 +98,15 @@ impl<'a> Renderer<'a> {
         let view_hemi = hemisphere(&model.modes[view])?;
         let auto_light = light_hemi.choose(&model.modes[illum]);
         let auto_view = view_hemi.choose(&model.modes[view]);
-        Ok(Self { model, interp, illum, view, light_hemi, view_hemi, auto_light, auto_view })
+        Ok(Self { model, interp, illum, view, light_hemi, view_hemi, auto_light, auto_view, release: None })
+    }
+
+    /// Renders planes window by window (about 32 MiB of basis each), calling `release(t0, t1)` after each window of
+    /// texels: for a memory-mapped basis larger than the memory budget, the caller drops the window's pages there
+    /// (mapped pages count in the process's memory), so rendering never holds the whole basis.
+    pub fn with_window_release(mut self, release: Arc<dyn Fn(usize, usize) + Send + Sync>) -> Self {
+        self.release = Some(Release(release));
+        self
     }
 
     /// The model rendered.
@@ -126,7 +182,25 @@ impl<'a> Renderer<'a> {
     /// [`Renderer::render_plane`] into `out`, which must hold exactly `width · height · channels` values.
     pub fn render_plane_into(&self, view: Direction, light: Direction, out: &mut [f32]) -> Result<()> {
         let w = self.contraction_weights(view, light, self.interp);
-        contract_weights(&self.model.basis, &w, out)?;
+        let basis = &self.model.basis;
+        let Some(release) = &self.release else {
+            contract_weights(basis, &w, out)?;
+            return Ok(());
+        };
+        if out.len() != basis.texels() {
+            return Err(tt_core::TtError::Shape {
+                arg: "out",
+                detail: format!("output has {} values for {} texels", out.len(), basis.texels()),
+            }
+            .into());
+        }
+        let per = (WINDOW_BYTES / (basis.per_texel() * basis.values().value_bytes()).max(1)).max(1);
+        for (k, o) in out.chunks_mut(per).enumerate() {
+            let t0 = k * per;
+            let t1 = t0 + o.len();
+            contract_weights(&window(basis, t0, t1)?, &w, o)?;
+            (release.0)(t0, t1);
+        }
         Ok(())
     }
 

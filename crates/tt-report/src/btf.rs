@@ -94,7 +94,7 @@ pub fn evaluate_btf(model: &Path, btf: &Path, interp: Interp, progress: &dyn Pro
             model: (fmt.width, fmt.height, fmt.channels),
         });
     }
-    let r = Renderer::new(model, interp)?;
+    let r = crate::render::releasing(Renderer::new(model, interp)?, &lm);
     let sc = fmt.encoding.scale();
     let (nl, nv) = (info.lights.len(), info.views.len());
     progress.begin("eval", Some(nl * nv));

@@ -18,7 +18,7 @@ use tt_core::{
 
 use super::checksum::{checksum, chunk_hashes, dtype_name, scan_basis, Digest};
 use super::spec::{EXTRA_PREFIX, FORMAT_TAG, FORMAT_VERSION, KEY_CHECKSUM, KEY_FORMAT, KEY_MODES, KEY_VERSION};
-use super::{LoadedModel, ModelFileError, ModelMeta};
+use super::{BasisPages, LoadedModel, ModelFileError, ModelMeta};
 
 /// Values that can be viewed in place in a little-endian memory map.
 trait Pod: Copy + Send + Sync + 'static {}
@@ -92,7 +92,7 @@ fn map_file(file: &File) -> std::io::Result<Mmap> {
 
 /// Drops the resident pages of `map[offset .. offset + len]` (they are read from the file again when touched).
 #[allow(unsafe_code)] // MADV_DONTNEED on a read-only file mapping, see the SAFETY note
-fn drop_pages(map: &Mmap, offset: usize, len: usize) {
+pub(super) fn drop_pages(map: &Mmap, offset: usize, len: usize) {
     #[cfg(unix)]
     {
         // SAFETY: the mapping is read-only and file-backed (not private-writable), so dropping its pages loses
@@ -381,10 +381,23 @@ pub fn load_model(path: &Path) -> Result<LoadedModel, ModelFileError> {
     };
     let model_err = |source: TtError| ModelFileError::Model { path: p(), source };
     let basis = Basis::new(texels, want[1..].to_vec(), values).map_err(model_err)?;
+    let pages = basis_mapped.then(|| BasisPages {
+        map: Arc::clone(&map),
+        offset: base,
+        texel_bytes: basis.per_texel() * align,
+        texels,
+    });
     let model =
         TensorTexture { format: ImageFormat { width, height, channels, encoding, linearized }, modes, basis, stats };
     model.validate().map_err(model_err)?;
-    Ok(LoadedModel { model, meta: ModelMeta { tool_version, source, extra }, file_size, format_version, basis_mapped })
+    Ok(LoadedModel {
+        model,
+        meta: ModelMeta { tool_version, source, extra },
+        file_size,
+        format_version,
+        basis_mapped,
+        pages,
+    })
 }
 
 fn dtype_list(d: &[Dtype]) -> String {

@@ -51,4 +51,35 @@ pub struct LoadedModel {
     /// True when the basis borrows the memory map (no copy); false when it was copied because its data was not
     /// aligned for its dtype in the file (or on big-endian machines).
     pub basis_mapped: bool,
+    /// The mapped basis's pages (when `basis_mapped`), which a reader of a basis larger than its memory budget drops
+    /// window by window after use ([`BasisPages::release`]): mapped pages count in the process's memory.
+    pub pages: Option<BasisPages>,
+}
+
+/// The memory-mapped pages of a loaded model's basis.
+#[derive(Clone)]
+pub struct BasisPages {
+    pub(super) map: std::sync::Arc<memmap2::Mmap>,
+    /// Offset of the basis in the map.
+    pub(super) offset: usize,
+    /// Bytes per texel (`per_texel` values).
+    pub(super) texel_bytes: usize,
+    pub(super) texels: usize,
+}
+
+impl std::fmt::Debug for BasisPages {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "BasisPages({} texels of {} bytes)", self.texels, self.texel_bytes)
+    }
+}
+
+impl BasisPages {
+    /// Drops the resident pages of texels `t0..t1` of the basis (clamped to the basis); they are read from the
+    /// file again when next touched, so the values never change.
+    pub fn release(&self, t0: usize, t1: usize) {
+        let (t0, t1) = (t0.min(self.texels), t1.min(self.texels));
+        if t0 < t1 {
+            load::drop_pages(&self.map, self.offset + t0 * self.texel_bytes, (t1 - t0) * self.texel_bytes);
+        }
+    }
 }

@@ -1,0 +1,96 @@
+//! The streamed `.btf` fit against the in-memory fit of the same data decoded, in the same run (issue 17).
+//!
+//! A 21-view × 37-light DFMF file of 128² RGB texels (C = 16 per channel, half floats), written by the tests'
+//! independent writer. `in_memory_decoded`: the file decoded whole into the data tensor (timed), the fit, and
+//! `save_model`. `streamed`: the fit reading the file block by block (decoding each block in every pass), the
+//! basis written into the model file as it is computed ([`ModelWriter`]). Both fit at 11 × 27 with HOOI fixed to
+//! 3 sweeps and write the model file to the same temporary folder. Report the ratio of the medians
+//! (`target/criterion/btf_fit/*/new/estimates.json`).
+
+#[path = "../crates/tt-io/tests/common/btf_writer.rs"]
+#[allow(dead_code)]
+mod btf_writer;
+
+use std::path::Path;
+
+use btf_writer::{quant, write_dfmf, Factor, Spec};
+use criterion::{criterion_group, criterion_main, Criterion, SamplingMode};
+use nalgebra::DMatrix;
+use tt_core::basis::tensortextures_basis_into;
+use tt_core::fit::{decompose_source, fit, FitOptions};
+use tt_core::mode::{ILLUM, VIEW};
+use tt_core::source::BlockSource;
+use tt_core::{BasisSink, Ranks, Source, TtError};
+use tt_io::btf::BtfFile;
+use tt_io::model_file::{save_model, BasisPrecision, ModelHead, ModelMeta, ModelWriter};
+
+fn dfmf() -> Vec<u8> {
+    let (nv, nl, w, h, c) = (21usize, 37usize, 128u32, 128u32, 16usize);
+    let mut st = 5u64;
+    let mut rnd = || {
+        st = st.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        ((st >> 11) as f64 / (1u64 << 53) as f64) - 0.5
+    };
+    let factors = (0..3)
+        .map(|_| Factor {
+            s: (0..c).map(|k| quant(10.0 / (k + 1) as f64, 2)).collect(),
+            u: (0..nv * nl * c).map(|_| quant(rnd(), 2)).collect(),
+            sxv: (0..(w * h) as usize * c).map(|_| quant(rnd() * 0.1, 2)).collect(),
+        })
+        .collect();
+    let dirs = |n: usize, a: f32| (0..n).map(|k| (1.2 * k as f32 / n as f32, a + 0.3 * k as f32)).collect();
+    write_dfmf(&Spec::dfmf(dirs(nv, 0.3), dirs(nl, -1.0), w, h, factors))
+}
+
+struct Sink<'a>(&'a mut ModelWriter);
+
+impl BasisSink for Sink<'_> {
+    fn write(&mut self, _t0: usize, values: &[f32]) -> tt_core::Result<()> {
+        self.0.write_f32(values).map_err(|e| TtError::Read { what: "model".into(), detail: e.to_string() })
+    }
+}
+
+fn meta() -> ModelMeta {
+    ModelMeta { tool_version: "bench".into(), source: None, extra: Vec::new() }
+}
+
+fn in_memory(file: &Path, opts: &FitOptions, out: &Path) {
+    let f = BtfFile::open(file).expect("opens");
+    let info = f.info().clone();
+    let d = f.to_tensor().expect("decodes");
+    let fit = fit(&d, &[ILLUM, VIEW], opts).expect("fit");
+    let m = fit.into_model(info.image_format(), vec![(ILLUM.into(), info.lights), (VIEW.into(), info.views)]);
+    save_model(&m.expect("model"), out, &meta()).expect("saved");
+}
+
+fn streamed(file: &Path, opts: &FitOptions, out: &Path) {
+    let f = BtfFile::open(file).expect("opens");
+    let info = f.info().clone();
+    let bs = BlockSource::new(&f);
+    let src = Source::Blocks(&bs);
+    let d = decompose_source(src, &[ILLUM, VIEW], opts, &|_| {}).expect("decomposition");
+    let u: Vec<DMatrix<f64>> = d.u.clone();
+    let stats = d.stats;
+    let modes = d.into_modes(vec![(ILLUM.into(), info.lights.clone()), (VIEW.into(), info.views.clone())]);
+    let modes = modes.expect("modes");
+    let head = ModelHead { format: info.image_format(), modes: &modes, stats, precision: BasisPrecision::F32 };
+    let mut w = ModelWriter::create(out, &head, &meta()).expect("writer");
+    tensortextures_basis_into(src, &u, &mut Sink(&mut w), 64 << 20).expect("basis");
+    w.finish(&[]).expect("saved");
+}
+
+fn benches(c: &mut Criterion) {
+    let tmp = tempfile::tempdir().expect("temporary folder");
+    let file = tmp.path().join("mat.btf");
+    std::fs::write(&file, dfmf()).expect("written");
+    let out = tmp.path().join("m.safetensors");
+    let opts = FitOptions { ranks: Ranks::from([(ILLUM, 11), (VIEW, 27)]), max_iter: 3, tol: 0.0 };
+    let mut g = c.benchmark_group("btf_fit");
+    g.sampling_mode(SamplingMode::Flat).sample_size(10).measurement_time(std::time::Duration::from_secs(20));
+    g.bench_function("in_memory_decoded", |b| b.iter(|| in_memory(&file, &opts, &out)));
+    g.bench_function("streamed", |b| b.iter(|| streamed(&file, &opts, &out)));
+    g.finish();
+}
+
+criterion_group!(btf, benches);
+criterion_main!(btf);
