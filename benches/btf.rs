@@ -8,7 +8,6 @@
 //! (`target/criterion/btf_fit/*/new/estimates.json`).
 
 #[path = "../crates/tt-io/tests/common/btf_writer.rs"]
-#[allow(dead_code)]
 mod btf_writer;
 
 use std::path::Path;

@@ -2,9 +2,10 @@
 //! XXH64) still load and validate, and saving the same model today writes the same file.
 //!
 //! `tests/data/golden-f32.safetensors` and `golden-f16.safetensors` hold [`fixture`] saved with [`fixture_meta`].
-//! The header's metadata entries are written in hash-map order, which changes from process to process, so "the
-//! same file" means: the same length, the same header as parsed (every metadata entry and tensor entry), and the
-//! same data bytes.
+//! The golden files' metadata entries were written in hash-map order and their header padded to 8 bytes only;
+//! today's header sorts the entries and is padded with spaces to a room fixed by the tensors (so a streamed fit
+//! can rewrite it in place, issue 17). So "the same file" means: the same header as parsed (every metadata entry,
+//! the checksum included, and every tensor entry) and the same data bytes, with only the header's padding longer.
 
 use std::path::{Path, PathBuf};
 
@@ -90,7 +91,13 @@ fn check(name: &str, f16_basis: bool, checksum: &str) {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join(name);
     save_model(&want, &out, &fixture_meta()).unwrap();
-    assert_eq!(parts(&std::fs::read(&out).unwrap()), old_parts);
+    let new = std::fs::read(&out).unwrap();
+    let new_parts = parts(&new);
+    assert_eq!(Parts { len: old_parts.len, ..new_parts }, old_parts);
+    // The header grew by spaces alone.
+    let (n_old, n_new) = (old.len() - old_parts.data.len(), new.len() - old_parts.data.len());
+    assert!(n_new > n_old);
+    assert!(new[8..n_new].ends_with(&vec![b' '; n_new - n_old]), "the header is padded with spaces");
 }
 
 #[test]

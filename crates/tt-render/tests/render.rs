@@ -171,3 +171,23 @@ fn models_with_other_than_two_modes_are_refused() {
     m3.basis = Basis::from_f32(4, ranks, vec![0.5; 4 * per]).unwrap();
     assert!(matches!(Renderer::new(&m3, Interp::default()), Err(RenderError::UnsupportedModes { count: 3 })));
 }
+
+#[test]
+fn windowed_render_equals_the_whole_render_and_releases_every_texel_once() {
+    // 250 × 100 RGB texels at full rank 15 × 13 (780 bytes each, 58 MB): two 32 MiB windows, the last partial.
+    let (m, _) = model(250, 100, 3);
+    let whole = Renderer::new(&m, Interp::Barycentric).unwrap();
+    let seen = std::sync::Arc::new(std::sync::Mutex::new(Vec::new()));
+    let s2 = std::sync::Arc::clone(&seen);
+    let windowed = Renderer::new(&m, Interp::Barycentric)
+        .unwrap()
+        .with_window_release(std::sync::Arc::new(move |a, b| s2.lock().unwrap().push((a, b))));
+    let (v, l) = (deg(20.0, 40.0), deg(35.0, -70.0));
+    let (a, b) = (whole.render_plane(v, l).unwrap(), windowed.render_plane(v, l).unwrap());
+    assert!(a.iter().zip(&b).all(|(x, y)| x.to_bits() == y.to_bits()), "windowed render differs");
+    let w = seen.lock().unwrap().clone();
+    assert!(w.len() > 1, "{} windows", w.len());
+    assert_eq!(w.first().map(|x| x.0), Some(0));
+    assert_eq!(w.last().map(|x| x.1), Some(m.basis.texels()));
+    assert!(w.windows(2).all(|p| p[0].1 == p[1].0), "windows are contiguous: {w:?}");
+}

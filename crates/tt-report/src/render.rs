@@ -203,6 +203,20 @@ pub fn render_files(job: &RenderJob, progress: &dyn Progress) -> Result<Vec<Path
     result
 }
 
+/// `r` rendering window by window and dropping each window's mapped pages after it, when the loaded model's basis
+/// is mapped and larger than half the memory budget (mapped pages count in the process's memory); else `r` as it
+/// is (a basis that fits keeps its pages, so repeated renders do not read it again).
+pub(crate) fn releasing<'a>(r: Renderer<'a>, lm: &tt_io::model_file::LoadedModel) -> Renderer<'a> {
+    let budget = tt_io::budget::process_budget().bytes();
+    match &lm.pages {
+        Some(p) if lm.model.basis.size_bytes() as u64 > budget / 2 => {
+            let p = p.clone();
+            r.with_window_release(std::sync::Arc::new(move |t0, t1| p.release(t0, t1)))
+        }
+        _ => r,
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -233,19 +247,5 @@ mod tests {
         assert_eq!(g, vec![0.25, 0.25, 0.25, 1.0, 1.0, 1.0, 1.0, 0.0]);
         let f = Frame { width: 1, height: 1, channels: 3, data: vec![0.1, 0.2, 0.3] };
         assert_eq!(gif_frame(&f, false), (vec![0.1, 0.2, 0.3], 3));
-    }
-}
-
-/// `r` rendering window by window and dropping each window's mapped pages after it, when the loaded model's basis
-/// is mapped and larger than half the memory budget (mapped pages count in the process's memory); else `r` as it
-/// is (a basis that fits keeps its pages, so repeated renders do not read it again).
-pub(crate) fn releasing<'a>(r: Renderer<'a>, lm: &tt_io::model_file::LoadedModel) -> Renderer<'a> {
-    let budget = tt_io::budget::process_budget().bytes();
-    match &lm.pages {
-        Some(p) if lm.model.basis.size_bytes() as u64 > budget / 2 => {
-            let p = p.clone();
-            r.with_window_release(std::sync::Arc::new(move |t0, t1| p.release(t0, t1)))
-        }
-        _ => r,
     }
 }

@@ -3,7 +3,6 @@
 //! and f16.
 
 #[path = "../../tt-io/tests/common/btf_writer.rs"]
-#[allow(dead_code)]
 mod btf_writer;
 
 use btf_writer::{quant, write_dfmf, Factor, Spec};

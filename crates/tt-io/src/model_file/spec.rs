@@ -18,10 +18,14 @@
 //! `to_radians()` is exactly θ, so models whose directions came from degrees (file names, manifests) load back
 //! bit for bit.
 //!
-//! The file is byte for byte what `safetensors::serialize` writes (a unit test checks this), streamed without
-//! buffering the basis: data ordered by descending dtype alignment, then name, so the small F64 tensors come
-//! first and the (possibly multi-gigabyte) basis last, at an 8-byte-aligned offset (the header is padded to a
-//! multiple of 8), which lets [`load_model`](super::load_model) use the mapped bytes in place.
+//! The file is laid out as `safetensors::serialize` lays it out (a unit test compares the header with its output),
+//! streamed without buffering the basis: data ordered by descending dtype alignment, then name, so the small F64
+//! tensors come first and the (possibly multi-gigabyte) basis last, at an 8-byte-aligned offset, which lets
+//! [`load_model`](super::load_model) use the mapped bytes in place. The metadata keys are sorted, and the header
+//! JSON is padded with spaces (as the safetensors format allows) to a length fixed by the tensors alone: their
+//! entries plus [`META_ROOM`](super::META_ROOM) bytes for the metadata, rounded up to 8. So a fit can write the
+//! header first, stream the basis as it computes it, and rewrite the header in place once its time and checksum
+//! are known ([`ModelWriter`](super::ModelWriter)); `save_model` writes the same bytes.
 //!
 //! The header's `__metadata__` (a string → string map) holds:
 //!
