@@ -18,7 +18,7 @@ use tt_core::{
 
 use super::checksum::{checksum, chunk_hashes, dtype_name, scan_basis, Digest};
 use super::spec::{EXTRA_PREFIX, FORMAT_TAG, FORMAT_VERSION, KEY_CHECKSUM, KEY_FORMAT, KEY_MODES, KEY_VERSION};
-use super::{LoadedModel, ModelFileError, ModelMeta};
+use super::{BasisPages, LoadedModel, ModelFileError, ModelMeta};
 
 /// Values that can be viewed in place in a little-endian memory map.
 trait Pod: Copy + Send + Sync + 'static {}
@@ -88,6 +88,20 @@ fn map_file(file: &File) -> std::io::Result<Mmap> {
     // SAFETY: the mapping is read-only; we assume the file is not modified while mapped (module docs). Every
     // access to it is bounds-checked against the mapping's length.
     unsafe { Mmap::map(file) }
+}
+
+/// Drops the resident pages of `map[offset .. offset + len]` (they are read from the file again when touched).
+#[allow(unsafe_code)] // MADV_DONTNEED on a read-only file mapping, see the SAFETY note
+pub(super) fn drop_pages(map: &Mmap, offset: usize, len: usize) {
+    #[cfg(unix)]
+    {
+        // SAFETY: the mapping is read-only and file-backed (not private-writable), so dropping its pages loses
+        // nothing: a later access reads the same bytes from the file (or the page cache) again. The range lies
+        // within the mapping (callers pass a sub-range of a tensor in it). Failure is harmless and ignored.
+        let _ = unsafe { map.unchecked_advise_range(memmap2::UncheckedAdvice::DontNeed, offset, len) };
+    }
+    #[cfg(not(unix))]
+    let _ = (map, offset, len);
 }
 
 /// Reads a model file written by [`save_model`](super::save_model), through a memory map, and validates it completely.
@@ -319,7 +333,11 @@ pub fn load_model(path: &Path) -> Result<LoadedModel, ModelFileError> {
             ),
         ));
     }
-    let (bchunks, bad, first) = scan_basis(bdata, binfo.dtype);
+    // The scan drops each window's pages after it, so that checking a basis larger than the memory budget keeps
+    // at most one window resident (mapped pages count in the process's memory).
+    let base = bdata.as_ptr() as usize - map.as_ptr() as usize;
+    let release = |offset: usize, len: usize| drop_pages(&map, base + offset, len);
+    let (bchunks, bad, first) = scan_basis(bdata, binfo.dtype, &release);
     if bad > 0 {
         return Err(ModelFileError::NonFinite { path: p(), name: "basis".into(), count: bad, first });
     }
@@ -363,10 +381,23 @@ pub fn load_model(path: &Path) -> Result<LoadedModel, ModelFileError> {
     };
     let model_err = |source: TtError| ModelFileError::Model { path: p(), source };
     let basis = Basis::new(texels, want[1..].to_vec(), values).map_err(model_err)?;
+    let pages = basis_mapped.then(|| BasisPages {
+        map: Arc::clone(&map),
+        offset: base,
+        texel_bytes: basis.per_texel() * align,
+        texels,
+    });
     let model =
         TensorTexture { format: ImageFormat { width, height, channels, encoding, linearized }, modes, basis, stats };
     model.validate().map_err(model_err)?;
-    Ok(LoadedModel { model, meta: ModelMeta { tool_version, source, extra }, file_size, format_version, basis_mapped })
+    Ok(LoadedModel {
+        model,
+        meta: ModelMeta { tool_version, source, extra },
+        file_size,
+        format_version,
+        basis_mapped,
+        pages,
+    })
 }
 
 fn dtype_list(d: &[Dtype]) -> String {
