@@ -119,14 +119,15 @@ pub fn model_summary(s: &ModelSummary, heading: &str, as_json: bool) {
         say(format_args!("  data          {p}"));
         let t = &s.timings;
         let secs = |x: Option<f64>| x.map_or("–".to_string(), |x| format!("{x:.2} s"));
-        say(format_args!(
-            "  stages        open {}, Grams + N-mode SVD {}, all passes {:.2} s, basis {} (decoding {} thread-seconds)",
-            secs(t.load),
-            secs(t.grams),
-            t.decompose,
-            secs(t.basis),
-            t.decode_threads.map_or("–".to_string(), |x| format!("{x:.2}"))
-        ));
+        let mut line = format!("  stages        load {}, decompose {:.2} s", secs(t.load), t.decompose);
+        if let Some(g) = t.grams {
+            line += &format!(" (Grams + N-mode SVD {g:.2} s)");
+        }
+        line += &format!(", basis {}", secs(t.basis));
+        if let Some(d) = t.decode_threads {
+            line += &format!(" (reading blocks {d:.2} thread-seconds)");
+        }
+        say(line);
     }
     if let Some(n) = s.ignored_files.filter(|&n| n > 0) {
         say(format_args!("  ignored       {n} file(s) without angles in their names"));

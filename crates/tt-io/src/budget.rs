@@ -209,19 +209,23 @@ pub fn check_tensor(budget: &MemoryBudget, first: &Path, info: &ImageInfo, image
 /// What a fit of a folder needs, found from the folder's names and one image header.
 #[derive(Debug, Clone, PartialEq)]
 pub struct FitNeed {
+    /// The folder.
+    pub dir: PathBuf,
     /// The first image of the grid.
     pub first: PathBuf,
     /// Its header.
     pub info: ImageInfo,
     /// Images in the grid.
     pub images: usize,
+    /// The factor dims `[lights, views]`.
+    pub dims: [usize; 2],
     /// The data tensor's bytes.
     pub tensor: u64,
-    /// The fit's estimated peak bytes ([`FIT_PEAK_FACTOR`] × the tensor).
+    /// The in-memory fit's estimated peak bytes ([`FIT_PEAK_FACTOR`] × the tensor).
     pub peak: u64,
 }
 
-/// Why a fit cannot start: the folder is not a dataset, or it is over budget.
+/// Why a fit cannot start: the folder is not a dataset, or it fits neither the budget nor the cache's disk.
 #[derive(thiserror::Error, Debug)]
 pub enum FitBudgetError {
     /// The folder cannot be read as a dataset.
@@ -230,12 +234,46 @@ pub enum FitBudgetError {
     /// The fit needs more than the budget.
     #[error(transparent)]
     Budget(#[from] BudgetError),
+    /// The in-memory fit is over budget and the streamed fit needs more than the cache's disk holds.
+    #[error(
+        "{what} needs {} in memory (over the memory budget of {}, {}), or an on-disk cache of {} in {dir:?}, \
+         which has only {} free; --memory SIZE raises the budget, TT_CACHE_DIR or --cache-dir puts the cache on \
+         another disk",
+        human(*in_memory),
+        human(*budget),
+        origin_text(*origin),
+        human(*cache),
+        human(*free)
+    )]
+    Space {
+        /// What needs the space (names the folder and its first image).
+        what: String,
+        /// The in-memory fit's peak bytes.
+        in_memory: u64,
+        /// The budget.
+        budget: u64,
+        /// Where the budget came from.
+        origin: Origin,
+        /// The cache file's bytes.
+        cache: u64,
+        /// The folder the cache would be written in.
+        dir: PathBuf,
+        /// Its disk's free bytes.
+        free: u64,
+    },
 }
 
 /// Checks, before any pixel is decoded, that a fit of `dir` fits `budget`: discovery and the grid check run, the
 /// first image's header is read, and the fit's peak ([`FIT_PEAK_FACTOR`] × texels × images × 4 bytes) is
 /// compared with the budget. [`dataset::load`] later checks that every image agrees with the first.
 pub fn check_fit(dir: &Path, budget: &MemoryBudget) -> Result<FitNeed, FitBudgetError> {
+    let need = fit_need(dir)?;
+    budget.check(need.peak, || need.what())?;
+    Ok(need)
+}
+
+/// What a fit of `dir` needs, from discovery, the grid check and the first image's header (no pixel decoded).
+pub fn fit_need(dir: &Path) -> Result<FitNeed, DatasetError> {
     let scan = dataset::scan(dir)?;
     let grid = dataset::grid(&scan)?;
     let first = grid.files.first().cloned().ok_or_else(|| DatasetError::NoImages { dir: dir.into(), ignored: 0 })?;
@@ -243,13 +281,126 @@ pub fn check_fit(dir: &Path, budget: &MemoryBudget) -> Result<FitNeed, FitBudget
     let images = grid.files.len();
     let tensor = tensor_bytes(&info, images);
     let peak = (tensor as f64 * FIT_PEAK_FACTOR).min(u64::MAX as f64) as u64;
-    budget.check(peak, || {
+    let dims = [grid.lights.len(), grid.views.len()];
+    Ok(FitNeed { dir: dir.to_path_buf(), first, info, images, dims, tensor, peak })
+}
+
+impl FitNeed {
+    /// "fitting DIR (N images of INFO, first FILE: a data tensor of SIZE)", for messages.
+    fn what(&self) -> String {
         format!(
-            "fitting {dir:?} ({images} images of {info}, first {first:?}: a data tensor of {}) at its peak",
-            human(tensor)
+            "fitting {:?} ({} images of {}, first {:?}: a data tensor of {})",
+            self.dir,
+            self.images,
+            self.info,
+            self.first,
+            human(self.tensor)
         )
-    })?;
-    Ok(FitNeed { first, info, images, tensor, peak })
+    }
+}
+
+/// The path a fit takes: the data tensor in memory, or streamed from a texel-blocked cache on disk
+/// ([`dataset::cache`]).
+#[derive(Debug, Clone, PartialEq)]
+pub enum FitPath {
+    /// The in-memory fit's peak fits the budget: [`dataset::load`].
+    InMemory,
+    /// Streamed from an on-disk cache ([`dataset::cache::build`]).
+    Cache(CachePlan),
+}
+
+/// How a streamed fit uses memory and disk.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CachePlan {
+    /// The folder of the cache file.
+    pub dir: PathBuf,
+    /// The cache file's bytes (the data tensor's).
+    pub bytes: u64,
+    /// Bytes of decoded images held at once while the cache is written.
+    pub gather: u64,
+    /// The streamed fit's estimated peak bytes: the larger of the cache write (the gathered images and the
+    /// decoders' buffers) and the fit (the basis, held until it is saved, and every thread's texel block).
+    pub peak: u64,
+    /// Of `peak`, the basis (texels × basis vectors per texel × 4).
+    pub basis: u64,
+}
+
+/// The texels per block of a Gram pass over a streamed source, which sizes each thread's block buffer.
+const STREAM_CHUNK_TEXELS: u64 = 4096;
+
+/// The scratch per thread of a projected pass over a streamed source (HOOI's Grams, the basis).
+const STREAM_SCRATCH_BYTES: u64 = 16 << 20;
+
+/// Chooses the fit's path before any pixel is decoded: in memory when its peak fits `budget`, else streamed from
+/// a cache in `cache_dir` when the streamed fit's peak ([`CachePlan::peak`], the basis of `basis_per_texel`
+/// vectors per texel included) fits the budget and the cache fits `free` bytes (the disk's free space, `None`
+/// when unknown: not checked). Otherwise one error saying what needs how much.
+pub fn choose_fit_path(
+    need: &FitNeed,
+    basis_per_texel: usize,
+    budget: &MemoryBudget,
+    cache_dir: &Path,
+    free: Option<u64>,
+) -> Result<FitPath, FitBudgetError> {
+    if need.peak <= budget.bytes() {
+        return Ok(FitPath::InMemory);
+    }
+    let threads = rayon::current_num_threads().max(1) as u64;
+    let (texels, images) = (need.info.texels() as u64, need.images as u64);
+    let image = texels.saturating_mul(4);
+    // The cache write: half the budget of gathered images (at least one), one decoder buffer and one converted
+    // image per thread beside them.
+    let gather = (budget.bytes() / 2).clamp(image, need.tensor.max(image));
+    let write = gather.saturating_add(threads.saturating_mul(2).saturating_mul(image));
+    // The fit: the basis, and per thread a Gram chunk of all images with the cache's read buffer beside it, plus
+    // the projected passes' scratch (at most 16 MiB per thread in tt-core, and no more than the data).
+    let basis = texels.saturating_mul(basis_per_texel as u64).saturating_mul(4);
+    let block = images.saturating_mul(texels.min(STREAM_CHUNK_TEXELS)).saturating_mul(4);
+    let scratch = STREAM_SCRATCH_BYTES.min(need.tensor);
+    let per_thread = block.saturating_mul(2).saturating_add(scratch);
+    let fit = basis.saturating_add(threads.saturating_mul(per_thread));
+    let peak = write.max(fit);
+    if peak > budget.bytes() {
+        return Err(BudgetError {
+            what: format!(
+                "{} needs {} in memory, and streamed from an on-disk cache (a basis of {}) it",
+                need.what(),
+                human(need.peak),
+                human(basis)
+            ),
+            need: peak,
+            budget: budget.bytes(),
+            origin: budget.origin(),
+        }
+        .into());
+    }
+    if let Some(free) = free.filter(|&f| f < need.tensor) {
+        return Err(FitBudgetError::Space {
+            what: need.what(),
+            in_memory: need.peak,
+            budget: budget.bytes(),
+            origin: budget.origin(),
+            cache: need.tensor,
+            dir: cache_dir.to_path_buf(),
+            free,
+        });
+    }
+    Ok(FitPath::Cache(CachePlan { dir: cache_dir.to_path_buf(), bytes: need.tensor, gather, peak, basis }))
+}
+
+/// The bytes an unprivileged process may still write on the disk of `dir` (`statvfs`: available blocks × fragment
+/// size), or `None` where it cannot be found.
+pub fn free_space(dir: &Path) -> Option<u64> {
+    #[cfg(unix)]
+    {
+        let s = rustix::fs::statvfs(dir).ok()?;
+        Some(s.f_bavail.saturating_mul(s.f_frsize))
+    }
+    #[cfg(not(unix))]
+    {
+        let _ = dir;
+        None
+    }
 }
 
 impl fmt::Display for FitNeed {

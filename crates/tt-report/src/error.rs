@@ -32,6 +32,9 @@ pub enum ReportError {
     /// A fit of a folder would not fit the memory budget (or the folder is not a dataset).
     #[error(transparent)]
     FitBudget(#[from] tt_io::budget::FitBudgetError),
+    /// The on-disk cache of a streamed folder fit could not be written or read.
+    #[error(transparent)]
+    Cache(#[from] tt_io::dataset::cache::CacheError),
     /// A job needs more memory than the budget.
     #[error(transparent)]
     Budget(#[from] tt_io::budget::BudgetError),

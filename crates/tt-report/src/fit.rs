@@ -2,11 +2,16 @@
 //! and `tt compress` report; and the description of a model file (`tt info`).
 
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Mutex;
 use std::time::Instant;
 
 use tt_core::fit::{compress, fit_source, FitOptions, FitStage};
 use tt_core::hooi::HooiOptions;
+use tt_core::source::{BlockSource, TexelBlocks};
 use tt_core::{ImageFormat, Ranks, Source, TensorTexture};
+use tt_io::budget::{self, CachePlan, FitPath};
+use tt_io::dataset::cache::{self, CacheOptions};
 use tt_io::dataset::{self, Dataset, LoadOptions};
 use tt_io::model_file::{load_model, save_model, ModelMeta};
 
@@ -31,6 +36,8 @@ pub struct FitJob {
     pub linearize: bool,
     /// Store the basis in half precision.
     pub f16: bool,
+    /// The folder of the on-disk cache when the data does not fit the memory budget (`None`: the output's folder).
+    pub cache_dir: Option<PathBuf>,
 }
 
 impl FitJob {
@@ -43,6 +50,7 @@ impl FitJob {
             hooi: HooiOptions::default(),
             linearize: false,
             f16: false,
+            cache_dir: None,
         }
     }
 }
@@ -258,18 +266,58 @@ fn directions_word(mode: &str) -> String {
     }
 }
 
+/// The folder of a job's on-disk cache: [`FitJob::cache_dir`], else the output's folder. Not `$TMPDIR`: it is
+/// often a RAM-backed tmpfs, whose pages would count against the very memory the cache saves, and it is often
+/// small; the output's disk is where the user already expects a large file.
+pub fn cache_dir(job: &FitJob) -> PathBuf {
+    job.cache_dir.clone().unwrap_or_else(|| match job.output.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+        _ => PathBuf::from("."),
+    })
+}
+
 /// Fits a TensorTexture to a folder of images (§3: Grams, N-mode SVD, HOOI, the basis of eq. 7) and saves it.
+///
+/// The path is chosen before any pixel is decoded ([`budget::choose_fit_path`]): the data tensor in memory when
+/// the fit's peak fits the memory budget, else streamed from a texel-blocked cache on disk ([`cache::build`]) in
+/// [`cache_dir`]; data that fits neither is refused. Both paths give the same model.
 pub fn fit_folder(job: &FitJob, progress: &dyn Progress) -> Result<ModelSummary> {
+    let dir = cache_dir(job);
+    fit_folder_with(job, &dir, budget::free_space(&dir), progress)
+}
+
+/// [`fit_folder`] with the cache folder's free bytes given (`None`: unknown, not checked), for tests.
+#[doc(hidden)]
+pub fn fit_folder_with(
+    job: &FitJob,
+    cache_dir: &Path,
+    free: Option<u64>,
+    progress: &dyn Progress,
+) -> Result<ModelSummary> {
     let start = Instant::now();
-    // The fit's peak memory against the budget, from the names and one header, before any pixel is decoded.
-    tt_io::budget::check_fit(&job.dir, &tt_io::budget::process_budget())?;
+    let budget = budget::process_budget();
+    // The fit's needs from the names and one header, the ranks checked, and the path chosen, before any pixel is
+    // decoded.
+    let need = budget::fit_need(&job.dir)?;
+    let ranks = data_ranks(&Dataset::MODES, &need.dims, &job.ranks)?;
+    let per_texel = ranks.resolve(&Dataset::MODES, &need.dims)?.iter().product();
+    match budget::choose_fit_path(&need, per_texel, &budget, cache_dir, free)? {
+        FitPath::InMemory => {
+            let mut s = fit_in_memory(job, ranks, start, progress)?;
+            s.data_path = Some(format!("in memory (peak about {})", budget::human(need.peak)));
+            Ok(s)
+        }
+        FitPath::Cache(plan) => fit_cached(job, ranks, &plan, start, progress),
+    }
+}
+
+fn fit_in_memory(job: &FitJob, ranks: Ranks, start: Instant, progress: &dyn Progress) -> Result<ModelSummary> {
     progress.begin("decoding", Some(0));
     let cb = |done: usize, total: usize| progress.count(done, total);
-    let ds = dataset::load(&job.dir, &LoadOptions { linearize: job.linearize, progress: Some(&cb) })?;
+    let ds = dataset::load(&job.dir, &LoadOptions { linearize: job.linearize, progress: Some(&cb) });
     progress.end();
+    let ds = ds?;
     let load_s = start.elapsed().as_secs_f64();
-    // The data tensor's factor modes are (illum, view).
-    let ranks = data_ranks(&Dataset::MODES, &[ds.lights.len(), ds.views.len()], &job.ranks)?;
     progress.begin("Gram matrices and N-mode SVD", None);
     let opts = FitOptions { ranks, max_iter: job.hooi.max_iter, tol: job.hooi.tol };
     let fit = fit_source(Source::Data(&ds.tensor), &Dataset::MODES, &opts, &|s| progress.message(&stage_message(s)));
@@ -291,6 +339,95 @@ pub fn fit_folder(job: &FitJob, progress: &dyn Progress) -> Result<ModelSummary>
     };
     let mut s = ModelSummary::of(&model, &job.output, start.elapsed().as_secs_f64(), stages);
     s.ignored_files = Some(ds.ignored);
+    Ok(s)
+}
+
+/// A block producer with the thread-seconds spent in its reads.
+struct Timed<'a> {
+    blocks: &'a dyn TexelBlocks,
+    nanos: AtomicU64,
+}
+
+impl TexelBlocks for Timed<'_> {
+    fn texels(&self) -> usize {
+        self.blocks.texels()
+    }
+    fn factor_dims(&self) -> &[usize] {
+        self.blocks.factor_dims()
+    }
+    fn read_block(&self, t0: usize, t1: usize, out: &mut [f32]) -> tt_core::Result<()> {
+        let start = Instant::now();
+        let r = self.blocks.read_block(t0, t1, out);
+        self.nanos.fetch_add(start.elapsed().as_nanos() as u64, Ordering::Relaxed);
+        r
+    }
+}
+
+/// The streamed fit: the folder decoded once into a texel-blocked cache file, the fit's passes reading it block by
+/// block; the file is gone when this returns, whatever the outcome (see [`cache`]).
+fn fit_cached(
+    job: &FitJob,
+    ranks: Ranks,
+    plan: &CachePlan,
+    start: Instant,
+    progress: &dyn Progress,
+) -> Result<ModelSummary> {
+    progress.begin("decoding into the on-disk cache", Some(0));
+    let cb = |done: usize, total: usize| progress.count(done, total);
+    let opts = CacheOptions {
+        dir: &plan.dir,
+        block: cache::DEFAULT_BLOCK,
+        gather_bytes: plan.gather,
+        linearize: job.linearize,
+        progress: Some(&cb),
+    };
+    let built = cache::build(&job.dir, &opts);
+    progress.end();
+    let cd = built?;
+    let cache_path = cd.cache.path().to_path_buf();
+    let load_s = start.elapsed().as_secs_f64();
+    let timed = Timed { blocks: &cd.cache, nanos: AtomicU64::new(0) };
+    let blocks = BlockSource::new(&timed);
+    let opts = FitOptions { ranks, max_iter: job.hooi.max_iter, tol: job.hooi.tol };
+    let grams_done = Mutex::new(None);
+    progress.begin("Gram matrices and N-mode SVD (streamed from the on-disk cache)", None);
+    let fit_start = Instant::now();
+    let fit = fit_source(Source::Blocks(&blocks), &Dataset::MODES, &opts, &|s: FitStage| {
+        if matches!(s, FitStage::NModeSvd) {
+            if let Ok(mut g) = grams_done.lock() {
+                *g = Some(fit_start.elapsed().as_secs_f64());
+            }
+        }
+        progress.message(&stage_message(s));
+    });
+    let fit = ended(progress, fit)?;
+    let decode_threads = timed.nanos.load(Ordering::Relaxed) as f64 / 1e9;
+    // The cache is removed before the basis is saved: its disk space is the output's.
+    drop(blocks);
+    let cache::CachedDataset { cache, lights, views, format, ignored, colour_space, .. } = cd;
+    drop(cache);
+    let timings = fit.timings;
+    let mut model = fit.into_model(format, vec![(ILLUM.to_string(), lights), (VIEW.to_string(), views)])?;
+    let extra = vec![
+        ("ignored_files".into(), ignored.to_string()),
+        (tt_io::colour::COLOUR_SPACE_KEY.into(), colour_space.name().into()),
+    ];
+    save_fit(&mut model, job, start, extra, progress)?;
+    let stages = StageSeconds {
+        load: Some(load_s),
+        decompose: timings.decompose,
+        basis: Some(timings.basis),
+        grams: grams_done.into_inner().unwrap_or(None),
+        decode_threads: Some(decode_threads),
+    };
+    let mut s = ModelSummary::of(&model, &job.output, start.elapsed().as_secs_f64(), stages);
+    s.ignored_files = Some(ignored);
+    s.data_path = Some(format!(
+        "streamed from an on-disk cache at {} ({}, deleted after the fit; streamed peak about {})",
+        cache_path.display(),
+        budget::human(plan.bytes),
+        budget::human(plan.peak)
+    ));
     Ok(s)
 }
 

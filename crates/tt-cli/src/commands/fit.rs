@@ -22,6 +22,10 @@ pub struct FitArgs {
     /// Convert sRGB-encoded 8/16-bit images to linear light before fitting (renders are re-encoded).
     #[arg(long)]
     pub linearize: bool,
+    /// Folder for the on-disk cache of a folder too large for the memory budget (default: $TT_CACHE_DIR, else the
+    /// output's folder; the cache is deleted after the fit).
+    #[arg(long, value_name = "DIR")]
+    pub cache_dir: Option<PathBuf>,
 }
 
 /// Checks the arguments, fits, and prints the summary.
@@ -35,6 +39,7 @@ pub fn run(a: &FitArgs, bars: &Bars) -> Result<()> {
         hooi: o.hooi()?,
         linearize: a.linearize,
         f16: o.f16,
+        cache_dir: a.cache_dir.clone().or_else(|| std::env::var_os("TT_CACHE_DIR").map(PathBuf::from)),
     };
     let s = if tt_io::btf::is_btf(&a.dir) { fit_btf(&job, bars) } else { fit_folder(&job, bars) };
     let s = s.map_err(job_error)?;

@@ -23,6 +23,7 @@
 //! name gives (so `tv000 pv000` and `tv000 pv090` under the same light are a duplicate pair). Directions are
 //! compared after rounding to 1e-6° and sorted by (θ, φ).
 
+pub mod cache;
 mod decode;
 mod error;
 mod grid;
@@ -157,18 +158,7 @@ pub struct Grid {
 /// all run before any pixel is decoded; then the images are decoded in parallel, each straight into its slice of
 /// the tensor (flat index `il·V + iv`). NaN/Inf in an EXR aborts with [`DatasetError::NonFinite`].
 pub fn load(dir: &Path, opts: &LoadOptions) -> Result<Dataset, DatasetError> {
-    let scan = scan(dir)?;
-    let Grid { lights, views, files } = grid(&scan)?;
-    let info = probe_all(&files)?;
-    if opts.linearize && info.encoding == ValueEncoding::Float {
-        let file = files.first().cloned().unwrap_or_default();
-        return Err(DatasetError::LinearizeFloat { file });
-    }
-    let texels = info
-        .width
-        .checked_mul(info.height)
-        .and_then(|p| p.checked_mul(info.channels))
-        .ok_or_else(|| corrupt(files.first().map_or(dir, |f| f.as_path()))("image size overflows".into()))?;
+    let Plan { grid: Grid { lights, views, files }, info, texels, ignored } = plan(dir, opts.linearize)?;
     let first = files.first().map_or(dir, |f| f.as_path());
     crate::budget::check_tensor(&crate::budget::process_budget(), first, &info, files.len())?;
     let mut tensor = DataTensor::zeros(texels, &[lights.len(), views.len()])?;
@@ -182,13 +172,48 @@ pub fn load(dir: &Path, opts: &LoadOptions) -> Result<Dataset, DatasetError> {
         }
         Ok::<(), DatasetError>(())
     })?;
-    let format = ImageFormat {
+    let format = image_format(&info, opts.linearize);
+    let colour_space = decode::colour_space(files.first(), &info, opts.linearize);
+    Ok(Dataset { tensor, lights, views, format, files, ignored, colour_space })
+}
+
+/// A folder checked and probed, not yet decoded: what [`load`] and [`cache::build`] share.
+pub(crate) struct Plan {
+    /// The (light × view) grid.
+    pub grid: Grid,
+    /// The images' common header.
+    pub info: ImageInfo,
+    /// Values per image.
+    pub texels: usize,
+    /// Files seen but not used.
+    pub ignored: usize,
+}
+
+/// Discovery ([`scan`]), the grid check ([`grid`]) and a header-only probe of every image, before any pixel is
+/// decoded; `linearize` of float images is refused here.
+pub(crate) fn plan(dir: &Path, linearize: bool) -> Result<Plan, DatasetError> {
+    let scan = scan(dir)?;
+    let grid = grid(&scan)?;
+    let info = probe_all(&grid.files)?;
+    if linearize && info.encoding == ValueEncoding::Float {
+        let file = grid.files.first().cloned().unwrap_or_default();
+        return Err(DatasetError::LinearizeFloat { file });
+    }
+    let texels = info
+        .width
+        .checked_mul(info.height)
+        .and_then(|p| p.checked_mul(info.channels))
+        .ok_or_else(|| corrupt(grid.files.first().map_or(dir, |f| f.as_path()))("image size overflows".into()))?;
+    Ok(Plan { grid, info, texels, ignored: scan.ignored })
+}
+
+/// The model's image format for images of `info`.
+pub(crate) fn image_format(info: &ImageInfo, linearize: bool) -> ImageFormat {
+    ImageFormat {
         width: info.width,
         height: info.height,
         channels: info.channels,
         encoding: info.encoding,
-        linearized: opts.linearize,
-    };
-    let colour_space = decode::colour_space(files.first(), &info, opts.linearize);
-    Ok(Dataset { tensor, lights, views, format, files, ignored: scan.ignored, colour_space })
+        linearized: linearize,
+    }
 }
