@@ -131,6 +131,22 @@ impl TexelCache {
         Ok(cache)
     }
 
+    /// A cache of the in-memory tensor `d` (factor dims `[lights, views]`) in `dir`, for benches and tests that
+    /// compare the streamed fit with the in-memory one on the same data.
+    #[doc(hidden)]
+    pub fn from_tensor(dir: &Path, d: &tt_core::DataTensor, block: usize) -> Result<Self, CacheError> {
+        let dims = match d.factor_dims() {
+            &[l, v] => [l, v],
+            other => {
+                let source = std::io::Error::other(format!("{} factor modes, not 2", other.len()));
+                return Err(CacheError::Io { path: dir.to_path_buf(), what: "caching a tensor", source });
+            }
+        };
+        let cache = Self::create(dir, d.texels(), dims, block)?;
+        cache.write_group(0, dims[0] * dims[1], d.as_slice())?;
+        Ok(cache)
+    }
+
     /// The file's path (already unlinked on Unix: it names where the data lives, not a file to open).
     pub fn path(&self) -> &Path {
         &self.path
@@ -225,7 +241,8 @@ impl TexelBlocks for TexelCache {
                     let slab = &buf[((soff - off) / 4) as usize..][..f_n * len];
                     let (lo, hi) = (s0.max(t0), (s0 + len).min(t1));
                     for f in 0..f_n {
-                        out[f * n + lo - t0..f * n + hi - t0].copy_from_slice(&slab[f * len + lo - s0..f * len + hi - s0]);
+                        out[f * n + lo - t0..f * n + hi - t0]
+                            .copy_from_slice(&slab[f * len + lo - s0..f * len + hi - s0]);
                     }
                 }
                 b = e;
