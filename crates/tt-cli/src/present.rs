@@ -149,12 +149,20 @@ pub fn eval_json(s: &EvalSummary) -> Json {
         .images
         .iter()
         .map(|i| {
-            Json::obj([("file", Json::from(i.name.as_str())), ("rms", Json::from(i.rms)), ("psnr", Json::from(i.psnr))])
+            Json::obj([
+                ("file", Json::from(i.name.as_str())),
+                ("rms", Json::from(i.rms)),
+                ("psnr", Json::from(i.psnr)),
+                ("ssim", Json::from(i.ssim)),
+                ("flip", Json::from(i.flip)),
+            ])
         })
         .collect();
     Json::obj([
         ("rms", Json::from(s.rms)),
         ("psnr", Json::from(s.psnr)),
+        ("ssim", Json::from(s.ssim)),
+        ("flip", Json::from(s.flip)),
         ("rel_rms", Json::from(s.rel_rms)),
         ("interp", Json::from(s.interp.name())),
         ("scale", Json::from(s.scale)),
@@ -169,7 +177,7 @@ pub fn eval(s: &EvalSummary, as_json: bool) {
         return;
     }
     for i in &s.images {
-        say(format_args!("{:>10.4} RMS {:>7.2} dB  {}", i.rms, i.psnr, i.name));
+        say(format_args!("{:>10.4} RMS {:>7.2} dB  SSIM {:.4}  ꟻLIP {:.4}  {}", i.rms, i.psnr, i.ssim, i.flip, i.name));
     }
     say(format_args!(
         "overall: RMS {:.4} on the 0–{} scale, PSNR {:.2} dB over {} image(s) ({} interpolation)",
@@ -178,6 +186,12 @@ pub fn eval(s: &EvalSummary, as_json: bool) {
         s.psnr,
         s.images.len(),
         s.interp.name()
+    ));
+    say(format_args!(
+        "overall: SSIM {:.4}, ꟻLIP {:.4} (means over the images, on the 8-bit sRGB images as displayed{})",
+        s.ssim,
+        s.flip,
+        if s.scale == 1.0 { "; float values clamped to [0, 1] and sRGB-encoded, LDR-ꟻLIP" } else { "" }
     ));
     if s.scale == 1.0 {
         say(format_args!("relative RMS error ‖d − d̂‖/‖d‖ {:.4} (PSNR takes 1.0 as the peak of float data)", s.rel_rms));

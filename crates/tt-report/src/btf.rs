@@ -106,12 +106,11 @@ pub fn evaluate_btf(model: &Path, btf: &Path, interp: Interp, progress: &dyn Pro
         });
     }
     let r = Renderer::new(model, interp)?;
-    let sc = fmt.encoding.scale();
     let (nl, nv) = (info.lights.len(), info.views.len());
     progress.begin("eval", Some(nl * nv));
     let result = (|| -> Result<EvalSummary> {
         let (mut reference, mut out) = (vec![0f32; info.texels()], vec![0f32; info.texels()]);
-        let mut tally = Tally::new(sc);
+        let mut tally = Tally::new(fmt);
         for l in 0..nl {
             for v in 0..nv {
                 file.decode_image(l, v, &mut reference)?;

@@ -101,6 +101,7 @@ pub fn demo(job: &DemoJob, progress: &dyn Progress) -> Result<DemoSummary> {
         hooi: HooiOptions { max_iter: 25, tol: 1e-6 },
         f16: false,
         report: Some(out.join("report")),
+        heldout: None,
     };
     let compress = compress_model(&cj, progress)?;
     let deg = |t: f64, p: f64| Direction::new_unchecked(t.to_radians(), p.to_radians());

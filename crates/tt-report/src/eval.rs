@@ -1,14 +1,16 @@
 //! Evaluating a model against reference images, which may lie at novel (held-out) directions: each image is
-//! rendered at its (view, light) pair (eq. 8) and compared in the model's stored encoding.
+//! rendered at its (view, light) pair (eq. 8) and compared in the model's stored encoding: RMS and PSNR on the
+//! stored values, SSIM and ꟻLIP on the images as displayed ([`crate::metrics::Rgb8`]).
 
 use std::path::{Path, PathBuf};
 
+use tt_core::ImageFormat;
 use tt_io::dataset;
 use tt_io::model_file::load_model;
 use tt_render::{Interp, Renderer};
 
 use crate::error::{ReportError, Result};
-use crate::metrics::{psnr, relative_rms, rms, squared_error, squared_norm, to_stored};
+use crate::metrics::{mean, perceptual, psnr, relative_rms, rms, squared_error, squared_norm, to_stored};
 use crate::progress::Progress;
 
 /// One reference image's result.
@@ -22,6 +24,10 @@ pub struct EvalImage {
     pub rms: f64,
     /// PSNR in dB.
     pub psnr: f64,
+    /// SSIM ([`crate::metrics::ssim`]; 1 for a perfect render).
+    pub ssim: f64,
+    /// Mean ꟻLIP ([`crate::metrics::flip`]; 0 for a perfect render).
+    pub flip: f64,
 }
 
 /// An evaluation's result.
@@ -31,6 +37,10 @@ pub struct EvalSummary {
     pub rms: f64,
     /// The PSNR of that RMS in dB.
     pub psnr: f64,
+    /// The mean of the images' SSIM.
+    pub ssim: f64,
+    /// The mean of the images' mean ꟻLIP.
+    pub flip: f64,
     /// The relative RMS error ‖d − d̂‖ / ‖d‖ over all reference values: meaningful whatever the data's range
     /// (HDR radiance included, where PSNR's peak of 1.0 is arbitrary).
     pub rel_rms: f64,
@@ -44,6 +54,7 @@ pub struct EvalSummary {
 
 /// The running sums of an evaluation, image by image, in the model's stored encoding (scale `scale`).
 pub(crate) struct Tally {
+    format: ImageFormat,
     scale: f64,
     /// Σ (d − d̂)², Σ d² and the count of values over the images so far.
     sum_sq: f64,
@@ -53,8 +64,9 @@ pub(crate) struct Tally {
 }
 
 impl Tally {
-    pub(crate) fn new(scale: f64) -> Self {
-        Self { scale, sum_sq: 0.0, ref_sq: 0.0, count: 0, images: Vec::new() }
+    /// An empty tally for images of `format`, compared in its stored encoding.
+    pub(crate) fn new(format: ImageFormat) -> Self {
+        Self { format, scale: format.encoding.scale(), sum_sq: 0.0, ref_sq: 0.0, count: 0, images: Vec::new() }
     }
 
     /// Adds one rendered image `out` against its `reference`.
@@ -64,11 +76,14 @@ impl Tally {
         self.ref_sq += squared_norm(reference);
         self.count += out.len();
         let rms_unit = rms(se, out.len());
+        let p = perceptual(reference, out, &self.format);
         self.images.push(EvalImage {
             file: file.to_path_buf(),
             name,
             rms: rms_unit * self.scale,
             psnr: psnr(rms_unit),
+            ssim: p.ssim,
+            flip: p.flip,
         });
     }
 
@@ -78,6 +93,8 @@ impl Tally {
         EvalSummary {
             rms: rms_unit * self.scale,
             psnr: psnr(rms_unit),
+            ssim: mean(self.images.iter().map(|i| i.ssim)),
+            flip: mean(self.images.iter().map(|i| i.flip)),
             rel_rms: relative_rms(self.sum_sq, self.ref_sq),
             interp,
             scale: self.scale,
@@ -96,10 +113,9 @@ pub fn evaluate(model: &Path, dir: &Path, interp: Interp, progress: &dyn Progres
     }
     let r = Renderer::new(model, interp)?;
     let fmt = model.format;
-    let sc = fmt.encoding.scale();
     progress.begin("eval", Some(scan.samples.len()));
     let result = (|| -> Result<EvalSummary> {
-        let mut tally = Tally::new(sc);
+        let mut tally = Tally::new(fmt);
         let mut out = vec![0f32; fmt.texels()];
         for (k, s) in scan.samples.iter().enumerate() {
             let (info, reference) = dataset::read_image(&s.path, false)?;

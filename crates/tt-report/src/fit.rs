@@ -62,6 +62,8 @@ pub struct CompressJob {
     pub f16: bool,
     /// Write the Fig. 8 comparison with PCA into this folder.
     pub report: Option<PathBuf>,
+    /// Held-out images at novel directions for the report's held-out columns.
+    pub heldout: Option<PathBuf>,
 }
 
 /// Seconds of the stages of a fit or compression.
@@ -332,7 +334,7 @@ pub fn compress_model(job: &CompressJob, progress: &dyn Progress) -> Result<Mode
     progress.end();
     saved?;
     let report = match &job.report {
-        Some(dir) => Some(fig8::write_report(m, &out, dir, &job.hooi, progress)?),
+        Some(dir) => Some(fig8::write_report(m, &out, dir, &job.hooi, job.heldout.as_deref(), progress)?),
         None => None,
     };
     let stages = StageSeconds { decompose, ..Default::default() };

@@ -20,6 +20,10 @@ pub struct CompressArgs {
     /// Write a Fig. 8-style comparison with PCA (table, image sheet, spectra plot) into this folder.
     #[arg(long)]
     pub report: Option<PathBuf>,
+    /// With --report: held-out images at novel directions (manifest.csv or angles in names, e.g. `tt synth`'s
+    /// heldout folder); the table gains held-out RMS, PSNR, SSIM and ꟻLIP for both methods.
+    #[arg(long, requires = "report")]
+    pub heldout: Option<PathBuf>,
 }
 
 /// Checks the arguments, compresses, and prints the summary.
@@ -31,6 +35,11 @@ pub fn run(a: &CompressArgs, bars: &Bars) -> Result<()> {
             bail!("report path exists and is not a folder (--report {})", r.display());
         }
     }
+    if let Some(h) = &a.heldout {
+        if !h.is_dir() {
+            bail!("held-out folder not found or not a folder (--heldout {})", h.display());
+        }
+    }
     let job = CompressJob {
         model: a.model.clone(),
         output: o.output.clone(),
@@ -38,6 +47,7 @@ pub fn run(a: &CompressArgs, bars: &Bars) -> Result<()> {
         hooi: o.hooi()?,
         f16: o.f16,
         report: a.report.clone(),
+        heldout: a.heldout.clone(),
     };
     let s = compress_model(&job, bars).map_err(job_error)?;
     let heading = format!("compressed {} → {}", a.model.display(), o.output.display());
