@@ -100,7 +100,7 @@ impl Rgb8 {
 /// K₁ = 0.01, K₂ = 0.03 and L = 255, over non-overlapping 8 × 8 windows (the last row and column of windows
 /// truncated), averaged by window area, per channel; the image's SSIM is its least similar channel's. The crate
 /// sums, rather than averages, the (co)variances over a window, which equals Wang et al.'s formula with C₂ divided
-/// by the window's pixel count (64 for a full window): it only matters in nearly flat windows.
+/// by the window's pixel count (64 for a full window), which changes the index of low-contrast windows.
 pub fn ssim(reference: &Rgb8, test: &Rgb8) -> f64 {
     if (reference.width, reference.height) != (test.width, test.height) || reference.data.is_empty() {
         return f64::NAN;
@@ -412,8 +412,8 @@ mod tests {
             let got = ssim(&a, &grey_rgb(b, w, h));
             let want = ssim_reference(&g, b, w, h, true);
             assert!((got - want).abs() < 1e-9, "{passes} blur pass(es): {got} vs {want}");
-            // With Wang et al.'s own C2 the index differs by about 0.014 here (the crate's convention weighs the
-            // low-contrast windows more): the documented convention, not an error.
+            // With Wang et al.'s own C2 the index differs a little (the crate's convention weighs low-contrast
+            // windows differently): the documented convention, not an error.
             let standard = ssim_reference(&g, b, w, h, false);
             assert!((got - standard).abs() < 0.03, "{got} vs {standard}");
             assert!(got > 0.1 && got < 0.95, "{got}");
