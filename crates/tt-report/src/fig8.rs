@@ -459,7 +459,7 @@ pub fn sample_images(input: &TensorTexture, compressed: &TensorTexture, pca: &Pc
     Ok(Sample { images: imgs, flip_maps, eigentextures: k, light: li, view: 0 })
 }
 
-/// A number with three decimals, or `–` when not finite.
+/// `x` with `decimals` decimals, or `–` when not finite.
 fn num(x: f64, decimals: usize) -> String {
     if x.is_finite() {
         format!("{x:.decimals$}")
