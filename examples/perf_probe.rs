@@ -10,6 +10,9 @@
 //!                               tuning (A) and the comma-separated changes in $TT_AB (B; default `unfused`, the
 //!                               transposing path; also `4k` pages and `no-populate`), each after a pause of
 //!                               $TT_PAUSE_MS (default 0)
+//! perf_probe hooi T I V RI RV  one HOOI sweep (each projected Gram alone) / the Gram pass, rates over each pass's
+//!                               own flops, on data needing several sweeps ($TT_DATA: `structured`, the default, or
+//!                               `coins`, the tt-synth preset at the Bonn directions with T ≈ 3·res², I = V = 81)
 //! perf_probe contract T RI RV  eq. 8 GB/s / parallel read-sum GB/s, f16 speed-up over f32
 //! perf_probe kernel            SYRK kernel on cache-resident data (Gram of 81 × 2·2048)
 //! perf_probe touch MB PAUSE_MS  backing fresh MB-sized mappings (2 threads): huge or 4 KiB pages, written or
@@ -259,6 +262,48 @@ fn main() {
                 peak / 1073741824.0,
                 data_bytes / 1073741824.0,
                 peak / data_bytes
+            );
+        }
+        Some("hooi") => {
+            let (t, i, v) = (num(1).unwrap_or(24576), num(2).unwrap_or(81), num(3).unwrap_or(81));
+            let (ri, rv) = (num(4).unwrap_or(27), num(5).unwrap_or(61));
+            let kind = std::env::var("TT_DATA").unwrap_or("structured".into());
+            let st = Instant::now();
+            let d = match kind.as_str() {
+                "coins" => support::coins_tensor(((t / 3) as f64).sqrt().round() as usize),
+                _ => support::structured_tensor(t, i, v),
+            };
+            let (t, dims) = (d.texels(), d.factor_dims().to_vec());
+            let ranks = [ri, rv];
+            let made = st.elapsed().as_secs_f64();
+            let src = Source::Data(&d);
+            let svd = tt_core::hosvd::nmode_svd(src).expect("svd");
+            let tr = tt_core::hooi::hooi(src, &svd, &ranks, &Default::default()).expect("hooi");
+            let u: Vec<_> = svd.u.iter().zip(&ranks).map(|(u, &r)| u.columns(0, r).into_owned()).collect();
+            let reps = reps(3);
+            let gf = tt_core::gram::gram_pass_flops(t, &dims);
+            let tg = best_of(reps, || drop(grams(src)));
+            let mut line = String::new();
+            let mut tsweep = 0.0;
+            for n in 0..dims.len() {
+                let others: Vec<_> = (0..dims.len()).map(|m| (m != n).then_some(&u[m])).collect();
+                let tn = best_of(reps, || drop(tt_core::gram::projected_gram(src, n, &others).expect("gram")));
+                let fl = tt_core::gram::projected_gram_flops(t, &dims, n, &ranks);
+                tsweep += tn;
+                line +=
+                    &format!(" mode {n} {tn:.3}s {:.1} GFLOP/s (ratio {:.2});", fl / tn / 1e9, (fl / tn) / (gf / tg));
+            }
+            let sf = tt_core::hooi::sweep_flops(t, &dims, &ranks);
+            let tg2 = best_of(reps, || drop(grams(src)));
+            let tg = tg.min(tg2);
+            println!(
+                "hooi {kind} {t}x{i}x{v} ranks {ri}x{rv} (data {made:.1}s): {} sweeps to converge; Gram pass {tg:.3}s \
+                 {:.1} GFLOP/s;{line} sweep {tsweep:.3}s {:.1} GFLOP/s ({:.1} GFLOP) => RATIO sweep/gram rate = {:.2}",
+                tr.iterations,
+                gf / tg / 1e9,
+                sf / tsweep / 1e9,
+                sf / 1e9,
+                (sf / tsweep) / (gf / tg)
             );
         }
         Some("contract") => {

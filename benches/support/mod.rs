@@ -119,3 +119,36 @@ pub fn plain_sum(v: &[f32]) -> f32 {
         })
         .sum()
 }
+
+/// A 2-factor-mode tensor whose HOOI needs several sweeps: a sum of `K` = 48 separable terms
+/// `w_k · a_k(t) · b_k(i) · c_k(v)` with random (non-orthogonal) factors and slowly decaying weights, plus a positive
+/// mean term, so that neither mode's truncation is independent of the other's (the benches check the sweep count).
+pub fn structured_tensor(t: usize, i: usize, v: usize) -> DataTensor {
+    const K: usize = 48;
+    let a = random_values(K * t, 11);
+    let b = random_values(i * K, 12);
+    let c = random_values(v * K, 13);
+    // The mixing matrix, images × K: row f = (ii, vv) holds w_k b_k(ii) c_k(vv); term 0 is the positive mean.
+    let kr = faer::Mat::<f32>::from_fn(i * v, K, |f, k| {
+        let (ii, vv) = (f / v, f % v);
+        let w = 1.0 / (1.0 + k as f32).powf(0.7);
+        if k == 0 {
+            2.0 * (0.5 + b[ii * K]) * (0.5 + c[vv * K])
+        } else {
+            w * (2.0 * b[ii * K + k] - 1.0) * (2.0 * c[vv * K + k] - 1.0)
+        }
+    });
+    let at = faer::MatRef::from_row_major_slice(&a, K, t);
+    let mut data = vec![0f32; t * i * v];
+    let out = faer::MatMut::from_row_major_slice_mut(&mut data, i * v, t);
+    faer::linalg::matmul::matmul(out, faer::Accum::Replace, kr.as_ref(), at, 1.0, faer::Par::rayon(0));
+    DataTensor::from_vec(data, t, &[i, v]).expect("valid shape")
+}
+
+/// The coins preset of `tt_synth` at `res`² RGB texels under the Bonn directions (81 × 81): real BTF-like data.
+pub fn coins_tensor(res: usize) -> DataTensor {
+    let synth = tt_synth::Synth::new(tt_synth::SynthOptions { preset: tt_synth::Preset::Coins, res, seed: 1 })
+        .expect("valid synth options");
+    let dirs = tt_synth::bonn_directions();
+    synth.tensor(&dirs, &dirs).expect("a Bonn-shape tensor")
+}

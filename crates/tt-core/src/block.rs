@@ -130,6 +130,33 @@ pub(crate) fn mode_dot_into(b: &BlockRef<'_>, n: usize, m: MatRef<'_, f32>, out:
 /// [`mode_dot_into`] at the given instruction-set level: the register tiles of [`small_gemm`] from AVX2 on, faer's
 /// GEMM at [`Isa::Scalar`] (or a level the CPU lacks).
 pub(crate) fn mode_dot_into_at(isa: Isa, b: &BlockRef<'_>, n: usize, m: MatRef<'_, f32>, out: &mut Block) {
+    mode_dot_parts(isa, b, n, m, out, None);
+}
+
+/// [`mode_dot_into_at`] for a strided view (a texel range of the data tensor), each `I_n × cols` part of the
+/// unfolding copied into `part_buf` just before it is multiplied, instead of the whole block before the first
+/// product. The copy stays in L2 while the product reads it, rather than going out to memory and back; and its rows
+/// lie in different cache sets, while the view's rows are T floats apart (often a multiple of the cache's way size,
+/// so that the product's repeated reads of a strided part would miss). Same values as [`mode_dot_into_at`].
+pub(crate) fn mode_dot_packed_into(
+    isa: Isa,
+    b: &BlockRef<'_>,
+    n: usize,
+    m: MatRef<'_, f32>,
+    out: &mut Block,
+    part_buf: &mut Vec<f32>,
+) {
+    mode_dot_parts(isa, b, n, m, out, (b.row_stride != b.cols).then_some(part_buf));
+}
+
+fn mode_dot_parts(
+    isa: Isa,
+    b: &BlockRef<'_>,
+    n: usize,
+    m: MatRef<'_, f32>,
+    out: &mut Block,
+    mut part_buf: Option<&mut Vec<f32>>,
+) {
     let j = m.nrows();
     debug_assert_eq!(m.ncols(), b.dims[n]);
     let mut dims = b.dims.to_vec();
@@ -142,12 +169,22 @@ pub(crate) fn mode_dot_into_at(isa: Isa, b: &BlockRef<'_>, n: usize, m: MatRef<'
     let outer: usize = b.dims[..n].iter().product();
     let simd = (isa.has_avx2() && isa.runs()).then_some(isa);
     let mrow: Vec<f32> = (0..j * i_n).map(|k| m[(k / i_n, k % i_n)]).collect();
-    // One strided product `dst (J × width) = M · src (I_n × width)` per part.
+    // One strided product `dst (J × width) = M · src (I_n × width)` per part, from a packed copy of the part when
+    // a buffer is given.
+    let part_dims = [i_n];
     let mut part = |src_off: usize, src_stride: usize, dst_off: usize, dst_stride: usize, width: usize| {
+        let (data, src_off, src_stride) = match part_buf.as_deref_mut() {
+            Some(buf) => {
+                let view = BlockRef { data: &b.data[src_off..], dims: &part_dims, cols: width, row_stride: src_stride };
+                let p = pack(&view, buf);
+                (p.data, 0, p.row_stride)
+            }
+            None => (b.data, src_off, src_stride),
+        };
         if let Some(isa) = simd {
-            small_gemm(isa, &mrow, j, i_n, b.data, src_off, src_stride, out.values_mut(), dst_off, dst_stride, width);
+            small_gemm(isa, &mrow, j, i_n, data, src_off, src_stride, out.values_mut(), dst_off, dst_stride, width);
         } else {
-            let src = sub(b.data, src_off, i_n, width, src_stride);
+            let src = sub(data, src_off, i_n, width, src_stride);
             let dst = sub_mut(out.values_mut(), dst_off, j, width, dst_stride);
             matmul(dst, Accum::Replace, m, src, 1.0, Par::Seq);
         }

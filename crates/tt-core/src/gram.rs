@@ -12,6 +12,7 @@ use rayon::prelude::*;
 
 use crate::block::{self, Block, BlockRef};
 use crate::error::{Result, TtError};
+use crate::kernels::Isa;
 use crate::source::Source;
 use crate::tuning::Tuning;
 
@@ -78,12 +79,30 @@ pub(crate) fn order_projections(mut p: Vec<Projection>, dims: &[usize]) -> Vec<P
 }
 
 /// Applies `b ×_m Û_mᵀ` for every projection, in the given order, into the reusable buffers `bufs` (one per
-/// projection); `None` when there is none.
-pub(crate) fn project<'s>(b: BlockRef<'_>, proj: &[Projection], bufs: &'s mut Vec<Block>) -> Option<&'s Block> {
-    if proj.is_empty() {
-        return None;
+/// projection); `None` when there is none. With `part_buf`, a strided view is not copied whole first: the first
+/// product packs each part of its unfolding into `part_buf` as it goes ([`block::mode_dot_packed_into`]).
+pub(crate) fn project<'s>(
+    b: BlockRef<'_>,
+    proj: &[Projection],
+    bufs: &'s mut Vec<Block>,
+    part_buf: Option<&mut Vec<f32>>,
+) -> Option<&'s Block> {
+    let (first, buf) = match (proj.first(), part_buf) {
+        (None, _) => return None,
+        (Some(p), Some(buf)) if b.row_stride != b.cols => (p, buf),
+        _ => {
+            prepare(b, proj, bufs);
+            return Some(&bufs[proj.len()]);
+        }
+    };
+    while bufs.len() < proj.len() + 1 {
+        bufs.push(Block::new());
     }
-    prepare(b, proj, bufs);
+    block::mode_dot_packed_into(Isa::active(), &b, first.mode, first.ut.as_ref(), &mut bufs[1], buf);
+    for (k, p) in proj.iter().enumerate().skip(1) {
+        let (done, rest) = bufs.split_at_mut(k + 1);
+        block::mode_dot_into(&done[k].as_ref(), p.mode, p.ut.as_ref(), &mut rest[0]);
+    }
     Some(&bufs[proj.len()])
 }
 
@@ -150,17 +169,26 @@ pub(crate) fn stream_grams(
     for p in proj {
         pdims[p.mode] = p.ut.nrows();
     }
-    let spt = scratch_per_texel(&src, proj);
-    let chunk = if spt == 0 { tuning.gram_chunk.max(1) } else { block::chunk_size(spt, 4 << 20) };
+    // A strided view with projections is packed one unfolding part at a time (see `project`), not copied whole.
+    let pack_parts = tuning.hooi_pack_parts && matches!(src, Source::Data(_)) && !proj.is_empty();
+    let mut spt = scratch_per_texel(&src, proj);
+    if pack_parts {
+        spt -= dims.iter().product::<usize>();
+    }
+    let chunk = match tuning.hooi_chunk {
+        Some(c) if !proj.is_empty() => c.max(16),
+        _ if spt == 0 => tuning.gram_chunk.max(1),
+        _ => block::chunk_size(spt, 4 << 20),
+    };
     let parts: Vec<Vec<Vec<f64>>> = block::chunks(src.texels(), chunk)
         .into_par_iter()
         // Per-thread buffers, reused across chunks, so that the packed piece is not allocated and zero-filled per
         // chunk.
         .map_init(
-            || (Vec::new(), Vec::new(), Vec::new(), Vec::new()),
-            |(bufs, scratch, packed, part_buf), (t0, t1)| {
+            || (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new()),
+            |(bufs, scratch, packed, part_buf, proj_buf), (t0, t1)| {
                 src.with_block(t0, t1, |b| {
-                    let projected = project(b, proj, bufs);
+                    let projected = project(b, proj, bufs, pack_parts.then_some(proj_buf));
                     let b = projected.map_or(b, |p| p.as_ref());
                     let mut accs: Vec<Vec<f64>> = modes.iter().map(|&n| vec![0f64; pdims[n] * pdims[n]]).collect();
                     // Texel pieces small enough to stay in L2 while every mode's Gram reads them (the data is read
@@ -251,6 +279,34 @@ pub fn projected_gram_tuned(
         }
     }
     Ok(stream_grams(src, &[n], &order_projections(proj, dims), tuning).remove(0))
+}
+
+/// GEMM flops of one Gram pass over every factor mode ([`grams`]): 2·T·F·ΣI_n for `F = ∏ I_n` factor rows. Each
+/// mode-n Gram counts as the GEMM D_(n) D_(n)ᵀ (2·I_n² flops per column), although the SYRK computes half of it;
+/// [`projected_gram_flops`] counts the same way, so the rates of the two passes compare.
+pub fn gram_pass_flops(texels: usize, dims: &[usize]) -> f64 {
+    let f: f64 = dims.iter().map(|&x| x as f64).product();
+    2.0 * texels as f64 * f * dims.iter().map(|&x| x as f64).sum::<f64>()
+}
+
+/// GEMM flops of one [`projected_gram`] of mode `n` (a HOOI step) over a source of `texels` texels and factor dims
+/// `dims`, with every other mode `m` for which `ranks[m] < dims[m]` projected to `ranks[m]` (in the order
+/// [`projected_gram`] applies them): each product `×_m Û_mᵀ` costs 2·(current size)·R_m per texel, and the Gram of
+/// the projected mode-n unfolding 2·I_n²·(∏_{m≠n} size_m) per texel, counted as a GEMM as [`gram_pass_flops`]
+/// counts it.
+pub fn projected_gram_flops(texels: usize, dims: &[usize], n: usize, ranks: &[usize]) -> f64 {
+    let proj: Vec<Projection> = (0..dims.len())
+        .filter(|&m| m != n && ranks[m] < dims[m])
+        .map(|m| Projection { mode: m, ut: Mat::zeros(ranks[m], dims[m]) })
+        .collect();
+    let mut d: Vec<f64> = dims.iter().map(|&x| x as f64).collect();
+    let mut per_texel = 0.0;
+    for p in order_projections(proj, dims) {
+        per_texel += 2.0 * d.iter().product::<f64>() * p.ut.nrows() as f64;
+        d[p.mode] = p.ut.nrows() as f64;
+    }
+    per_texel += 2.0 * d.iter().product::<f64>() * d[n];
+    texels as f64 * per_texel
 }
 
 /// The largest piece (bytes) copied whole into a contiguous buffer: most of a 2 MiB L2.

@@ -5,9 +5,10 @@ use nalgebra::DMatrix;
 
 use crate::eig::sym_eig;
 use crate::error::{Result, TtError};
-use crate::gram::projected_gram;
+use crate::gram::projected_gram_tuned;
 use crate::hosvd::NModeSvd;
 use crate::source::Source;
+use crate::tuning::Tuning;
 
 /// Changes of ‖D − D̂‖² below this fraction of ‖D‖² are within the f32 rounding of the Gram matrices (twice the
 /// fluctuation measured between sweeps at convergence), so HOOI treats them as converged.
@@ -64,13 +65,67 @@ fn leading(u: &DMatrix<f64>, r: usize) -> DMatrix<f64> {
     u.columns(0, r).into_owned()
 }
 
+/// The projection ranks of the HOOI step of mode `n`: `ranks[m]` for every other truncated mode m, `dims[m]`
+/// (no projection) for mode n and the modes kept whole; with `complement`, the step whose one projection keeps
+/// more than half of its mode projects onto the discarded part instead, `dims[m] − ranks[m]` (see [`hooi`]).
+/// Returns the ranks and whether the complement is taken.
+fn step_ranks(dims: &[usize], ranks: &[usize], n: usize, complement: bool) -> (Vec<usize>, bool) {
+    let mut r: Vec<usize> = (0..dims.len()).map(|m| if m == n { dims[m] } else { ranks[m] }).collect();
+    let others: Vec<usize> = (0..dims.len()).filter(|&m| m != n && ranks[m] < dims[m]).collect();
+    let use_complement = complement && others.len() == 1 && 2 * ranks[others[0]] > dims[others[0]];
+    if use_complement {
+        r[others[0]] = dims[others[0]] - ranks[others[0]];
+    }
+    (r, use_complement)
+}
+
+/// GEMM flops of one HOOI sweep of [`hooi`] over a source of `texels` texels: one
+/// [`crate::gram::projected_gram_flops`] per truncated mode, with the projections [`hooi`] applies (the discarded
+/// part where it takes the complement); zero when at most one mode is truncated (no sweep runs).
+pub fn sweep_flops(texels: usize, dims: &[usize], ranks: &[usize]) -> f64 {
+    sweep_flops_tuned(texels, dims, ranks, &Tuning::default())
+}
+
+/// [`sweep_flops`] of [`hooi_tuned`] with `tuning`.
+#[doc(hidden)]
+pub fn sweep_flops_tuned(texels: usize, dims: &[usize], ranks: &[usize], tuning: &Tuning) -> f64 {
+    let truncated: Vec<usize> = (0..dims.len()).filter(|&n| ranks[n] < dims[n]).collect();
+    if truncated.len() <= 1 {
+        return 0.0;
+    }
+    truncated
+        .iter()
+        .map(|&n| {
+            crate::gram::projected_gram_flops(texels, dims, n, &step_ranks(dims, ranks, n, tuning.hooi_complement).0)
+        })
+        .sum()
+}
+
 /// Truncates the N-mode SVD `svd` of `src` to `ranks` and refines it with HOOI.
 ///
 /// Each sweep updates every truncated mode n in turn to the R_n leading eigenvectors of the Gram of
 /// D ×_{m≠n} Û_mᵀ, which maximises ‖Z‖² given the other modes, so the error never increases. Modes kept at full rank
 /// are orthogonal rotations and are left out of the projections (they change no Gram). When at most one mode is
 /// truncated the truncated N-mode SVD is already optimal (it is the SVD of that unfolding), so no sweep runs.
+///
+/// Where a step projects one other mode m and keeps more than half of it (for a BTF at 27 × 61 of 81 × 81, the
+/// illumination step projects views onto 61 of 81), it projects onto the discarded part instead, with the
+/// remaining eigenvectors Ū_m of mode m's last Gram, and subtracts: with P_m = Û_mÛ_mᵀ = I − Ū_mŪ_mᵀ,
+/// `D_(n)(P_m ⊗ I)D_(n)ᵀ = G_n − D_(n)(Ū_mŪ_mᵀ ⊗ I)D_(n)ᵀ`, where G_n = U_n Λ_n U_nᵀ is the N-mode SVD's own Gram.
+/// The same matrix for a fraction of the work (20 of 81 columns rather than 61 at 27 × 61).
 pub fn hooi(src: Source<'_>, svd: &NModeSvd, ranks: &[usize], opts: &HooiOptions) -> Result<Truncation> {
+    hooi_tuned(src, svd, ranks, opts, &Tuning::default())
+}
+
+/// [`hooi`] with explicit tuning (for benchmarks and probes).
+#[doc(hidden)]
+pub fn hooi_tuned(
+    src: Source<'_>,
+    svd: &NModeSvd,
+    ranks: &[usize],
+    opts: &HooiOptions,
+    tuning: &Tuning,
+) -> Result<Truncation> {
     let dims = src.factor_dims();
     check_ranks(dims, ranks)?;
     if svd.u.len() != dims.len() || svd.u.iter().zip(dims).any(|(u, &d)| u.nrows() != d) {
@@ -93,11 +148,29 @@ pub fn hooi(src: Source<'_>, svd: &NModeSvd, ranks: &[usize], opts: &HooiOptions
     let mut errors = Vec::new();
     let mut iterations = 0;
     let mut core = 0.0;
+    // Every eigenvector of each mode's last Gram: Û_m and the discarded Ū_m, for the complement steps.
+    let mut full: Vec<DMatrix<f64>> = svd.u.clone();
     for it in 0..=opts.max_iter {
         for (k, &n) in truncated.iter().enumerate() {
-            let others: Vec<Option<&DMatrix<f64>>> =
-                (0..dims.len()).map(|m| if m != n && ranks[m] < dims[m] { Some(&u[m]) } else { None }).collect();
-            let g = projected_gram(src, n, &others)?;
+            let (step, complement) = step_ranks(dims, ranks, n, tuning.hooi_complement);
+            let bars: Vec<Option<DMatrix<f64>>> = (0..dims.len())
+                .map(|m| (complement && step[m] < dims[m]).then(|| full[m].columns(ranks[m], step[m]).into_owned()))
+                .collect();
+            let others: Vec<Option<&DMatrix<f64>>> = (0..dims.len())
+                .map(|m| match &bars[m] {
+                    Some(bar) => Some(bar),
+                    None => (m != n && step[m] < dims[m]).then_some(&u[m]),
+                })
+                .collect();
+            let mut g = projected_gram_tuned(src, n, &others, tuning)?;
+            if complement {
+                // G̃_n = G_n − Gram of the discarded part, G_n = U_n Λ_n U_nᵀ.
+                let un = &svd.u[n];
+                let lambda = DMatrix::from_diagonal(&nalgebra::DVector::from_column_slice(&svd.eigenvalues[n]));
+                g = un * lambda * un.transpose() - g;
+                // Exactly symmetric, as the eigensolver expects.
+                g = (&g + g.transpose()) * 0.5;
+            }
             if it == 0 && k == 0 {
                 // The truncated N-mode SVD's own error: ‖Z‖² = tr(Û_nᵀ G̃_n Û_n) with the initial Û_n.
                 let un = &u[n];
@@ -110,6 +183,7 @@ pub fn hooi(src: Source<'_>, svd: &NModeSvd, ranks: &[usize], opts: &HooiOptions
             }
             let e = sym_eig(&g)?;
             u[n] = leading(&e.vectors, ranks[n]);
+            full[n] = e.vectors;
             core = e.values.iter().take(ranks[n]).sum::<f64>();
         }
         if opts.max_iter == 0 {

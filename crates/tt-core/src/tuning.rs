@@ -9,6 +9,14 @@ pub struct Tuning {
     pub gram_chunk: usize,
     /// Texels per fused Gram piece (at least 16), instead of the size derived from the cache budget.
     pub gram_piece: Option<usize>,
+    /// Whether the projected Grams of HOOI pack the data tensor's chunk one unfolding part at a time as the first
+    /// mode product reads it (else the whole chunk is copied before the products).
+    pub hooi_pack_parts: bool,
+    /// Texels per chunk of a projected Gram (at least 16), instead of the size derived from the scratch budget.
+    pub hooi_chunk: Option<usize>,
+    /// Whether a HOOI step whose one projection keeps more than half of its mode takes the Gram of the complement
+    /// (`G_n − Gram of the discarded part`, see [`crate::hooi`]) rather than of the projection itself.
+    pub hooi_complement: bool,
     /// Whether the basis's last product runs fused with its transpose (where the CPU has the kernels).
     pub basis_fused: bool,
     /// Whether the basis buffer asks for transparent huge pages (else 4 KiB pages).
@@ -19,6 +27,15 @@ pub struct Tuning {
 
 impl Default for Tuning {
     fn default() -> Self {
-        Self { gram_chunk: 4096, gram_piece: None, basis_fused: true, basis_huge_pages: true, basis_populate: true }
+        Self {
+            gram_chunk: 4096,
+            gram_piece: None,
+            hooi_pack_parts: true,
+            hooi_chunk: None,
+            hooi_complement: true,
+            basis_fused: true,
+            basis_huge_pages: true,
+            basis_populate: true,
+        }
     }
 }
