@@ -279,31 +279,47 @@ fn main() {
             let src = Source::Data(&d);
             let svd = tt_core::hosvd::nmode_svd(src).expect("svd");
             let tr = tt_core::hooi::hooi(src, &svd, &ranks, &Default::default()).expect("hooi");
-            let u: Vec<_> = svd.u.iter().zip(&ranks).map(|(u, &r)| u.columns(0, r).into_owned()).collect();
             let reps = reps(3);
             let gf = tt_core::gram::gram_pass_flops(t, &dims);
-            let tg = best_of(reps, || drop(grams(src)));
+            let mut tg = best_of(reps, || drop(grams(src)));
+            // Before: the whole chunk copied, no complement step; after: the defaults.
+            let before = Tuning { hooi_pack_parts: false, hooi_complement: false, ..Tuning::default() };
+            let one = tt_core::hooi::HooiOptions { max_iter: 1, tol: 0.0 };
             let mut line = String::new();
-            let mut tsweep = 0.0;
-            for n in 0..dims.len() {
-                let others: Vec<_> = (0..dims.len()).map(|m| (m != n).then_some(&u[m])).collect();
-                let tn = best_of(reps, || drop(tt_core::gram::projected_gram(src, n, &others).expect("gram")));
-                let fl = tt_core::gram::projected_gram_flops(t, &dims, n, &ranks);
-                tsweep += tn;
-                line +=
-                    &format!(" mode {n} {tn:.3}s {:.1} GFLOP/s (ratio {:.2});", fl / tn / 1e9, (fl / tn) / (gf / tg));
+            for (name, tuning) in [("before", before), ("after", Tuning::default())] {
+                let ts = best_of(reps, || drop(tt_core::hooi::hooi_tuned(src, &svd, &ranks, &one, &tuning)));
+                let sf = tt_core::hooi::sweep_flops_tuned(t, &dims, &ranks, &tuning);
+                line += &format!(" {name}: sweep {ts:.3}s {:.1} GFLOP/s of {:.1} GFLOP", sf / ts / 1e9, sf / 1e9);
+                // Each pass alone: the projected Gram of mode n with the projections the sweep applies.
+                for n in 0..dims.len() {
+                    let (step, complement) = tt_core::hooi::step_ranks(&dims, &ranks, n, tuning.hooi_complement);
+                    let us: Vec<_> = (0..dims.len())
+                        .map(|m| {
+                            let skip = if complement { ranks[m] } else { 0 };
+                            svd.u[m].columns(skip, step[m]).into_owned()
+                        })
+                        .collect();
+                    let others: Vec<_> = (0..dims.len()).map(|m| (step[m] < dims[m]).then_some(&us[m])).collect();
+                    let tn = best_of(reps, || {
+                        drop(tt_core::gram::projected_gram_tuned(src, n, &others, &tuning).expect("gram"))
+                    });
+                    let fl = tt_core::gram::projected_gram_flops(t, &dims, n, &step);
+                    line += &format!(
+                        ", mode {n}{} {tn:.3}s {:.1} GFLOP/s (RATIO {:.2})",
+                        if complement { " (complement)" } else { "" },
+                        fl / tn / 1e9,
+                        (fl / tn) / (gf / tg)
+                    );
+                }
+                line += &format!(" => RATIO sweep/gram rate = {:.2};", (sf / ts) / (gf / tg));
+                tg = tg.min(best_of(reps, || drop(grams(src))));
             }
-            let sf = tt_core::hooi::sweep_flops(t, &dims, &ranks);
-            let tg2 = best_of(reps, || drop(grams(src)));
-            let tg = tg.min(tg2);
             println!(
-                "hooi {kind} {t}x{i}x{v} ranks {ri}x{rv} (data {made:.1}s): {} sweeps to converge; Gram pass {tg:.3}s \
-                 {:.1} GFLOP/s;{line} sweep {tsweep:.3}s {:.1} GFLOP/s ({:.1} GFLOP) => RATIO sweep/gram rate = {:.2}",
+                "hooi {kind} {t}x{i}x{v} ranks {ri}x{rv} (data {made:.1}s): {} sweeps to converge, errors {:?}; \
+                 Gram pass {tg:.3}s {:.1} GFLOP/s;{line}",
                 tr.iterations,
+                tr.errors.iter().map(|e| (e / svd.norm_sq * 1e6).round() / 1e6).collect::<Vec<_>>(),
                 gf / tg / 1e9,
-                sf / tsweep / 1e9,
-                sf / 1e9,
-                (sf / tsweep) / (gf / tg)
             );
         }
         Some("contract") => {

@@ -120,18 +120,18 @@ pub fn plain_sum(v: &[f32]) -> f32 {
         .sum()
 }
 
-/// A 2-factor-mode tensor whose HOOI needs several sweeps: a sum of `K` = 48 separable terms
+/// A 2-factor-mode tensor whose HOOI needs several sweeps: a sum of `K` = 64 separable terms
 /// `w_k · a_k(t) · b_k(i) · c_k(v)` with random (non-orthogonal) factors and slowly decaying weights, plus a positive
 /// mean term, so that neither mode's truncation is independent of the other's (the benches check the sweep count).
 pub fn structured_tensor(t: usize, i: usize, v: usize) -> DataTensor {
-    const K: usize = 48;
+    const K: usize = 64;
     let a = random_values(K * t, 11);
     let b = random_values(i * K, 12);
     let c = random_values(v * K, 13);
     // The mixing matrix, images × K: row f = (ii, vv) holds w_k b_k(ii) c_k(vv); term 0 is the positive mean.
     let kr = faer::Mat::<f32>::from_fn(i * v, K, |f, k| {
         let (ii, vv) = (f / v, f % v);
-        let w = 1.0 / (1.0 + k as f32).powf(0.7);
+        let w = 1.0 / (1.0 + k as f32).powf(0.4);
         if k == 0 {
             2.0 * (0.5 + b[ii * K]) * (0.5 + c[vv * K])
         } else {

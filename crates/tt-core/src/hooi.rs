@@ -69,7 +69,8 @@ fn leading(u: &DMatrix<f64>, r: usize) -> DMatrix<f64> {
 /// (no projection) for mode n and the modes kept whole; with `complement`, the step whose one projection keeps
 /// more than half of its mode projects onto the discarded part instead, `dims[m] − ranks[m]` (see [`hooi`]).
 /// Returns the ranks and whether the complement is taken.
-fn step_ranks(dims: &[usize], ranks: &[usize], n: usize, complement: bool) -> (Vec<usize>, bool) {
+#[doc(hidden)]
+pub fn step_ranks(dims: &[usize], ranks: &[usize], n: usize, complement: bool) -> (Vec<usize>, bool) {
     let mut r: Vec<usize> = (0..dims.len()).map(|m| if m == n { dims[m] } else { ranks[m] }).collect();
     let others: Vec<usize> = (0..dims.len()).filter(|&m| m != n && ranks[m] < dims[m]).collect();
     let use_complement = complement && others.len() == 1 && 2 * ranks[others[0]] > dims[others[0]];
