@@ -17,6 +17,14 @@
 //! - `gram_scaling`: the Bonn-shape Grams on the global pool (`bonn_81x81_all_threads`) and on a 1-thread rayon
 //!   pool (`bonn_81x81_1_thread`, the reference): the same kernel's scaling with threads.
 //!
+//! - `hooi`: HOOI on data that needs several sweeps (the coins preset of tt-synth at 32² texels under the Bonn
+//!   directions, repeated to 24576 texels, 81 × 81 at ranks 27 × 61; the setup checks that the fit needs at least
+//!   3 sweeps): `gram_pass` (the reference), one sweep with the defaults (`sweep`) and each of its passes alone
+//!   (`pass_mode0`, the complement step, and `pass_mode1`), one sweep as it ran before (`sweep_before`: the whole
+//!   chunk copied, no complement step), then `gram_pass_after` (the reference again). Throughput = each pass's own
+//!   GEMM flops (`tt_core::gram::gram_pass_flops`, `projected_gram_flops`, `tt_core::hooi::sweep_flops`), so the
+//!   ratio of two rates is read in one run.
+//!
 //! `fit` runs first because it is the only group whose timed section backs fresh memory (each fit's basis), and on
 //! the development VM memory that an earlier group freed is reported back to the host and is slow to back again.
 //! After the `gram` group had freed its 1.3 GB of tensors, five of the twenty fit samples of one run were cold
@@ -34,7 +42,7 @@ use std::time::Duration;
 use tt_core::fit::{fit, FitOptions};
 use tt_core::gram::grams;
 use tt_core::mode::{ILLUM, VIEW};
-use tt_core::{contract, Ranks, Source};
+use tt_core::{contract, Ranks, Source, Tuning};
 
 fn gram_flops(t: usize, dims: &[usize]) -> u64 {
     let f: usize = dims.iter().product();
@@ -141,5 +149,47 @@ fn bench_contract(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, bench_fit, bench_gram, bench_contract, bench_gram_scaling);
+/// One HOOI sweep and each of its passes against the Gram pass, on coins data that needs several sweeps.
+fn bench_hooi(c: &mut Criterion) {
+    let mut g = c.benchmark_group("hooi");
+    g.sampling_mode(SamplingMode::Flat)
+        .sample_size(10)
+        .warm_up_time(Duration::from_millis(500))
+        .measurement_time(Duration::from_secs(5));
+    let d = support::coins_tiled(32, 24576);
+    let (t, dims, ranks) = (d.texels(), d.factor_dims().to_vec(), [27usize, 61]);
+    let src = Source::Data(&d);
+    let svd = tt_core::hosvd::nmode_svd(src).expect("svd");
+    let sweeps = tt_core::hooi::hooi(src, &svd, &ranks, &Default::default()).expect("hooi").iterations;
+    assert!(sweeps >= 3, "the bench data converged in {sweeps} sweeps; it must need several");
+    let one = tt_core::hooi::HooiOptions { max_iter: 1, tol: 0.0 };
+    g.throughput(Throughput::Elements(tt_core::gram::gram_pass_flops(t, &dims) as u64));
+    g.bench_function("gram_pass", |b| b.iter(|| black_box(grams(src))));
+    let tuning = Tuning::default();
+    g.throughput(Throughput::Elements(tt_core::hooi::sweep_flops(t, &dims, &ranks) as u64));
+    g.bench_function("sweep", |b| {
+        b.iter(|| black_box(tt_core::hooi::hooi_tuned(src, &svd, &ranks, &one, &tuning).expect("hooi")))
+    });
+    for n in 0..dims.len() {
+        let (step, complement) = tt_core::hooi::step_ranks(&dims, &ranks, n, true);
+        let us: Vec<_> = (0..dims.len())
+            .map(|m| svd.u[m].columns(if complement && step[m] < dims[m] { ranks[m] } else { 0 }, step[m]).into_owned())
+            .collect();
+        let others: Vec<_> = (0..dims.len()).map(|m| (step[m] < dims[m]).then_some(&us[m])).collect();
+        g.throughput(Throughput::Elements(tt_core::gram::projected_gram_flops(t, &dims, n, &step) as u64));
+        g.bench_function(format!("pass_mode{n}"), |b| {
+            b.iter(|| black_box(tt_core::gram::projected_gram(src, n, &others).expect("gram")))
+        });
+    }
+    let before = Tuning { hooi_pack_parts: false, hooi_complement: false, ..Tuning::default() };
+    g.throughput(Throughput::Elements(tt_core::hooi::sweep_flops_tuned(t, &dims, &ranks, &before) as u64));
+    g.bench_function("sweep_before", |b| {
+        b.iter(|| black_box(tt_core::hooi::hooi_tuned(src, &svd, &ranks, &one, &before).expect("hooi")))
+    });
+    g.throughput(Throughput::Elements(tt_core::gram::gram_pass_flops(t, &dims) as u64));
+    g.bench_function("gram_pass_after", |b| b.iter(|| black_box(grams(src))));
+    g.finish();
+}
+
+criterion_group!(benches, bench_fit, bench_gram, bench_contract, bench_hooi, bench_gram_scaling);
 criterion_main!(benches);

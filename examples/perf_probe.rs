@@ -12,7 +12,7 @@
 //!                               $TT_PAUSE_MS (default 0)
 //! perf_probe hooi T I V RI RV  one HOOI sweep (each projected Gram alone) / the Gram pass, rates over each pass's
 //!                               own flops, on data needing several sweeps ($TT_DATA: `structured`, the default, or
-//!                               `coins`, the tt-synth preset at the Bonn directions with T ≈ 3·res², I = V = 81)
+//!                               `coins`, the tt-synth preset at 32² texels under the Bonn directions, repeated to T texels)
 //! perf_probe contract T RI RV  eq. 8 GB/s / parallel read-sum GB/s, f16 speed-up over f32
 //! perf_probe kernel            SYRK kernel on cache-resident data (Gram of 81 × 2·2048)
 //! perf_probe touch MB PAUSE_MS  backing fresh MB-sized mappings (2 threads): huge or 4 KiB pages, written or
@@ -270,7 +270,7 @@ fn main() {
             let kind = std::env::var("TT_DATA").unwrap_or("structured".into());
             let st = Instant::now();
             let d = match kind.as_str() {
-                "coins" => support::coins_tensor(((t / 3) as f64).sqrt().round() as usize),
+                "coins" => support::coins_tiled(32, t),
                 _ => support::structured_tensor(t, i, v),
             };
             let (t, dims) = (d.texels(), d.factor_dims().to_vec());
@@ -286,7 +286,12 @@ fn main() {
             let before = Tuning { hooi_pack_parts: false, hooi_complement: false, ..Tuning::default() };
             let one = tt_core::hooi::HooiOptions { max_iter: 1, tol: 0.0 };
             let mut line = String::new();
-            for (name, tuning) in [("before", before), ("after", Tuning::default())] {
+            // $TT_HOOI_CHUNK sets the projected Grams' chunk of the after arm, in texels.
+            let after = Tuning {
+                hooi_chunk: std::env::var("TT_HOOI_CHUNK").ok().and_then(|s| s.parse().ok()),
+                ..Tuning::default()
+            };
+            for (name, tuning) in [("before", before), ("after", after)] {
                 let ts = best_of(reps, || drop(tt_core::hooi::hooi_tuned(src, &svd, &ranks, &one, &tuning)));
                 let sf = tt_core::hooi::sweep_flops_tuned(t, &dims, &ranks, &tuning);
                 line += &format!(" {name}: sweep {ts:.3}s {:.1} GFLOP/s of {:.1} GFLOP", sf / ts / 1e9, sf / 1e9);
@@ -295,7 +300,7 @@ fn main() {
                     let (step, complement) = tt_core::hooi::step_ranks(&dims, &ranks, n, tuning.hooi_complement);
                     let us: Vec<_> = (0..dims.len())
                         .map(|m| {
-                            let skip = if complement { ranks[m] } else { 0 };
+                            let skip = if complement && step[m] < dims[m] { ranks[m] } else { 0 };
                             svd.u[m].columns(skip, step[m]).into_owned()
                         })
                         .collect();

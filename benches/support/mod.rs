@@ -152,3 +152,18 @@ pub fn coins_tensor(res: usize) -> DataTensor {
     let dirs = tt_synth::bonn_directions();
     synth.tensor(&dirs, &dirs).expect("a Bonn-shape tensor")
 }
+
+/// [`coins_tensor`] at `res`, its texels repeated to fill `t` texels: the same Grams up to a factor (so the same HOOI
+/// sweeps), at a size whose passes time like a large tensor's, without ray-casting every texel (rendering 6561
+/// images costs about 6 ms per texel on 2 cores).
+pub fn coins_tiled(res: usize, t: usize) -> DataTensor {
+    let d = coins_tensor(res);
+    let t0 = d.texels();
+    let mut data = vec![0f32; t * d.images()];
+    data.par_chunks_mut(t).enumerate().for_each(|(f, img)| {
+        for (k, x) in img.iter_mut().enumerate() {
+            *x = d.image(f)[k % t0];
+        }
+    });
+    DataTensor::from_vec(data, t, d.factor_dims()).expect("valid shape")
+}

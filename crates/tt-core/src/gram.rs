@@ -336,6 +336,87 @@ mod tests {
         order_projections(proj, dims).iter().map(|p| p.mode).collect()
     }
 
+    /// A random orthonormal `n × r` matrix (QR of a deterministic pseudo-random matrix).
+    fn orthonormal(n: usize, r: usize, seed: usize) -> DMatrix<f64> {
+        let a = DMatrix::<f64>::from_fn(n, r, |i, j| (((i * 31 + j * 17 + seed) * 7919 % 1009) as f64 - 504.0) / 300.0);
+        a.qr().q().columns(0, r).into_owned()
+    }
+
+    #[test]
+    fn projected_gram_matches_a_dense_reference_on_every_path() {
+        // 300 texels (chunks of 16 leave a remainder of 12) under 5 × 7 × 4 factor modes: the data tensor's strided
+        // view, packed part by part or copied whole, against Y = D ×_m Û_mᵀ and G = Y_(n) Y_(n)ᵀ summed in f64.
+        let (t, dims) = (300usize, [5usize, 7, 4]);
+        let d = crate::tensor::DataTensor::from_fn(t, &dims, |tt, i| {
+            (((tt * 131 + i[0] * 37 + i[1] * 11 + i[2] * 5) * 7919 % 997) as f32 - 498.0) / 250.0
+        })
+        .unwrap();
+        let u = [orthonormal(5, 2, 1), orthonormal(7, 6, 2), orthonormal(4, 3, 3)];
+        for n in 0..3 {
+            let others: Vec<Option<&DMatrix<f64>>> = (0..3).map(|m| (m != n).then_some(&u[m])).collect();
+            // Dense reference: G[a, b] = Σ_t Σ_{other projected indices} Y[t, ..a..] Y[t, ..b..].
+            let r: Vec<usize> = (0..3).map(|m| if m == n { dims[m] } else { u[m].ncols() }).collect();
+            let mut y = vec![0f64; t * r[0] * r[1] * r[2]];
+            for a in 0..r[0] {
+                for b in 0..r[1] {
+                    for c in 0..r[2] {
+                        let w = |m: usize, k: usize, i: usize| {
+                            if m == n {
+                                f64::from(u8::from(k == i))
+                            } else {
+                                u[m][(i, k)]
+                            }
+                        };
+                        for i0 in 0..5 {
+                            for i1 in 0..7 {
+                                for i2 in 0..4 {
+                                    let f = w(0, a, i0) * w(1, b, i1) * w(2, c, i2);
+                                    if f == 0.0 {
+                                        continue;
+                                    }
+                                    let img = d.image((i0 * 7 + i1) * 4 + i2);
+                                    let row = &mut y[((a * r[1] + b) * r[2] + c) * t..][..t];
+                                    for (o, &x) in row.iter_mut().zip(img) {
+                                        *o += f * f64::from(x);
+                                    }
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+            let strides = crate::tensor::factor_strides(&r);
+            let mut want = DMatrix::<f64>::zeros(dims[n], dims[n]);
+            for f in 0..r.iter().product::<usize>() {
+                let a = (f / strides[n]) % r[n];
+                for b in 0..r[n] {
+                    let g = f - a * strides[n] + b * strides[n];
+                    want[(a, b)] += (0..t).map(|tt| y[f * t + tt] * y[g * t + tt]).sum::<f64>();
+                }
+            }
+            for (pack, chunk) in [(true, None), (true, Some(16)), (false, Some(16)), (false, None)] {
+                let tuning = Tuning { hooi_pack_parts: pack, hooi_chunk: chunk, ..Tuning::default() };
+                let got = projected_gram_tuned(Source::Data(&d), n, &others, &tuning).unwrap();
+                let rel = (&got - &want).norm() / want.norm();
+                assert!(rel < 1e-6, "mode {n}, pack {pack}, chunk {chunk:?}: relative error {rel}");
+            }
+        }
+    }
+
+    #[test]
+    fn flop_counts_follow_the_projection_order() {
+        // 81 × 81 at 27 × 61: the illumination step projects views (2·6561·61) and takes the Gram of 81 × 61 rows
+        // (2·4941·81); the view step projects illumination (2·6561·27) and takes the Gram of 27 × 81 rows.
+        assert_eq!(projected_gram_flops(1, &[81, 81], 0, &[27, 61]), 2.0 * 6561.0 * 61.0 + 2.0 * 4941.0 * 81.0);
+        assert_eq!(projected_gram_flops(1, &[81, 81], 1, &[27, 61]), 2.0 * 6561.0 * 27.0 + 2.0 * 2187.0 * 81.0);
+        assert_eq!(gram_pass_flops(10, &[81, 81]), 10.0 * 2.0 * 6561.0 * 162.0);
+        // 21 × 37 at 16 × 27, mode 1 of three modes with a third kept whole: only mode 0 is projected.
+        assert_eq!(
+            projected_gram_flops(2, &[21, 37, 3], 1, &[16, 27, 3]),
+            2.0 * (2.0 * 2331.0 * 16.0 + 2.0 * 1776.0 * 37.0)
+        );
+    }
+
     #[test]
     fn projections_run_in_the_cheapest_order() {
         // 21 × 37 at 16 × 27: illumination first costs 21·37·16 + 16·37·27 = 28416 per texel, view first

@@ -208,3 +208,46 @@ pub fn hooi_tuned(
     }
     Ok(Truncation { u, errors, iterations, error_sq, core_norm_sq: core })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::hosvd::nmode_svd;
+    use crate::tensor::DataTensor;
+
+    #[test]
+    fn the_complement_step_gives_the_direct_steps_result() {
+        // 6 × 8 at 2 × 5: the illumination step keeps 5 of 8 views, so it takes the complement (3 columns); the view
+        // step projects illumination directly. Both ways must give the same sweeps to f32 rounding.
+        let d = DataTensor::from_fn(400, &[6, 8], |t, i| {
+            let mut z = ((t * 48 + i[0] * 8 + i[1]) as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+            z ^= z >> 31;
+            (z >> 40) as f32 / (1u64 << 23) as f32 - 1.0
+        })
+        .unwrap();
+        let svd = nmode_svd(Source::Data(&d)).unwrap();
+        let opts = HooiOptions { max_iter: 4, tol: 0.0 };
+        assert_eq!(step_ranks(&[6, 8], &[2, 5], 0, true), (vec![6, 3], true));
+        assert_eq!(step_ranks(&[6, 8], &[2, 5], 1, true), (vec![2, 8], false));
+        let direct = Tuning { hooi_complement: false, ..Tuning::default() };
+        let a = hooi_tuned(Source::Data(&d), &svd, &[2, 5], &opts, &Tuning::default()).unwrap();
+        let b = hooi_tuned(Source::Data(&d), &svd, &[2, 5], &opts, &direct).unwrap();
+        assert_eq!(a.iterations, 4);
+        for (x, y) in a.errors.iter().zip(&b.errors) {
+            assert!((x - y).abs() <= 1e-6 * svd.norm_sq, "errors {:?} against {:?}", a.errors, b.errors);
+        }
+        assert!(a.errors[0] - a.errors[4] > 1e-4 * a.errors[0], "HOOI did not improve: {:?}", a.errors);
+        for (ua, ub) in a.u.iter().zip(&b.u) {
+            // The same subspaces: Û_aᵀ Û_b is orthogonal.
+            let p = ua.transpose() * ub;
+            let e = (p.transpose() * &p - DMatrix::<f64>::identity(ua.ncols(), ua.ncols())).norm();
+            assert!(e < 1e-5, "subspaces differ by {e}");
+        }
+        assert_eq!(
+            sweep_flops(1, &[6, 8], &[2, 5]),
+            crate::gram::projected_gram_flops(1, &[6, 8], 0, &[6, 3])
+                + crate::gram::projected_gram_flops(1, &[6, 8], 1, &[2, 8])
+        );
+    }
+}
