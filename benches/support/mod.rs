@@ -120,9 +120,9 @@ pub fn plain_sum(v: &[f32]) -> f32 {
         .sum()
 }
 
-/// A 2-factor-mode tensor whose HOOI needs several sweeps: a sum of `K` = 64 separable terms
-/// `w_k · a_k(t) · b_k(i) · c_k(v)` with random (non-orthogonal) factors and slowly decaying weights, plus a positive
-/// mean term, so that neither mode's truncation is independent of the other's (the benches check the sweep count).
+/// A 2-factor-mode tensor of coupled spectra: a sum of `K` = 64 separable terms `w_k · a_k(t) · b_k(i) · c_k(v)`
+/// with random (non-orthogonal) factors and slowly decaying weights, plus a positive mean term. Fast to build, but
+/// at 81 × 81 → 27 × 61 its HOOI converges in 2 sweeps (measured), so the benches use [`coins_tiled`] instead.
 pub fn structured_tensor(t: usize, i: usize, v: usize) -> DataTensor {
     const K: usize = 64;
     let a = random_values(K * t, 11);
