@@ -10,6 +10,9 @@
 //!                               tuning (A) and the comma-separated changes in $TT_AB (B; default `unfused`, the
 //!                               transposing path; also `4k` pages and `no-populate`), each after a pause of
 //!                               $TT_PAUSE_MS (default 0)
+//! perf_probe hooi T I V RI RV  one HOOI sweep (each projected Gram alone) / the Gram pass, rates over each pass's
+//!                               own flops, on data needing several sweeps ($TT_DATA: `structured`, the default, or
+//!                               `coins`, the tt-synth preset at 32² texels under the Bonn directions, repeated to T texels)
 //! perf_probe contract T RI RV  eq. 8 GB/s / parallel read-sum GB/s, f16 speed-up over f32
 //! perf_probe kernel            SYRK kernel on cache-resident data (Gram of 81 × 2·2048)
 //! perf_probe gemm1t            the faer 1-thread 1024³ GEMM reference alone (GFLOP/s), to bracket a `tt fit` run
@@ -261,6 +264,69 @@ fn main() {
                 peak / 1073741824.0,
                 data_bytes / 1073741824.0,
                 peak / data_bytes
+            );
+        }
+        Some("hooi") => {
+            let (t, i, v) = (num(1).unwrap_or(24576), num(2).unwrap_or(81), num(3).unwrap_or(81));
+            let (ri, rv) = (num(4).unwrap_or(27), num(5).unwrap_or(61));
+            let kind = std::env::var("TT_DATA").unwrap_or("structured".into());
+            let st = Instant::now();
+            let d = match kind.as_str() {
+                "coins" => support::coins_tiled(32, t),
+                _ => support::structured_tensor(t, i, v),
+            };
+            let (t, dims) = (d.texels(), d.factor_dims().to_vec());
+            let ranks = [ri, rv];
+            let made = st.elapsed().as_secs_f64();
+            let src = Source::Data(&d);
+            let svd = tt_core::hosvd::nmode_svd(src).expect("svd");
+            let tr = tt_core::hooi::hooi(src, &svd, &ranks, &Default::default()).expect("hooi");
+            let reps = reps(3);
+            let gf = tt_core::gram::gram_pass_flops(t, &dims);
+            let mut tg = best_of(reps, || drop(grams(src)));
+            // Before: the whole chunk copied, no complement step; after: the defaults.
+            let before = Tuning { hooi_pack_parts: false, hooi_complement: false, ..Tuning::default() };
+            let one = tt_core::hooi::HooiOptions { max_iter: 1, tol: 0.0 };
+            let mut line = String::new();
+            // $TT_HOOI_CHUNK sets the projected Grams' chunk of the after arm, in texels.
+            let after = Tuning {
+                hooi_chunk: std::env::var("TT_HOOI_CHUNK").ok().and_then(|s| s.parse().ok()),
+                ..Tuning::default()
+            };
+            for (name, tuning) in [("before", before), ("after", after)] {
+                let ts = best_of(reps, || drop(tt_core::hooi::hooi_tuned(src, &svd, &ranks, &one, &tuning)));
+                let sf = tt_core::hooi::sweep_flops_tuned(t, &dims, &ranks, &tuning);
+                line += &format!(" {name}: sweep {ts:.3}s {:.1} GFLOP/s of {:.1} GFLOP", sf / ts / 1e9, sf / 1e9);
+                // Each pass alone: the projected Gram of mode n with the projections the sweep applies.
+                for n in 0..dims.len() {
+                    let (step, complement) = tt_core::hooi::step_ranks(&dims, &ranks, n, tuning.hooi_complement);
+                    let us: Vec<_> = (0..dims.len())
+                        .map(|m| {
+                            let skip = if complement && step[m] < dims[m] { ranks[m] } else { 0 };
+                            svd.u[m].columns(skip, step[m]).into_owned()
+                        })
+                        .collect();
+                    let others: Vec<_> = (0..dims.len()).map(|m| (step[m] < dims[m]).then_some(&us[m])).collect();
+                    let tn = best_of(reps, || {
+                        drop(tt_core::gram::projected_gram_tuned(src, n, &others, &tuning).expect("gram"))
+                    });
+                    let fl = tt_core::gram::projected_gram_flops(t, &dims, n, &step);
+                    line += &format!(
+                        ", mode {n}{} {tn:.3}s {:.1} GFLOP/s (RATIO {:.2})",
+                        if complement { " (complement)" } else { "" },
+                        fl / tn / 1e9,
+                        (fl / tn) / (gf / tg)
+                    );
+                }
+                line += &format!(" => RATIO sweep/gram rate = {:.2};", (sf / ts) / (gf / tg));
+                tg = tg.min(best_of(reps, || drop(grams(src))));
+            }
+            println!(
+                "hooi {kind} {t}x{i}x{v} ranks {ri}x{rv} (data {made:.1}s): {} sweeps to converge, errors {:?}; \
+                 Gram pass {tg:.3}s {:.1} GFLOP/s;{line}",
+                tr.iterations,
+                tr.errors.iter().map(|e| (e / svd.norm_sq * 1e6).round() / 1e6).collect::<Vec<_>>(),
+                gf / tg / 1e9,
             );
         }
         Some("contract") => {

@@ -119,3 +119,51 @@ pub fn plain_sum(v: &[f32]) -> f32 {
         })
         .sum()
 }
+
+/// A 2-factor-mode tensor of coupled spectra: a sum of `K` = 64 separable terms `w_k · a_k(t) · b_k(i) · c_k(v)`
+/// with random (non-orthogonal) factors and slowly decaying weights, plus a positive mean term. Fast to build, but
+/// at 81 × 81 → 27 × 61 its HOOI converges in 2 sweeps (measured), so the benches use [`coins_tiled`] instead.
+pub fn structured_tensor(t: usize, i: usize, v: usize) -> DataTensor {
+    const K: usize = 64;
+    let a = random_values(K * t, 11);
+    let b = random_values(i * K, 12);
+    let c = random_values(v * K, 13);
+    // The mixing matrix, images × K: row f = (ii, vv) holds w_k b_k(ii) c_k(vv); term 0 is the positive mean.
+    let kr = faer::Mat::<f32>::from_fn(i * v, K, |f, k| {
+        let (ii, vv) = (f / v, f % v);
+        let w = 1.0 / (1.0 + k as f32).powf(0.4);
+        if k == 0 {
+            2.0 * (0.5 + b[ii * K]) * (0.5 + c[vv * K])
+        } else {
+            w * (2.0 * b[ii * K + k] - 1.0) * (2.0 * c[vv * K + k] - 1.0)
+        }
+    });
+    let at = faer::MatRef::from_row_major_slice(&a, K, t);
+    let mut data = vec![0f32; t * i * v];
+    let out = faer::MatMut::from_row_major_slice_mut(&mut data, i * v, t);
+    faer::linalg::matmul::matmul(out, faer::Accum::Replace, kr.as_ref(), at, 1.0, faer::Par::rayon(0));
+    DataTensor::from_vec(data, t, &[i, v]).expect("valid shape")
+}
+
+/// The coins preset of `tt_synth` at `res`² RGB texels under the Bonn directions (81 × 81): real BTF-like data.
+pub fn coins_tensor(res: usize) -> DataTensor {
+    let synth = tt_synth::Synth::new(tt_synth::SynthOptions { preset: tt_synth::Preset::Coins, res, seed: 1 })
+        .expect("valid synth options");
+    let dirs = tt_synth::bonn_directions();
+    synth.tensor(&dirs, &dirs).expect("a Bonn-shape tensor")
+}
+
+/// [`coins_tensor`] at `res`, its texels repeated to fill `t` texels: the same Grams up to a factor (so the same HOOI
+/// sweeps), at a size whose passes time like a large tensor's, without ray-casting every texel (rendering 6561
+/// images costs about 6 ms per texel on 2 cores).
+pub fn coins_tiled(res: usize, t: usize) -> DataTensor {
+    let d = coins_tensor(res);
+    let t0 = d.texels();
+    let mut data = vec![0f32; t * d.images()];
+    data.par_chunks_mut(t).enumerate().for_each(|(f, img)| {
+        for (k, x) in img.iter_mut().enumerate() {
+            *x = d.image(f)[k % t0];
+        }
+    });
+    DataTensor::from_vec(data, t, d.factor_dims()).expect("valid shape")
+}

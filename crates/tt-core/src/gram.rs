@@ -12,6 +12,7 @@ use rayon::prelude::*;
 
 use crate::block::{self, Block, BlockRef};
 use crate::error::{Result, TtError};
+use crate::kernels::Isa;
 use crate::source::Source;
 use crate::tuning::Tuning;
 
@@ -78,12 +79,30 @@ pub(crate) fn order_projections(mut p: Vec<Projection>, dims: &[usize]) -> Vec<P
 }
 
 /// Applies `b ×_m Û_mᵀ` for every projection, in the given order, into the reusable buffers `bufs` (one per
-/// projection); `None` when there is none.
-pub(crate) fn project<'s>(b: BlockRef<'_>, proj: &[Projection], bufs: &'s mut Vec<Block>) -> Option<&'s Block> {
-    if proj.is_empty() {
-        return None;
+/// projection); `None` when there is none. With `part_buf`, a strided view is not copied whole first: the first
+/// product packs each part of its unfolding into `part_buf` as it goes ([`block::mode_dot_packed_into`]).
+pub(crate) fn project<'s>(
+    b: BlockRef<'_>,
+    proj: &[Projection],
+    bufs: &'s mut Vec<Block>,
+    part_buf: Option<&mut Vec<f32>>,
+) -> Option<&'s Block> {
+    let (first, buf) = match (proj.first(), part_buf) {
+        (None, _) => return None,
+        (Some(p), Some(buf)) if b.row_stride != b.cols => (p, buf),
+        _ => {
+            prepare(b, proj, bufs);
+            return Some(&bufs[proj.len()]);
+        }
+    };
+    while bufs.len() < proj.len() + 1 {
+        bufs.push(Block::new());
     }
-    prepare(b, proj, bufs);
+    block::mode_dot_packed_into(Isa::active(), &b, first.mode, first.ut.as_ref(), &mut bufs[1], buf);
+    for (k, p) in proj.iter().enumerate().skip(1) {
+        let (done, rest) = bufs.split_at_mut(k + 1);
+        block::mode_dot_into(&done[k].as_ref(), p.mode, p.ut.as_ref(), &mut rest[0]);
+    }
     Some(&bufs[proj.len()])
 }
 
@@ -150,17 +169,26 @@ pub(crate) fn stream_grams(
     for p in proj {
         pdims[p.mode] = p.ut.nrows();
     }
-    let spt = scratch_per_texel(&src, proj);
-    let chunk = if spt == 0 { tuning.gram_chunk.max(1) } else { block::chunk_size(spt, 4 << 20) };
+    // A strided view with projections is packed one unfolding part at a time (see `project`), not copied whole.
+    let pack_parts = tuning.hooi_pack_parts && matches!(src, Source::Data(_)) && !proj.is_empty();
+    let mut spt = scratch_per_texel(&src, proj);
+    if pack_parts {
+        spt -= dims.iter().product::<usize>();
+    }
+    let chunk = match tuning.hooi_chunk {
+        Some(c) if !proj.is_empty() => c.max(16),
+        _ if spt == 0 => tuning.gram_chunk.max(1),
+        _ => block::chunk_size(spt, 4 << 20),
+    };
     let parts: Vec<Vec<Vec<f64>>> = block::chunks(src.texels(), chunk)
         .into_par_iter()
         // Per-thread buffers, reused across chunks, so that the packed piece is not allocated and zero-filled per
         // chunk.
         .map_init(
-            || (Vec::new(), Vec::new(), Vec::new(), Vec::new()),
-            |(bufs, scratch, packed, part_buf), (t0, t1)| {
+            || (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new()),
+            |(bufs, scratch, packed, part_buf, proj_buf), (t0, t1)| {
                 src.with_block(t0, t1, |b| {
-                    let projected = project(b, proj, bufs);
+                    let projected = project(b, proj, bufs, pack_parts.then_some(proj_buf));
                     let b = projected.map_or(b, |p| p.as_ref());
                     let mut accs: Vec<Vec<f64>> = modes.iter().map(|&n| vec![0f64; pdims[n] * pdims[n]]).collect();
                     // Texel pieces small enough to stay in L2 while every mode's Gram reads them (the data is read
@@ -253,6 +281,34 @@ pub fn projected_gram_tuned(
     Ok(stream_grams(src, &[n], &order_projections(proj, dims), tuning).remove(0))
 }
 
+/// GEMM flops of one Gram pass over every factor mode ([`grams`]): 2·T·F·ΣI_n for `F = ∏ I_n` factor rows. Each
+/// mode-n Gram counts as the GEMM D_(n) D_(n)ᵀ (2·I_n² flops per column), although the SYRK computes half of it;
+/// [`projected_gram_flops`] counts the same way, so the rates of the two passes compare.
+pub fn gram_pass_flops(texels: usize, dims: &[usize]) -> f64 {
+    let f: f64 = dims.iter().map(|&x| x as f64).product();
+    2.0 * texels as f64 * f * dims.iter().map(|&x| x as f64).sum::<f64>()
+}
+
+/// GEMM flops of one [`projected_gram`] of mode `n` (a HOOI step) over a source of `texels` texels and factor dims
+/// `dims`, with every other mode `m` for which `ranks[m] < dims[m]` projected to `ranks[m]` (in the order
+/// [`projected_gram`] applies them): each product `×_m Û_mᵀ` costs 2·(current size)·R_m per texel, and the Gram of
+/// the projected mode-n unfolding 2·I_n²·(∏_{m≠n} size_m) per texel, counted as a GEMM as [`gram_pass_flops`]
+/// counts it.
+pub fn projected_gram_flops(texels: usize, dims: &[usize], n: usize, ranks: &[usize]) -> f64 {
+    let proj: Vec<Projection> = (0..dims.len())
+        .filter(|&m| m != n && ranks[m] < dims[m])
+        .map(|m| Projection { mode: m, ut: Mat::zeros(ranks[m], dims[m]) })
+        .collect();
+    let mut d: Vec<f64> = dims.iter().map(|&x| x as f64).collect();
+    let mut per_texel = 0.0;
+    for p in order_projections(proj, dims) {
+        per_texel += 2.0 * d.iter().product::<f64>() * p.ut.nrows() as f64;
+        d[p.mode] = p.ut.nrows() as f64;
+    }
+    per_texel += 2.0 * d.iter().product::<f64>() * d[n];
+    texels as f64 * per_texel
+}
+
 /// The largest piece (bytes) copied whole into a contiguous buffer: most of a 2 MiB L2.
 const PACK_BYTES: usize = 1792 << 10;
 
@@ -278,6 +334,87 @@ mod tests {
     fn order(dims: &[usize], ranks: &[usize]) -> Vec<usize> {
         let proj = ranks.iter().enumerate().map(|(m, &r)| Projection::new(m, &DMatrix::identity(dims[m], r))).collect();
         order_projections(proj, dims).iter().map(|p| p.mode).collect()
+    }
+
+    /// A random orthonormal `n × r` matrix (QR of a deterministic pseudo-random matrix).
+    fn orthonormal(n: usize, r: usize, seed: usize) -> DMatrix<f64> {
+        let a = DMatrix::<f64>::from_fn(n, r, |i, j| (((i * 31 + j * 17 + seed) * 7919 % 1009) as f64 - 504.0) / 300.0);
+        a.qr().q().columns(0, r).into_owned()
+    }
+
+    #[test]
+    fn projected_gram_matches_a_dense_reference_on_every_path() {
+        // 300 texels (chunks of 16 leave a remainder of 12) under 5 × 7 × 4 factor modes: the data tensor's strided
+        // view, packed part by part or copied whole, against Y = D ×_m Û_mᵀ and G = Y_(n) Y_(n)ᵀ summed in f64.
+        let (t, dims) = (300usize, [5usize, 7, 4]);
+        let d = crate::tensor::DataTensor::from_fn(t, &dims, |tt, i| {
+            (((tt * 131 + i[0] * 37 + i[1] * 11 + i[2] * 5) * 7919 % 997) as f32 - 498.0) / 250.0
+        })
+        .unwrap();
+        let u = [orthonormal(5, 2, 1), orthonormal(7, 6, 2), orthonormal(4, 3, 3)];
+        for n in 0..3 {
+            let others: Vec<Option<&DMatrix<f64>>> = (0..3).map(|m| (m != n).then_some(&u[m])).collect();
+            // Dense reference: G[a, b] = Σ_t Σ_{other projected indices} Y[t, ..a..] Y[t, ..b..].
+            let r: Vec<usize> = (0..3).map(|m| if m == n { dims[m] } else { u[m].ncols() }).collect();
+            let mut y = vec![0f64; t * r[0] * r[1] * r[2]];
+            for a in 0..r[0] {
+                for b in 0..r[1] {
+                    for c in 0..r[2] {
+                        let w = |m: usize, k: usize, i: usize| {
+                            if m == n {
+                                f64::from(u8::from(k == i))
+                            } else {
+                                u[m][(i, k)]
+                            }
+                        };
+                        for i0 in 0..5 {
+                            for i1 in 0..7 {
+                                for i2 in 0..4 {
+                                    let f = w(0, a, i0) * w(1, b, i1) * w(2, c, i2);
+                                    if f == 0.0 {
+                                        continue;
+                                    }
+                                    let img = d.image((i0 * 7 + i1) * 4 + i2);
+                                    let row = &mut y[((a * r[1] + b) * r[2] + c) * t..][..t];
+                                    for (o, &x) in row.iter_mut().zip(img) {
+                                        *o += f * f64::from(x);
+                                    }
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+            let strides = crate::tensor::factor_strides(&r);
+            let mut want = DMatrix::<f64>::zeros(dims[n], dims[n]);
+            for f in 0..r.iter().product::<usize>() {
+                let a = (f / strides[n]) % r[n];
+                for b in 0..r[n] {
+                    let g = f - a * strides[n] + b * strides[n];
+                    want[(a, b)] += (0..t).map(|tt| y[f * t + tt] * y[g * t + tt]).sum::<f64>();
+                }
+            }
+            for (pack, chunk) in [(true, None), (true, Some(16)), (false, Some(16)), (false, None)] {
+                let tuning = Tuning { hooi_pack_parts: pack, hooi_chunk: chunk, ..Tuning::default() };
+                let got = projected_gram_tuned(Source::Data(&d), n, &others, &tuning).unwrap();
+                let rel = (&got - &want).norm() / want.norm();
+                assert!(rel < 1e-6, "mode {n}, pack {pack}, chunk {chunk:?}: relative error {rel}");
+            }
+        }
+    }
+
+    #[test]
+    fn flop_counts_follow_the_projection_order() {
+        // 81 × 81 at 27 × 61: the illumination step projects views (2·6561·61) and takes the Gram of 81 × 61 rows
+        // (2·4941·81); the view step projects illumination (2·6561·27) and takes the Gram of 27 × 81 rows.
+        assert_eq!(projected_gram_flops(1, &[81, 81], 0, &[27, 61]), 2.0 * 6561.0 * 61.0 + 2.0 * 4941.0 * 81.0);
+        assert_eq!(projected_gram_flops(1, &[81, 81], 1, &[27, 61]), 2.0 * 6561.0 * 27.0 + 2.0 * 2187.0 * 81.0);
+        assert_eq!(gram_pass_flops(10, &[81, 81]), 10.0 * 2.0 * 6561.0 * 162.0);
+        // 21 × 37 at 16 × 27, mode 1 of three modes with a third kept whole: only mode 0 is projected.
+        assert_eq!(
+            projected_gram_flops(2, &[21, 37, 3], 1, &[16, 27, 3]),
+            2.0 * (2.0 * 2331.0 * 16.0 + 2.0 * 1776.0 * 37.0)
+        );
     }
 
     #[test]

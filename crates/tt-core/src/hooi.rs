@@ -5,9 +5,10 @@ use nalgebra::DMatrix;
 
 use crate::eig::sym_eig;
 use crate::error::{Result, TtError};
-use crate::gram::projected_gram;
+use crate::gram::projected_gram_tuned;
 use crate::hosvd::NModeSvd;
 use crate::source::Source;
+use crate::tuning::Tuning;
 
 /// Changes of ‖D − D̂‖² below this fraction of ‖D‖² are within the f32 rounding of the Gram matrices (twice the
 /// fluctuation measured between sweeps at convergence), so HOOI treats them as converged.
@@ -64,13 +65,68 @@ fn leading(u: &DMatrix<f64>, r: usize) -> DMatrix<f64> {
     u.columns(0, r).into_owned()
 }
 
+/// The projection ranks of the HOOI step of mode `n`: `ranks[m]` for every other truncated mode m, `dims[m]`
+/// (no projection) for mode n and the modes kept whole; with `complement`, the step whose one projection keeps
+/// more than half of its mode projects onto the discarded part instead, `dims[m] − ranks[m]` (see [`hooi`]).
+/// Returns the ranks and whether the complement is taken.
+#[doc(hidden)]
+pub fn step_ranks(dims: &[usize], ranks: &[usize], n: usize, complement: bool) -> (Vec<usize>, bool) {
+    let mut r: Vec<usize> = (0..dims.len()).map(|m| if m == n { dims[m] } else { ranks[m] }).collect();
+    let others: Vec<usize> = (0..dims.len()).filter(|&m| m != n && ranks[m] < dims[m]).collect();
+    let use_complement = complement && others.len() == 1 && 2 * ranks[others[0]] > dims[others[0]];
+    if use_complement {
+        r[others[0]] = dims[others[0]] - ranks[others[0]];
+    }
+    (r, use_complement)
+}
+
+/// GEMM flops of one HOOI sweep of [`hooi`] over a source of `texels` texels: one
+/// [`crate::gram::projected_gram_flops`] per truncated mode, with the projections [`hooi`] applies (the discarded
+/// part where it takes the complement); zero when at most one mode is truncated (no sweep runs).
+pub fn sweep_flops(texels: usize, dims: &[usize], ranks: &[usize]) -> f64 {
+    sweep_flops_tuned(texels, dims, ranks, &Tuning::default())
+}
+
+/// [`sweep_flops`] of [`hooi_tuned`] with `tuning`.
+#[doc(hidden)]
+pub fn sweep_flops_tuned(texels: usize, dims: &[usize], ranks: &[usize], tuning: &Tuning) -> f64 {
+    let truncated: Vec<usize> = (0..dims.len()).filter(|&n| ranks[n] < dims[n]).collect();
+    if truncated.len() <= 1 {
+        return 0.0;
+    }
+    truncated
+        .iter()
+        .map(|&n| {
+            crate::gram::projected_gram_flops(texels, dims, n, &step_ranks(dims, ranks, n, tuning.hooi_complement).0)
+        })
+        .sum()
+}
+
 /// Truncates the N-mode SVD `svd` of `src` to `ranks` and refines it with HOOI.
 ///
 /// Each sweep updates every truncated mode n in turn to the R_n leading eigenvectors of the Gram of
 /// D ×_{m≠n} Û_mᵀ, which maximises ‖Z‖² given the other modes, so the error never increases. Modes kept at full rank
 /// are orthogonal rotations and are left out of the projections (they change no Gram). When at most one mode is
 /// truncated the truncated N-mode SVD is already optimal (it is the SVD of that unfolding), so no sweep runs.
+///
+/// Where a step projects one other mode m and keeps more than half of it (for a BTF at 27 × 61 of 81 × 81, the
+/// illumination step projects views onto 61 of 81), it projects onto the discarded part instead, with the
+/// remaining eigenvectors Ū_m of mode m's last Gram, and subtracts: with P_m = Û_mÛ_mᵀ = I − Ū_mŪ_mᵀ,
+/// `D_(n)(P_m ⊗ I)D_(n)ᵀ = G_n − D_(n)(Ū_mŪ_mᵀ ⊗ I)D_(n)ᵀ`, where G_n = U_n Λ_n U_nᵀ is the N-mode SVD's own Gram.
+/// The same matrix for a fraction of the work (20 of 81 columns rather than 61 at 27 × 61).
 pub fn hooi(src: Source<'_>, svd: &NModeSvd, ranks: &[usize], opts: &HooiOptions) -> Result<Truncation> {
+    hooi_tuned(src, svd, ranks, opts, &Tuning::default())
+}
+
+/// [`hooi`] with explicit tuning (for benchmarks and probes).
+#[doc(hidden)]
+pub fn hooi_tuned(
+    src: Source<'_>,
+    svd: &NModeSvd,
+    ranks: &[usize],
+    opts: &HooiOptions,
+    tuning: &Tuning,
+) -> Result<Truncation> {
     let dims = src.factor_dims();
     check_ranks(dims, ranks)?;
     if svd.u.len() != dims.len() || svd.u.iter().zip(dims).any(|(u, &d)| u.nrows() != d) {
@@ -93,11 +149,29 @@ pub fn hooi(src: Source<'_>, svd: &NModeSvd, ranks: &[usize], opts: &HooiOptions
     let mut errors = Vec::new();
     let mut iterations = 0;
     let mut core = 0.0;
+    // Every eigenvector of each mode's last Gram: Û_m and the discarded Ū_m, for the complement steps.
+    let mut full: Vec<DMatrix<f64>> = svd.u.clone();
     for it in 0..=opts.max_iter {
         for (k, &n) in truncated.iter().enumerate() {
-            let others: Vec<Option<&DMatrix<f64>>> =
-                (0..dims.len()).map(|m| if m != n && ranks[m] < dims[m] { Some(&u[m]) } else { None }).collect();
-            let g = projected_gram(src, n, &others)?;
+            let (step, complement) = step_ranks(dims, ranks, n, tuning.hooi_complement);
+            let bars: Vec<Option<DMatrix<f64>>> = (0..dims.len())
+                .map(|m| (complement && step[m] < dims[m]).then(|| full[m].columns(ranks[m], step[m]).into_owned()))
+                .collect();
+            let others: Vec<Option<&DMatrix<f64>>> = (0..dims.len())
+                .map(|m| match &bars[m] {
+                    Some(bar) => Some(bar),
+                    None => (m != n && step[m] < dims[m]).then_some(&u[m]),
+                })
+                .collect();
+            let mut g = projected_gram_tuned(src, n, &others, tuning)?;
+            if complement {
+                // G̃_n = G_n − Gram of the discarded part, G_n = U_n Λ_n U_nᵀ.
+                let un = &svd.u[n];
+                let lambda = DMatrix::from_diagonal(&nalgebra::DVector::from_column_slice(&svd.eigenvalues[n]));
+                g = un * lambda * un.transpose() - g;
+                // Exactly symmetric, as the eigensolver expects.
+                g = (&g + g.transpose()) * 0.5;
+            }
             if it == 0 && k == 0 {
                 // The truncated N-mode SVD's own error: ‖Z‖² = tr(Û_nᵀ G̃_n Û_n) with the initial Û_n.
                 let un = &u[n];
@@ -110,6 +184,7 @@ pub fn hooi(src: Source<'_>, svd: &NModeSvd, ranks: &[usize], opts: &HooiOptions
             }
             let e = sym_eig(&g)?;
             u[n] = leading(&e.vectors, ranks[n]);
+            full[n] = e.vectors;
             core = e.values.iter().take(ranks[n]).sum::<f64>();
         }
         if opts.max_iter == 0 {
@@ -132,4 +207,47 @@ pub fn hooi(src: Source<'_>, svd: &NModeSvd, ranks: &[usize], opts: &HooiOptions
         crate::eig::canonical_signs(un);
     }
     Ok(Truncation { u, errors, iterations, error_sq, core_norm_sq: core })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::hosvd::nmode_svd;
+    use crate::tensor::DataTensor;
+
+    #[test]
+    fn the_complement_step_gives_the_direct_steps_result() {
+        // 6 × 8 at 2 × 5: the illumination step keeps 5 of 8 views, so it takes the complement (3 columns); the view
+        // step projects illumination directly. Both ways must give the same sweeps to f32 rounding.
+        let d = DataTensor::from_fn(400, &[6, 8], |t, i| {
+            let mut z = ((t * 48 + i[0] * 8 + i[1]) as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+            z ^= z >> 31;
+            (z >> 40) as f32 / (1u64 << 23) as f32 - 1.0
+        })
+        .unwrap();
+        let svd = nmode_svd(Source::Data(&d)).unwrap();
+        let opts = HooiOptions { max_iter: 4, tol: 0.0 };
+        assert_eq!(step_ranks(&[6, 8], &[2, 5], 0, true), (vec![6, 3], true));
+        assert_eq!(step_ranks(&[6, 8], &[2, 5], 1, true), (vec![2, 8], false));
+        let direct = Tuning { hooi_complement: false, ..Tuning::default() };
+        let a = hooi_tuned(Source::Data(&d), &svd, &[2, 5], &opts, &Tuning::default()).unwrap();
+        let b = hooi_tuned(Source::Data(&d), &svd, &[2, 5], &opts, &direct).unwrap();
+        assert_eq!(a.iterations, 4);
+        for (x, y) in a.errors.iter().zip(&b.errors) {
+            assert!((x - y).abs() <= 1e-6 * svd.norm_sq, "errors {:?} against {:?}", a.errors, b.errors);
+        }
+        assert!(a.errors[0] - a.errors[4] > 1e-4 * a.errors[0], "HOOI did not improve: {:?}", a.errors);
+        for (ua, ub) in a.u.iter().zip(&b.u) {
+            // The same subspaces: Û_aᵀ Û_b is orthogonal.
+            let p = ua.transpose() * ub;
+            let e = (p.transpose() * &p - DMatrix::<f64>::identity(ua.ncols(), ua.ncols())).norm();
+            assert!(e < 1e-5, "subspaces differ by {e}");
+        }
+        assert_eq!(
+            sweep_flops(1, &[6, 8], &[2, 5]),
+            crate::gram::projected_gram_flops(1, &[6, 8], 0, &[6, 3])
+                + crate::gram::projected_gram_flops(1, &[6, 8], 1, &[2, 8])
+        );
+    }
 }
