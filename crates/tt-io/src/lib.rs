@@ -38,3 +38,5 @@ pub mod dataset;
 pub mod model_file;
 pub mod srgb;
 pub mod write;
+
+mod exr_fast;

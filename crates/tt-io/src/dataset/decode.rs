@@ -107,6 +107,11 @@ fn exr_probe(path: &Path) -> Result<ImageInfo, DatasetError> {
 fn exr_probe_blocks(path: &Path) -> Result<(ImageInfo, u64), DatasetError> {
     let meta = exr::meta::MetaData::read_from_file(path, false).map_err(|e| corrupt(path)(e.to_string()))?;
     let header = meta.headers.first().ok_or_else(|| corrupt(path)("no image layer".into()))?;
+    exr_info(path, header)
+}
+
+/// The image a header describes (size, kept channels) and its largest block in bytes.
+fn exr_info(path: &Path, header: &exr::meta::header::Header) -> Result<(ImageInfo, u64), DatasetError> {
     let block = header.max_block_byte_size() as u64;
     let names: Vec<String> = header.channels.list.iter().map(|c| c.name.to_string()).collect();
     let picked = exr_pick(path, &names)?;
@@ -253,14 +258,48 @@ fn decode(
 }
 
 fn decode_exr(path: &Path, expect: Option<&ImageInfo>, mut out: Out<'_>) -> Result<ImageInfo, DatasetError> {
-    use exr::prelude::*;
-    let (info, block) = exr_probe_blocks(path)?;
+    let file = std::fs::File::open(path).map_err(io_err(path))?;
+    let reader = exr::block::read(std::io::BufReader::new(file), false).map_err(|e| corrupt(path)(e.to_string()))?;
+    let header = reader.headers().first().ok_or_else(|| corrupt(path)("no image layer".into()))?;
+    let (info, block) = exr_info(path, header)?;
     check_expect(path, &info, expect)?;
     // The exr crate holds the decoded channels as f32 while we copy them out (twice the values), and one block
     // compressed and decompressed: a block's size follows the header's width alone (a found input: 1 row,
-    // 10 million columns, ZIP blocks of 16 rows).
+    // 10 million columns, ZIP blocks of 16 rows). The direct read needs less (the values, the compressed blocks).
     let need = (info.texels() as u64).saturating_mul(8).saturating_add(block.saturating_mul(2));
     crate::budget::process_budget().check(need, || format!("decoding {path:?} ({info})"))?;
+    let names: Vec<String> = header.channels.list.iter().map(|c| c.name.to_string()).collect();
+    if !crate::exr_fast::supported(reader.meta_data()) {
+        drop(reader);
+        return decode_exr_image(path, info, out);
+    }
+    let picked = exr_pick(path, &names)?;
+    let dst = out.get(path, info.texels())?;
+    let bad = crate::exr_fast::read_scan_lines(reader, &picked, dst).map_err(corrupt(path))?;
+    finish_exr(path, &names, info, bad, dst)
+}
+
+/// Non-finite values are an error; XYZ files are converted to linear sRGB.
+fn finish_exr(
+    path: &Path,
+    names: &[String],
+    info: ImageInfo,
+    bad: usize,
+    dst: &mut [f32],
+) -> Result<ImageInfo, DatasetError> {
+    if bad > 0 {
+        return Err(DatasetError::NonFinite { file: path.to_path_buf(), count: bad });
+    }
+    if find_rgb(names).is_none() && crate::colour::xyz_channels(names).is_some() {
+        crate::colour::xyz_to_linear_srgb(dst);
+    }
+    Ok(info)
+}
+
+/// The exr crate's whole-image read, for the files [`crate::exr_fast`] does not take (tiled, deep, multi-part,
+/// subsampled channels).
+fn decode_exr_image(path: &Path, info: ImageInfo, mut out: Out<'_>) -> Result<ImageInfo, DatasetError> {
+    use exr::prelude::*;
     let image = read()
         .no_deep_data()
         .largest_resolution_level()
@@ -312,13 +351,7 @@ fn decode_exr(path: &Path, expect: Option<&ImageInfo>, mut out: Out<'_>) -> Resu
             }
         }
     }
-    if bad > 0 {
-        return Err(DatasetError::NonFinite { file: path.to_path_buf(), count: bad });
-    }
-    if find_rgb(&names).is_none() && crate::colour::xyz_channels(&names).is_some() {
-        crate::colour::xyz_to_linear_srgb(dst);
-    }
-    Ok(info)
+    finish_exr(path, &names, info, bad, dst)
 }
 
 /// The R, G, B channel indices when all three are present (they win over X, Y, Z in [`exr_pick`]).

@@ -1,0 +1,223 @@
+//! A direct read of single-part scan-line OpenEXR files into our interleaved `f32` values: the exr crate's block
+//! API reads the header and the chunks, PIZ blocks go through our own decoder ([`piz`], its tables reused per
+//! thread), other compressions through the exr crate's block decompression, and the samples are converted straight
+//! into the output, blocks in parallel. Other files (tiled, deep, multi-part, subsampled) take the exr crate's
+//! image read.
+
+mod piz;
+
+use std::cell::RefCell;
+
+use exr::block::chunk::{Chunk, CompressedBlock};
+use exr::block::reader::ChunksReader;
+use exr::meta::attribute::{IntegerBounds, SampleType};
+use exr::meta::header::Header;
+use exr::meta::{BlockDescription, MetaData};
+use exr::prelude::f16;
+use half::slice::{HalfBitsSliceExt, HalfFloatSliceExt};
+use rayon::prelude::*;
+
+thread_local! {
+    static PIZ: RefCell<piz::Piz> = RefCell::new(piz::Piz::new());
+}
+
+/// Whether [`read_scan_lines`] reads this file: one scan-line, non-deep part, every channel at full resolution.
+pub(crate) fn supported(meta: &MetaData) -> bool {
+    match meta.headers.as_slice() {
+        [h] => {
+            !h.deep
+                && matches!(h.blocks, BlockDescription::ScanLines)
+                && h.channels.list.iter().all(|c| c.sampling.x() == 1 && c.sampling.y() == 1)
+        }
+        _ => false,
+    }
+}
+
+/// Reads every block of a [`supported`] file into `dst` (`(row·width + col)·picked.len() + k` holds channel
+/// `picked[k]`, row 0 at the top of the data window). Returns the number of non-finite values written. Errors are
+/// messages for the caller to attach the path to.
+pub(crate) fn read_scan_lines<R: std::io::Read + std::io::Seek>(
+    reader: exr::block::reader::Reader<R>,
+    picked: &[usize],
+    dst: &mut [f32],
+) -> Result<usize, String> {
+    let mut chunks = reader.all_chunks(false).map_err(|e| e.to_string())?;
+    let list: Vec<Chunk> = (&mut chunks).collect::<exr::error::Result<_>>().map_err(|e| e.to_string())?;
+    let header = chunks.meta_data().headers.first().ok_or("no image layer")?;
+    let (width, height) = (header.layer_size.width(), header.layer_size.height());
+    let nc = picked.len();
+    if dst.len() != width * height * nc {
+        return Err("output size differs from the header".into());
+    }
+    // Each channel's output slot, if kept.
+    let slots: Vec<Option<usize>> =
+        (0..header.channels.list.len()).map(|ci| picked.iter().position(|&p| p == ci)).collect();
+
+    let mut blocks = Vec::with_capacity(list.len());
+    for chunk in list {
+        if chunk.layer_index != 0 {
+            return Err("block of a layer that does not exist".into());
+        }
+        let tile = header.get_block_data_indices(&chunk.compressed_block).map_err(|e| e.to_string())?;
+        let bounds = header.get_absolute_block_pixel_coordinates(tile).map_err(|e| e.to_string())?;
+        bounds.validate(Some(header.layer_size)).map_err(|e| e.to_string())?;
+        bounds.validate(Some(header.max_block_pixel_size())).map_err(|e| e.to_string())?;
+        let CompressedBlock::ScanLine(block) = chunk.compressed_block else {
+            return Err("a tile block in a scan-line file".into());
+        };
+        blocks.push((bounds, block.compressed_pixels_le));
+    }
+    // The blocks, in line order, must cover the image once: each then owns its own rows of `dst`.
+    blocks.sort_by_key(|(b, _)| b.position.y());
+    let mut work = Vec::with_capacity(blocks.len());
+    let mut rest = dst;
+    let mut next_y = 0usize;
+    for (bounds, bytes) in blocks {
+        let y = usize::try_from(bounds.position.y()).map_err(|_| "negative block position")?;
+        if y != next_y || bounds.position.x() != 0 || bounds.size.width() != width {
+            return Err(format!(
+                "scan-line blocks do not cover the image once (a block at line {y}, expected {next_y})"
+            ));
+        }
+        let rows = bounds.size.height();
+        let (mine, r) = std::mem::take(&mut rest).split_at_mut(rows * width * nc);
+        rest = r;
+        next_y = y + rows;
+        work.push((bounds, bytes, mine));
+    }
+    if next_y != height {
+        return Err(format!("scan-line blocks end at line {next_y} of {height}"));
+    }
+    let counts: Vec<Result<usize, String>> = work
+        .into_par_iter()
+        .map(|(bounds, bytes, out)| {
+            decode_block(header, bounds, bytes, &slots, nc, out)
+                .map_err(|e| format!("block at line {}: {e}", bounds.position.y()))
+        })
+        .collect();
+    counts.into_iter().sum()
+}
+
+/// Decodes one block into its rows `out`.
+fn decode_block(
+    header: &Header,
+    bounds: IntegerBounds,
+    bytes: Vec<u8>,
+    slots: &[Option<usize>],
+    nc: usize,
+    out: &mut [f32],
+) -> Result<usize, String> {
+    let (w, h) = (bounds.size.width(), bounds.size.height());
+    let expected = w * h * header.channels.bytes_per_pixel;
+    let types: Vec<SampleType> = header.channels.list.iter().map(|c| c.sample_type).collect();
+    if bytes.len() == expected {
+        // Stored without compression (always so when it would not have been smaller).
+        return Ok(scatter_lines(&bytes, &types, slots, w, h, nc, out, true));
+    }
+    if header.compression == exr::compression::Compression::PIZ {
+        let sizes: Vec<usize> = types.iter().map(|t| t.bytes_per_sample() / 2).collect();
+        return PIZ.with(|p| {
+            let mut p = p.borrow_mut();
+            let words = p.decompress(&bytes, &sizes, w, h).map_err(|e| format!("compressed PIZ data ({})", e.0))?;
+            Ok(scatter_planes(words, &types, slots, w, h, nc, out))
+        });
+    }
+    let ne =
+        header.compression.decompress_image_section_from_le(header, bytes, bounds, false).map_err(|e| e.to_string())?;
+    if ne.len() != expected {
+        return Err("decompressed data has the wrong size".into());
+    }
+    Ok(scatter_lines(&ne, &types, slots, w, h, nc, out, false))
+}
+
+/// One sample's value from its bytes (HALF: 2, FLOAT: 4), little-endian or native-endian.
+#[inline]
+fn sample(t: SampleType, b: &[u8], le: bool) -> f32 {
+    match (t, b) {
+        (SampleType::F16, &[a, c]) => {
+            f16::from_bits(if le { u16::from_le_bytes([a, c]) } else { u16::from_ne_bytes([a, c]) }).to_f32()
+        }
+        (SampleType::F32, &[a, c, d, e]) => {
+            if le {
+                f32::from_le_bytes([a, c, d, e])
+            } else {
+                f32::from_ne_bytes([a, c, d, e])
+            }
+        }
+        _ => 0.0,
+    }
+}
+
+/// Copies line-interleaved block bytes (each line: each channel's `w` samples) into `out`.
+#[allow(clippy::too_many_arguments)]
+fn scatter_lines(
+    bytes: &[u8],
+    types: &[SampleType],
+    slots: &[Option<usize>],
+    w: usize,
+    h: usize,
+    nc: usize,
+    out: &mut [f32],
+    le: bool,
+) -> usize {
+    let mut bad = 0;
+    let mut at = 0;
+    for row in 0..h {
+        let line = &mut out[row * w * nc..(row + 1) * w * nc];
+        for (&t, &slot) in types.iter().zip(slots) {
+            let sb = t.bytes_per_sample();
+            let src = &bytes[at..at + w * sb];
+            at += w * sb;
+            if let Some(k) = slot {
+                for (d, s) in line.iter_mut().skip(k).step_by(nc).zip(src.chunks_exact(sb)) {
+                    *d = sample(t, s, le);
+                    bad += usize::from(!d.is_finite());
+                }
+            }
+        }
+    }
+    bad
+}
+
+/// Copies PIZ's planar 16-bit words (channel after channel, line after line; 32-bit samples as low, high words)
+/// into `out`.
+fn scatter_planes(
+    words: &[u16],
+    types: &[SampleType],
+    slots: &[Option<usize>],
+    w: usize,
+    h: usize,
+    nc: usize,
+    out: &mut [f32],
+) -> usize {
+    let mut bad = 0;
+    let mut start = 0;
+    let mut tmp = vec![0f32; w];
+    for (&t, &slot) in types.iter().zip(slots) {
+        let size = t.bytes_per_sample() / 2;
+        let plane = &words[start..start + w * h * size];
+        start += w * h * size;
+        let Some(k) = slot else { continue };
+        for (row, src) in plane.chunks_exact(w * size).enumerate() {
+            let line = out[row * w * nc..(row + 1) * w * nc].iter_mut().skip(k).step_by(nc);
+            match t {
+                SampleType::F16 => {
+                    // One line at a time through the half crate's slice conversion (F16C where present).
+                    src.reinterpret_cast::<f16>().convert_to_f32_slice(&mut tmp);
+                    for (d, &v) in line.zip(&tmp) {
+                        *d = v;
+                        bad += usize::from(!v.is_finite());
+                    }
+                }
+                SampleType::F32 => {
+                    for (d, s) in line.zip(src.chunks_exact(2)) {
+                        *d = f32::from_bits(u32::from(s[0]) | u32::from(s[1]) << 16);
+                        bad += usize::from(!d.is_finite());
+                    }
+                }
+                SampleType::U32 => {}
+            }
+        }
+    }
+    bad
+}
