@@ -55,7 +55,9 @@ pub(crate) struct Piz {
     long: Vec<(u32, Code)>,
     bitmap: Vec<u8>,
     /// Reverse look-up: wavelet-domain value → 16-bit sample (`reverseLutFromBitmap`).
-    lut: Vec<u16>,
+    /// Entries past the block's values are 0, as in OpenEXR; `lut_len` is how many were set.
+    lut: Box<[u16; U16_RANGE]>,
+    lut_len: usize,
     /// The decoded block, channel after channel, each channel's lines one after another.
     out: Vec<u16>,
 }
@@ -67,7 +69,8 @@ impl Piz {
             dec: vec![0; DEC_SIZE],
             long: Vec::new(),
             bitmap: vec![0; BITMAP_SIZE],
-            lut: Vec::with_capacity(U16_RANGE),
+            lut: Box::new([0; U16_RANGE]),
+            lut_len: 0,
             out: Vec::new(),
         }
     }
@@ -120,7 +123,7 @@ impl Piz {
             start += n;
         }
         for v in out.iter_mut() {
-            *v = self.lut.get(usize::from(*v)).copied().unwrap_or(0);
+            *v = self.lut[usize::from(*v)];
         }
         self.out = out;
         Ok(&self.out)
@@ -128,18 +131,26 @@ impl Piz {
 
     /// `reverseLutFromBitmap`: the sorted values present (0 always), returning the largest wavelet-domain value.
     fn reverse_lut(&mut self, min_nz: usize, max_nz: usize) -> u16 {
-        self.lut.clear();
-        self.lut.push(0);
+        let mut k = 1;
+        self.lut[0] = 0;
         if min_nz <= max_nz {
             for (b, &byte) in self.bitmap.iter().enumerate().take(max_nz + 1).skip(min_nz) {
                 let mut bits = if b == 0 { byte & !1 } else { byte };
                 while bits != 0 {
-                    self.lut.push((b * 8) as u16 | bits.trailing_zeros() as u16);
+                    // At most 2^16 - 1 values besides 0: k stays below U16_RANGE.
+                    if let Some(slot) = self.lut.get_mut(k) {
+                        *slot = (b * 8) as u16 | bits.trailing_zeros() as u16;
+                    }
+                    k += 1;
                     bits &= bits - 1;
                 }
             }
         }
-        (self.lut.len() - 1) as u16
+        if let Some(stale) = self.lut.get_mut(k..self.lut_len) {
+            stale.fill(0);
+        }
+        self.lut_len = k;
+        (k - 1) as u16
     }
 
     /// `hufUncompress`: the 20-byte header (im, iM, table length, bit count, 0), the packed code lengths, the bits.
@@ -241,12 +252,10 @@ impl Piz {
             } else if l > 0 {
                 let start = (c << (DEC_BITS - l)) as usize;
                 let slots = self.dec.get_mut(start..start + (1 << (DEC_BITS - l))).ok_or(INVALID_TABLE_ENTRY)?;
-                for s in slots {
-                    if *s != 0 {
-                        return Err(INVALID_TABLE_ENTRY);
-                    }
-                    *s = (l << LEN_SHIFT) | sym;
+                if slots.iter().any(|&s| s != 0) {
+                    return Err(INVALID_TABLE_ENTRY);
                 }
+                slots.fill((l << LEN_SHIFT) | sym);
             }
         }
         // Symbols stay in ascending order within a prefix (a stable sort), as OpenEXR appends them.
@@ -269,8 +278,10 @@ impl Piz {
     fn decode(&self, input: &[u8], nbits: usize, rlc: u32, out: &mut [u16]) -> Result<()> {
         let mut s = Bits { input, pos: 0, c: 0, lc: 0 };
         let mut n = 0usize;
+        // OpenEXR reads a byte and decodes while 14 bits are buffered; reading up to 7 bytes at once and decoding
+        // the same way gives the same codes (only the low `lc` bits of `c` are ever used).
         while s.pos < input.len() {
-            s.byte()?;
+            s.refill()?;
             while s.lc >= DEC_BITS {
                 let e = self.dec[((s.c >> (s.lc - DEC_BITS)) & DEC_MASK) as usize];
                 let sym = if e & LONG == 0 {
@@ -332,6 +343,22 @@ struct Bits<'a> {
 }
 
 impl Bits<'_> {
+    /// Buffers 1 to 7 more bytes (at least one; as many as fit in 64 bits where 8 remain).
+    #[inline]
+    fn refill(&mut self) -> Result<()> {
+        match self.input.get(self.pos..self.pos + 8) {
+            Some(b) if self.lc <= 56 - 8 => {
+                let k = (63 - self.lc) / 8;
+                let v = u64::from_be_bytes([b[0], b[1], b[2], b[3], b[4], b[5], b[6], b[7]]);
+                self.c = (self.c << (8 * k)) | (v >> (64 - 8 * k));
+                self.pos += k as usize;
+                self.lc += 8 * k;
+                Ok(())
+            }
+            _ => self.byte(),
+        }
+    }
+
     #[inline]
     fn byte(&mut self) -> Result<()> {
         let b = *self.input.get(self.pos).ok_or(NOT_ENOUGH_DATA)?;
