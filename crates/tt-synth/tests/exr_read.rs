@@ -18,9 +18,12 @@ fn synth_exr_folder_reads_as_the_exr_crate_reads_it() {
             ..WriteOptions::new(views.clone(), lights.clone())
         };
         write_set(&synth, &dir, &opts).unwrap();
+        // The images lie one folder down (one folder per view).
         let mut files: Vec<_> = std::fs::read_dir(&dir)
             .unwrap()
             .map(|e| e.unwrap().path())
+            .filter(|p| p.is_dir())
+            .flat_map(|d| std::fs::read_dir(d).unwrap().map(|e| e.unwrap().path()))
             .filter(|p| p.extension().is_some_and(|e| e == "exr"))
             .collect();
         files.sort();
