@@ -96,10 +96,12 @@ fn the_streamed_fit_gives_the_in_memory_model_and_leaves_no_cache() {
 
 /// Truncates an image after its first bytes, so that its header reads and its pixels do not.
 fn damage(set: &Path) -> String {
+    // `tt synth` writes one folder per view (UBO naming).
     let mut files: Vec<PathBuf> = std::fs::read_dir(set)
         .unwrap()
         .flatten()
-        .map(|e| e.path())
+        .filter(|e| e.path().is_dir())
+        .flat_map(|d| std::fs::read_dir(d.path()).unwrap().flatten().map(|e| e.path()))
         .filter(|p| p.extension().is_some_and(|e| e == "png"))
         .collect();
     files.sort();
@@ -117,7 +119,7 @@ fn a_failed_streamed_fit_leaves_no_cache_and_no_model() {
     let cache = t.path().join("cache");
     std::fs::create_dir(&cache).unwrap();
     let out = t.path().join("m.safetensors");
-    let o = tt(&["--memory", BUDGET, "fit", s(&set), "-o", s(&out), "--cache-dir", s(&cache)]);
+    let o = tt(&["--memory", BUDGET, "fit", s(&set), "-o", s(&out), "--cache-dir", s(&cache), "--illum-rank", "4"]);
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(!o.status.success() && err.contains(&victim) && !err.contains("panicked"), "{err}");
     assert!(files_in(&cache).is_empty(), "cache left behind: {:?}", files_in(&cache));

@@ -360,7 +360,7 @@ mod tests {
                 }
             }
         }
-        assert!(cache.read_block(50, 54, &mut vec![0f32; 48]).is_err());
+        assert!(cache.read_block(50, 54, &mut [0f32; 48]).is_err());
     }
 
     #[test]
