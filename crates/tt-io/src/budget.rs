@@ -319,10 +319,19 @@ pub struct CachePlan {
     /// Bytes of decoded images held at once while the cache is written.
     pub gather: u64,
     /// The streamed fit's estimated peak bytes: the larger of the cache write (the gathered images and the
-    /// decoders' buffers) and the fit (the basis, held until it is saved, and every thread's texel block).
+    /// decoders' buffers) and the fit (every thread's texel block, and one piece of the basis, which is written to
+    /// the model file as it is computed).
     pub peak: u64,
-    /// Of `peak`, the basis (texels × basis vectors per texel × 4).
+    /// The basis (texels × basis vectors per texel × 4), written to the model file piece by piece.
     pub basis: u64,
+    /// Bytes of the basis computed and written at a time ([`basis_piece_bytes`]).
+    pub piece: u64,
+}
+
+/// Bytes of the basis a streamed fit computes and writes to the model file at a time: an eighth of the memory
+/// budget, between 1 MiB and 256 MiB.
+pub fn basis_piece_bytes(budget: &MemoryBudget) -> u64 {
+    (budget.bytes() / 8).clamp(1 << 20, 256 << 20)
 }
 
 /// The texels per block of a Gram pass over a streamed source, which sizes each thread's block buffer.
@@ -332,8 +341,8 @@ const STREAM_CHUNK_TEXELS: u64 = 4096;
 const STREAM_SCRATCH_BYTES: u64 = 16 << 20;
 
 /// Chooses the fit's path before any pixel is decoded: in memory when its peak fits `budget`, else streamed from
-/// a cache in `cache_dir` when the streamed fit's peak ([`CachePlan::peak`], the basis of `basis_per_texel`
-/// vectors per texel included) fits the budget and the cache fits `free` bytes (the disk's free space, `None`
+/// a cache in `cache_dir` when the streamed fit's peak ([`CachePlan::peak`], with one piece of the basis of
+/// `basis_per_texel` vectors per texel) fits the budget and the cache fits `free` bytes (the disk's free space, `None`
 /// when unknown: not checked). Otherwise one error saying what needs how much.
 pub fn choose_fit_path(
     need: &FitNeed,
@@ -352,18 +361,20 @@ pub fn choose_fit_path(
     // image per thread beside them.
     let gather = (budget.bytes() / 2).clamp(image, need.tensor.max(image));
     let write = gather.saturating_add(threads.saturating_mul(2).saturating_mul(image));
-    // The fit: the basis, and per thread a Gram chunk of all images with the cache's read buffer beside it, plus
-    // the projected passes' scratch (at most 16 MiB per thread in tt-core, and no more than the data).
+    // The fit: one piece of the basis, and per thread a Gram chunk of all images with the cache's read buffer
+    // beside it, plus the projected passes' scratch (at most 16 MiB per thread in tt-core, and no more than the
+    // data).
     let basis = texels.saturating_mul(basis_per_texel as u64).saturating_mul(4);
+    let piece = basis.min(basis_piece_bytes(budget));
     let block = images.saturating_mul(texels.min(STREAM_CHUNK_TEXELS)).saturating_mul(4);
     let scratch = STREAM_SCRATCH_BYTES.min(need.tensor);
     let per_thread = block.saturating_mul(2).saturating_add(scratch);
-    let fit = basis.saturating_add(threads.saturating_mul(per_thread));
+    let fit = piece.saturating_add(threads.saturating_mul(per_thread));
     let peak = write.max(fit);
     if peak > budget.bytes() {
         return Err(BudgetError {
             what: format!(
-                "{} needs {} in memory, and streamed from an on-disk cache (a basis of {}) it",
+                "{} needs {} in memory, and streamed from an on-disk cache (its basis of {} written as computed) it",
                 need.what(),
                 human(need.peak),
                 human(basis)
@@ -385,7 +396,7 @@ pub fn choose_fit_path(
             free,
         });
     }
-    Ok(FitPath::Cache(CachePlan { dir: cache_dir.to_path_buf(), bytes: need.tensor, gather, peak, basis }))
+    Ok(FitPath::Cache(CachePlan { dir: cache_dir.to_path_buf(), bytes: need.tensor, gather, peak, basis, piece }))
 }
 
 /// The bytes an unprivileged process may still write on the disk of `dir` (`statvfs`: available blocks × fragment

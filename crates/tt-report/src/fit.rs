@@ -3,7 +3,6 @@
 
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
-use std::sync::Mutex;
 use std::time::Instant;
 
 use tt_core::fit::{compress, decompose_source, fit_source, FitOptions, FitStage};
@@ -254,8 +253,7 @@ pub(crate) fn save_fit(
 /// Bytes of the basis a streamed fit computes and writes at a time: an eighth of the memory budget, at most
 /// 256 MiB (the tensortextures_basis_into piece).
 fn basis_piece_bytes() -> usize {
-    let budget = tt_io::budget::process_budget().bytes() / 8;
-    budget.clamp(1 << 20, 256 << 20) as usize
+    budget::basis_piece_bytes(&budget::process_budget()) as usize
 }
 
 /// A fit whose basis went straight into the model file: the model as loaded back from it (the basis memory-mapped,
@@ -485,43 +483,38 @@ fn fit_cached(
     let timed = Timed { blocks: &cd.cache, nanos: AtomicU64::new(0) };
     let blocks = BlockSource::new(&timed);
     let opts = FitOptions { ranks, max_iter: job.hooi.max_iter, tol: job.hooi.tol };
-    let grams_done = Mutex::new(None);
     progress.begin("Gram matrices and N-mode SVD (streamed from the on-disk cache)", None);
-    let fit_start = Instant::now();
-    let fit = fit_source(Source::Blocks(&blocks), &Dataset::MODES, &opts, &|s: FitStage| {
-        if matches!(s, FitStage::NModeSvd) {
-            if let Ok(mut g) = grams_done.lock() {
-                *g = Some(fit_start.elapsed().as_secs_f64());
-            }
-        }
-        progress.message(&stage_message(s));
-    });
-    let fit = ended(progress, fit)?;
-    let decode_threads = timed.nanos.load(Ordering::Relaxed) as f64 / 1e9;
-    // The cache is removed before the basis is saved: its disk space is the output's.
-    drop(blocks);
-    let cache::CachedDataset { cache, lights, views, format, ignored, colour_space, .. } = cd;
-    drop(cache);
-    let timings = fit.timings;
-    let mut model = fit.into_model(format, vec![(ILLUM.to_string(), lights), (VIEW.to_string(), views)])?;
+    let cache::CachedDataset { lights, views, format, ignored, colour_space, .. } = &cd;
     let extra = vec![
         ("ignored_files".into(), ignored.to_string()),
         (tt_io::colour::COLOUR_SPACE_KEY.into(), colour_space.name().into()),
     ];
-    save_fit(&mut model, job, start, extra, progress)?;
+    let directions = vec![(ILLUM.to_string(), lights.clone()), (VIEW.to_string(), views.clone())];
+    // The basis (eq. 7) is computed from the cache and written to the model file piece by piece, so neither the
+    // data nor the basis is ever held; the cache is deleted when `cd` drops, after the basis.
+    let fit =
+        fit_to_file(Source::Blocks(&blocks), &Dataset::MODES, &opts, *format, directions, job, start, extra, progress);
+    let fit = fit?;
+    let decode_threads = timed.nanos.load(Ordering::Relaxed) as f64 / 1e9;
+    let ignored = *ignored;
+    drop(blocks);
+    drop(cd);
     let stages = StageSeconds {
         load: Some(load_s),
-        decompose: timings.decompose,
-        basis: Some(timings.basis),
-        grams: grams_done.into_inner().unwrap_or(None),
+        decompose: fit.decompose,
+        basis: Some(fit.basis),
+        grams: fit.grams,
         decode_threads: Some(decode_threads),
     };
+    let model = fit.model;
     let mut s = ModelSummary::of(&model, &job.output, start.elapsed().as_secs_f64(), stages);
     s.ignored_files = Some(ignored);
     s.data_path = Some(format!(
-        "streamed from an on-disk cache at {} ({}, deleted after the fit; streamed peak about {})",
+        "streamed from an on-disk cache at {} ({}, deleted after the fit), the basis ({}) written as computed; \
+         streamed peak about {}",
         cache_path.display(),
         budget::human(plan.bytes),
+        budget::human(plan.basis),
         budget::human(plan.peak)
     ));
     Ok(s)
