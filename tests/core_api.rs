@@ -133,7 +133,7 @@ fn mode_matrix_views_share_the_column_major_storage() {
         }
     }
     let dirs: Vec<Direction> = (0..5).map(|k| Direction::from_degrees(10.0 * k as f64, 0.0).unwrap()).collect();
-    let m = FactorMode { name: VIEW.into(), directions: dirs.clone(), u: u.clone(), sigma: vec![] };
+    let m = FactorMode { name: VIEW.into(), directions: dirs.clone(), u: u.clone(), sigma: vec![], merges: vec![] };
     assert_eq!(m.u_view().as_ptr(), m.u.as_ptr());
 
     // A column-major ndarray hands over its buffer; a row-major one is copied with the same entries.

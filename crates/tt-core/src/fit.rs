@@ -116,6 +116,7 @@ impl Fit {
                 directions: directions.unwrap_or_default(),
                 u,
                 sigma,
+                merges: Vec::new(),
             })
             .collect();
         let model = TensorTexture { format, modes, basis: self.basis, stats: self.stats };
@@ -217,7 +218,13 @@ pub fn compress(
                     up.column_mut(c).neg_mut();
                 }
             }
-            FactorMode { name: m.name.clone(), directions: m.directions.clone(), u, sigma: m.sigma.clone() }
+            FactorMode {
+                name: m.name.clone(),
+                directions: m.directions.clone(),
+                u,
+                sigma: m.sigma.clone(),
+                merges: m.merges.clone(),
+            }
         })
         .collect::<Vec<_>>();
     let basis = tensortextures_basis(src, &rot)?;

@@ -83,7 +83,7 @@ pub mod unfold;
 pub use direction::Direction;
 pub use error::{Result, TtError};
 pub use mode::Ranks;
-pub use model::{Basis, BasisValues, FactorMode, FitStats, ImageFormat, TensorTexture, ValueEncoding};
+pub use model::{Basis, BasisValues, FactorMode, FitStats, ImageFormat, MergedMode, TensorTexture, ValueEncoding};
 /// The ndarray version the array conversions use.
 pub use ndarray;
 pub use source::{BlockSource, Source, TexelBlocks};

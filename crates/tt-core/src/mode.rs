@@ -26,6 +26,20 @@ pub const ILLUM: &str = "illum";
 /// mode matrix is Û_view (paper §3).
 pub const VIEW: &str = "view";
 
+/// Separates the merged modes' names in a joint mode's name: `illum*view` ([`joint_name`]).
+pub const JOINT_SEPARATOR: char = '*';
+
+/// The name of the joint mode merging the modes `names` (in data-tensor order): their names joined by
+/// [`JOINT_SEPARATOR`].
+///
+/// ```
+/// use tt_core::mode::{joint_name, ILLUM, VIEW};
+/// assert_eq!(joint_name(&[ILLUM, VIEW]), "illum*view");
+/// ```
+pub fn joint_name<S: AsRef<str>>(names: &[S]) -> String {
+    names.iter().map(|n| n.as_ref()).collect::<Vec<_>>().join(&JOINT_SEPARATOR.to_string())
+}
+
 /// Per-mode ranks R_n keyed by mode name, in the order given. Modes not named keep their full size (no
 /// truncation). Resolving checks the names: an unknown or repeated name is a typed error, never a silent
 /// positional match.

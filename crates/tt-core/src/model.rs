@@ -74,21 +74,68 @@ impl ImageFormat {
     }
 }
 
-/// One factor mode of the model (for the paper: illumination or view).
+/// One of the data-tensor modes a joint mode merges ([`FactorMode::merges`]), with its sampled directions.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MergedMode {
+    /// The merged mode's name ([`crate::mode::ILLUM`], [`crate::mode::VIEW`]).
+    pub name: String,
+    /// Its sampled directions, in data-tensor order.
+    pub directions: Vec<Direction>,
+}
+
+/// One factor mode of the model (for the paper: illumination or view), or a **joint** mode that merges several
+/// data-tensor modes into one (PCA, the paper's Fig. 8 baseline: the single mode `illum*view`).
+///
+/// A joint mode's rows are the samples of its merged modes in the data tensor's flat order
+/// ([`crate::tensor::flat_index`] over the merged modes' sizes, the last fastest): for `illum*view`, the sample of
+/// light `il` and view `iv` is row `il · n_view + iv`. With one joint mode of rank K the model is the PCA of the
+/// images: `u` holds the K principal coefficient vectors (orthonormal columns, the right singular vectors of
+/// D_(texel)) and the basis the K eigentextures scaled by their singular values, so `basis × u[row]ᵀ` is the
+/// image of that sample (eq. 8 with one mode).
 #[derive(Debug, Clone, PartialEq)]
 pub struct FactorMode {
-    /// The mode's name: [`crate::mode::ILLUM`] and [`crate::mode::VIEW`] for a BTF.
+    /// The mode's name: [`crate::mode::ILLUM`] and [`crate::mode::VIEW`] for a BTF; for a joint mode the merged
+    /// modes' names joined by [`crate::mode::JOINT_SEPARATOR`] (`illum*view`, [`crate::mode::joint_name`]).
     pub name: String,
-    /// The sampled direction of each row of `u` (one per index of this mode in the data tensor).
+    /// The sampled direction of each row of `u` (one per index of this mode in the data tensor). Empty for a joint
+    /// mode, whose rows are (light, view) pairs: their directions are those of [`FactorMode::merges`].
     pub directions: Vec<Direction>,
     /// The (truncated) mode matrix Û_n, `samples × rank`, with orthonormal columns. Its rows are the
     /// representation vectors of the sampled directions (paper §3).
     pub u: DMatrix<f64>,
     /// All singular values σ_n,k of this mode from the N-mode SVD, descending (not only the kept ones).
     pub sigma: Vec<f64>,
+    /// Empty for a plain mode. For a joint mode, the data-tensor modes it merges, in data-tensor order, with
+    /// their directions; `∏ merges[m].directions.len()` is the number of rows of `u`.
+    pub merges: Vec<MergedMode>,
 }
 
 impl FactorMode {
+    /// True for a joint mode (one that merges several data-tensor modes, [`FactorMode::merges`]).
+    pub fn is_joint(&self) -> bool {
+        !self.merges.is_empty()
+    }
+
+    /// The named direction lists this mode carries: `[(name, directions)]` for a plain mode, one per merged mode
+    /// for a joint one. These are the `directions.NAME` tensors of a model file.
+    pub fn direction_lists(&self) -> Vec<(&str, &[Direction])> {
+        if self.is_joint() {
+            self.merges.iter().map(|m| (m.name.as_str(), m.directions.as_slice())).collect()
+        } else {
+            vec![(self.name.as_str(), self.directions.as_slice())]
+        }
+    }
+
+    /// The row of `u` for the sample with index `idx[m]` in each merged mode `m` (for a plain mode, `idx = [i]`
+    /// gives row `i`); `None` when `idx` has the wrong length or an index is out of range.
+    pub fn row_of(&self, idx: &[usize]) -> Option<usize> {
+        let dims: Vec<usize> = self.direction_lists().iter().map(|(_, d)| d.len()).collect();
+        if idx.len() != dims.len() || idx.iter().zip(&dims).any(|(&i, &d)| i >= d) {
+            return None;
+        }
+        Some(crate::tensor::flat_index(&dims, idx))
+    }
+
     /// The kept rank R_n (columns of `u`).
     pub fn rank(&self) -> usize {
         self.u.ncols()
@@ -112,7 +159,7 @@ impl FactorMode {
         u: Array2<f64>,
         sigma: Vec<f64>,
     ) -> Result<Self> {
-        Ok(Self { name: name.into(), directions, u: matrix_from_array(u)?, sigma })
+        Ok(Self { name: name.into(), directions, u: matrix_from_array(u)?, sigma, merges: Vec::new() })
     }
 
     /// Û_n as an ndarray view, rows = samples, columns = rank, over the matrix's own column-major storage (no copy;
@@ -401,10 +448,22 @@ impl TensorTexture {
         self.modes.iter().map(|m| (m.name.as_str(), m.rank())).collect()
     }
 
+    /// True when the model is a PCA of the images: a single joint mode ([`FactorMode::merges`]).
+    pub fn is_pca(&self) -> bool {
+        self.modes.len() == 1 && self.modes[0].is_joint()
+    }
+
     /// Checks that every part agrees with every other: unique mode names, texel counts, ranks, direction counts,
-    /// finiteness.
+    /// joint modes (named after their merged modes, which cover exactly their rows), finiteness.
     pub fn validate(&self) -> Result<()> {
         crate::mode::check_names(&self.modes.iter().map(|m| m.name.as_str()).collect::<Vec<_>>())?;
+        // Every direction list (a plain mode's, or each merged mode's) has its own name.
+        let lists: Vec<&str> =
+            self.modes.iter().flat_map(|m| m.direction_lists().into_iter().map(|(n, _)| n)).collect();
+        crate::mode::check_names(&lists)?;
+        for m in &self.modes {
+            check_joint(m)?;
+        }
         if self.format.texels() != self.basis.texels() {
             return Err(TtError::Shape {
                 arg: "format",
@@ -437,7 +496,7 @@ impl TensorTexture {
                     ),
                 });
             }
-            if m.directions.len() != m.samples() {
+            if !m.is_joint() && m.directions.len() != m.samples() {
                 return Err(TtError::Shape {
                     arg: "modes",
                     detail: format!(
@@ -455,4 +514,54 @@ impl TensorTexture {
         }
         Ok(())
     }
+}
+
+/// A plain mode's name holds no [`crate::mode::JOINT_SEPARATOR`]; a joint mode is named after its merged modes (at
+/// least two, each with directions), holds no direction list of its own, and has one row per combination of
+/// their samples.
+fn check_joint(m: &FactorMode) -> Result<()> {
+    use crate::mode::{joint_name, JOINT_SEPARATOR};
+    let bad = |detail: String| Err(TtError::Invalid { arg: "modes", detail });
+    if !m.is_joint() {
+        if m.name.contains(JOINT_SEPARATOR) {
+            return bad(format!("mode {:?} is named like a joint mode but merges no modes", m.name));
+        }
+        return Ok(());
+    }
+    if m.merges.len() < 2 {
+        return bad(format!("joint mode {:?} merges {} mode(s); it needs at least 2", m.name, m.merges.len()));
+    }
+    if let Some(x) = m.merges.iter().find(|x| x.name.contains(JOINT_SEPARATOR) || x.name.contains(',')) {
+        return bad(format!("merged mode name {:?} of {:?} holds a `{JOINT_SEPARATOR}` or `,`", x.name, m.name));
+    }
+    let names: Vec<&str> = m.merges.iter().map(|x| x.name.as_str()).collect();
+    if m.name != joint_name(&names) {
+        return bad(format!(
+            "joint mode {:?} must be named {:?} after the modes it merges",
+            m.name,
+            joint_name(&names)
+        ));
+    }
+    if !m.directions.is_empty() {
+        return bad(format!(
+            "joint mode {:?} holds {} directions of its own (they belong to its merged modes)",
+            m.name,
+            m.directions.len()
+        ));
+    }
+    let sizes: Vec<usize> = m.merges.iter().map(|x| x.directions.len()).collect();
+    let samples = sizes.iter().try_fold(1usize, |a, &d| a.checked_mul(d));
+    if samples != Some(m.samples()) {
+        return Err(TtError::Shape {
+            arg: "modes",
+            detail: format!(
+                "joint mode {:?} has {} rows, but its merged modes' {} directions make {}",
+                m.name,
+                m.samples(),
+                sizes.iter().map(|s| s.to_string()).collect::<Vec<_>>().join(" × "),
+                samples.map_or("an overflowing count".into(), |s| s.to_string())
+            ),
+        });
+    }
+    Ok(())
 }

@@ -4,16 +4,27 @@
 //! PCA of the images is the SVD of the texel-mode unfolding D_(texel) (T × I·V, eq. 5's U_texel). As in footnote 3,
 //! the small (I·V) × (I·V) image Gram D_(texel)ᵀ D_(texel) gives the right singular vectors V and σ² without ever
 //! forming U_texel; a k-term reconstruction of image j is D_(texel) V_k V_kᵀ e_j.
+//!
+//! As a renderable model ([`fit_pca`], [`pca_model`]) PCA is the merged-mode case of the N-mode model: the data
+//! tensor with its factor modes merged into one joint mode `illum*view` ([`FactorMode::merges`]) has the single
+//! mode matrix V_k (`samples × k`) and the basis T = D ×₁ V_kᵀ = D_(texel) V_k (`texels × k`, the eigentextures
+//! scaled by their singular values), so `T · V_k[j]ᵀ` is the k-term reconstruction of image j.
 
 use faer::linalg::matmul::matmul;
 use faer::{Accum, Mat, MatRef, Par};
 use nalgebra::DMatrix;
 use rayon::prelude::*;
 
-use crate::eig::sym_eig;
+use crate::basis::tensortextures_basis;
+use crate::eig::{canonical_signs, sym_eig};
 use crate::error::{Result, TtError};
-use crate::model::{Basis, BasisValues};
-use crate::tensor::DataTensor;
+use crate::fit::{fit_source, FitOptions, FitStage, Timings};
+use crate::hooi::{hooi, HooiOptions};
+use crate::hosvd::nmode_svd;
+use crate::mode::{joint_name, Ranks};
+use crate::model::{Basis, BasisValues, FactorMode, FitStats, ImageFormat, MergedMode, TensorTexture};
+use crate::source::Source;
+use crate::tensor::{multi_index, DataTensor};
 
 /// The PCA of the sample images.
 #[derive(Debug, Clone)]
@@ -163,4 +174,119 @@ impl Pca {
         });
         Ok(out)
     }
+}
+
+/// Fits the PCA of the sample images of `d` as a model with one joint mode of `k` basis images (see the module
+/// docs): the modes of `d` (in data-tensor order, for a BTF `[illum, view]`) are merged into the joint mode
+/// named after them, whose row `flat_index([il, iv])` is the coefficient vector of that sample.
+///
+/// `merges` names each factor mode of `d` with its sampled directions (their counts must be `d`'s factor sizes).
+/// The data tensor is taken by value and viewed with its factor modes merged, without a copy. Errors with
+/// [`TtError::Rank`] (naming the joint mode) for `k = 0` or `k` above the number of samples.
+pub fn fit_pca(
+    d: DataTensor,
+    merges: Vec<MergedMode>,
+    format: ImageFormat,
+    k: usize,
+    progress: &(dyn Fn(FitStage) + Sync),
+) -> Result<(TensorTexture, Timings)> {
+    let sizes: Vec<usize> = merges.iter().map(|m| m.directions.len()).collect();
+    if sizes != d.factor_dims() {
+        return Err(TtError::Shape {
+            arg: "merges",
+            detail: format!("directions for modes of sizes {sizes:?}, but the data's are {:?}", d.factor_dims()),
+        });
+    }
+    let name = joint_name(&merges.iter().map(|m| m.name.as_str()).collect::<Vec<_>>());
+    let (texels, images) = (d.texels(), d.images());
+    // The same memory with one factor mode of all the samples (flat index, the last mode fastest).
+    let joint = DataTensor::from_vec(d.into_vec(), texels, &[images])?;
+    let opts = FitOptions { ranks: Ranks::new().with(name.clone(), k), ..FitOptions::default() };
+    let mut fit = fit_source(Source::Data(&joint), &[name.as_str()], &opts, progress)?;
+    let (Some(u), Some(sigma)) = (fit.u.pop(), fit.svd.sigma.pop()) else {
+        return Err(TtError::Shape { arg: "fit", detail: "a one-mode fit returned no mode matrix".into() });
+    };
+    let mode = FactorMode { name, directions: Vec::new(), u, sigma, merges };
+    let model = TensorTexture { format, modes: vec![mode], basis: fit.basis, stats: fit.stats };
+    model.validate()?;
+    Ok((model, fit.timings))
+}
+
+/// The PCA with `k` basis images of the images a stored model represents, as a one-joint-mode model, without the
+/// original images (`tt compress --method pca`).
+///
+/// The model's image (i_1, …, i_N) is T · x with x = Û_1[i_1] ⊗ ⋯ ⊗ Û_N[i_N], so its images are T Xᵀ with
+/// X = Û_1 ⊗ ⋯ ⊗ Û_N (orthonormal columns). With the SVD of the basis unfolded as one mode, T = (T U') U'ᵀ
+/// (U' the top-k right singular vectors, from the N-mode SVD of T with its modes merged), the PCA of T Xᵀ has the
+/// mode matrix C = X U' and the basis T U'. For a full-rank model this is exactly the PCA of the data; in general
+/// its error is the model's plus that of the truncation (orthogonality, as in [`crate::fit::compress`]). A joint
+/// mode of the input (a PCA model) is merged as its own merged modes.
+pub fn pca_model(
+    model: &TensorTexture,
+    k: usize,
+    hooi_opts: &HooiOptions,
+    progress: &(dyn Fn(FitStage) + Sync),
+) -> Result<TensorTexture> {
+    model.validate()?;
+    let merges: Vec<MergedMode> = model
+        .modes
+        .iter()
+        .flat_map(|m| {
+            m.direction_lists().into_iter().map(|(n, d)| MergedMode { name: n.to_string(), directions: d.to_vec() })
+        })
+        .collect();
+    let name = joint_name(&merges.iter().map(|m| m.name.as_str()).collect::<Vec<_>>());
+    let p = model.basis.per_texel();
+    // The basis with its factor modes merged into one: the same values (texel-major, flat rank index).
+    let merged = Basis::new(model.basis.texels(), vec![p], model.basis.values().clone())?;
+    let src = Source::Basis(&merged);
+    let ranks = Ranks::new().with(name.clone(), k).resolve(&[name.as_str()], &[p]).map_err(|e| match e {
+        TtError::Rank { mode, name, rank, .. } => {
+            let samples: usize = model.modes.iter().map(|m| m.samples()).product();
+            TtError::Rank { mode, name, rank, max: p.min(samples) }
+        }
+        e => e,
+    })?;
+    let svd = nmode_svd(src)?;
+    progress(FitStage::NModeSvd);
+    let tr = hooi(src, &svd, &ranks, hooi_opts)?;
+    progress(FitStage::Truncated { iterations: tr.iterations, error_sq: tr.error_sq });
+    let mut up = tr.u.into_iter().next().unwrap_or_else(|| DMatrix::zeros(p, 0));
+    let x = kron_rows(&model.modes);
+    let mut c = &x * &up;
+    for (col, flipped) in canonical_signs(&mut c).into_iter().enumerate() {
+        if flipped {
+            up.column_mut(col).neg_mut();
+        }
+    }
+    let basis = tensortextures_basis(src, std::slice::from_ref(&up))?;
+    progress(FitStage::Basis);
+    let stats = FitStats {
+        data_norm_sq: model.stats.data_norm_sq,
+        error_sq: model.stats.error_sq + tr.error_sq,
+        error_bound_sq: model.stats.error_sq + svd.error_bound_sq(&ranks),
+        iterations: 0,
+    };
+    let sigma = svd.sigma.into_iter().next().unwrap_or_default();
+    let mode = FactorMode { name, directions: Vec::new(), u: c, sigma, merges };
+    let out = TensorTexture { format: model.format, modes: vec![mode], basis, stats };
+    out.validate()?;
+    Ok(out)
+}
+
+/// X = Û_1 ⊗ ⋯ ⊗ Û_N (`∏ samples × ∏ ranks`), rows and columns in flat (row-major) order: row j holds the
+/// coefficients `Û_1[i_1] ⊗ ⋯ ⊗ Û_N[i_N]` that eq. (8) contracts the basis with for sample j.
+fn kron_rows(modes: &[FactorMode]) -> DMatrix<f64> {
+    let samples: Vec<usize> = modes.iter().map(|m| m.samples()).collect();
+    let ranks: Vec<usize> = modes.iter().map(|m| m.rank()).collect();
+    let (s, p): (usize, usize) = (samples.iter().product(), ranks.iter().product());
+    let mut x = DMatrix::zeros(s, p);
+    for j in 0..s {
+        let i = multi_index(&samples, j);
+        for c in 0..p {
+            let r = multi_index(&ranks, c);
+            x[(j, c)] = modes.iter().zip(i.iter().zip(&r)).map(|(m, (&a, &b))| m.u[(a, b)]).product();
+        }
+    }
+    x
 }

@@ -30,6 +30,7 @@ fn fixture(f16_basis: bool) -> TensorTexture {
             directions: dirs.iter().map(|&(t, p)| Direction::from_degrees(t, p).unwrap()).collect(),
             u: DMatrix::from_fn(samples, rank, |i, j| ((i * 7 + j * 3) as f64 * 0.37).sin()),
             sigma: (0..samples).map(|i| 10.0 / (i + 1) as f64).collect(),
+            merges: vec![],
         }
     };
     let format = ImageFormat { width: 3, height: 2, channels: 3, encoding: ValueEncoding::Unorm16, linearized: true };

@@ -42,6 +42,7 @@ fn mode(name: &str, dirs_deg: &[(f64, f64)], rank: usize, rng: &mut Rng) -> Fact
         directions: dirs_deg.iter().map(|&(t, p)| Direction::from_degrees(t, p).unwrap()).collect(),
         u: orthonormal(samples, rank, rng),
         sigma,
+        merges: vec![],
     }
 }
 

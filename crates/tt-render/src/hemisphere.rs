@@ -778,7 +778,7 @@ mod tests {
     fn mode_of(dirs: &[Direction], f: impl Fn([f64; 3]) -> [f64; 3]) -> FactorMode {
         let rows: Vec<[f64; 3]> = dirs.iter().map(|d| f(d.to_unit())).collect();
         let u = DMatrix::from_fn(dirs.len(), 3, |i, r| rows[i][r]);
-        FactorMode { name: "view".into(), directions: dirs.to_vec(), u, sigma: vec![3.0, 2.0, 1.0] }
+        FactorMode { name: "view".into(), directions: dirs.to_vec(), u, sigma: vec![3.0, 2.0, 1.0], merges: vec![] }
     }
 
     #[test]

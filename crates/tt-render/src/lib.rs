@@ -37,6 +37,7 @@
 //!     directions: dirs.clone(),
 //!     u: DMatrix::identity(n, n),
 //!     sigma: vec![1.0; n],
+//!     merges: vec![],
 //! };
 //! let model = TensorTexture {
 //!     format: ImageFormat { width: 2, height: 2, channels: 1, encoding: ValueEncoding::Float, linearized: false },

@@ -1,6 +1,10 @@
 //! Planar rendering (eq. 8): d = T ×₂ lᵀ ×₃ vᵀ with l, v the interpolated representation vectors of the light and
-//! view directions.
+//! view directions; for a PCA model (one joint `illum*view` mode), d = T c with c the blend of the sampled
+//! coefficient vectors by the product of the light and view weights.
 
+use std::borrow::Cow;
+
+use nalgebra::DMatrix;
 use tt_core::contract::{contract_weights, kron};
 use tt_core::mode::{ILLUM, VIEW};
 use tt_core::{Direction, FactorMode, TensorTexture};
@@ -8,13 +12,27 @@ use tt_core::{Direction, FactorMode, TensorTexture};
 use crate::error::{RenderError, Result};
 use crate::hemisphere::{representation_into, Hemisphere, Hint, Interp, Weights};
 
-/// A renderer for a two-mode (`illum`, `view`) TensorTexture: both hemispheres are triangulated once.
+/// How the model's modes give the contraction weights of a (view, light) pair.
+#[derive(Debug, Clone)]
+enum Layout {
+    /// Two modes (TensorTextures): w = l ⊗ v in the model's mode order (eq. 8); the indices of `illum` and `view`.
+    Pair { illum: usize, view: usize },
+    /// One joint mode merging `illum` and `view` (PCA): w = Σ_il Σ_iv w_l(il) · w_v(iv) · C[il·ls + iv·vs], with C
+    /// the joint mode matrix held row-major in f64 (`rows`, `samples × rank`).
+    Joint { light_stride: usize, view_stride: usize, rank: usize, rows: Vec<f64> },
+}
+
+/// A renderer for a two-mode (`illum`, `view`) TensorTexture, or for a PCA model whose one joint mode merges
+/// `illum` and `view` ([`tt_core::FactorMode::merges`]): both hemispheres are triangulated once.
 #[derive(Debug, Clone)]
 pub struct Renderer<'a> {
     model: &'a TensorTexture,
     interp: Interp,
-    illum: usize,
-    view: usize,
+    layout: Layout,
+    /// The light and view modes: the model's own for a pair; for a joint mode its unfoldings (see
+    /// [`Renderer::illum_mode`]).
+    illum_mode: Cow<'a, FactorMode>,
+    view_mode: Cow<'a, FactorMode>,
     light_hemi: Hemisphere,
     view_hemi: Hemisphere,
     /// What [`Interp::Auto`] stands for on the light and view modes ([`Hemisphere::choose`]).
@@ -33,24 +51,96 @@ fn hemisphere(mode: &FactorMode) -> Result<Hemisphere> {
     Hemisphere::new(&mode.directions).map_err(|source| RenderError::Hemisphere { mode: mode.name.clone(), source })
 }
 
+/// The unfolding of a two-mode joint mode matrix C along merged mode `f` (0 or 1), as a plain mode named after it:
+/// row i (a sample of that mode) holds C[row(i, j), k] at column `j · rank + k` for each sample j of the other
+/// mode, and σ_k at that column. Its leave-one-out error ([`Hemisphere::loo_error`]) is then the render energy
+/// of predicting every image of a held-out sample (the PCA basis has orthogonal columns of norm σ_k), the
+/// quantity [`Interp::Auto`] minimises for TensorTextures.
+fn unfolding(joint: &FactorMode, f: usize) -> FactorMode {
+    let dims: Vec<usize> = joint.merges.iter().map(|m| m.directions.len()).collect();
+    let (n, other, rank) = (dims[f], dims[1 - f], joint.rank());
+    let row = |i: usize, j: usize| if f == 0 { i * dims[1] + j } else { j * dims[1] + i };
+    let u = DMatrix::from_fn(n, other * rank, |i, c| joint.u[(row(i, c / rank), c % rank)]);
+    let sigma = (0..other * rank).map(|c| joint.sigma.get(c % rank).copied().unwrap_or(1.0)).collect();
+    let m = &joint.merges[f];
+    FactorMode { name: m.name.clone(), directions: m.directions.clone(), u, sigma, merges: Vec::new() }
+}
+
+/// The layout of `model` and its light and view modes (see [`Layout`]).
+fn layout(model: &TensorTexture) -> Result<(Layout, Cow<'_, FactorMode>, Cow<'_, FactorMode>)> {
+    if let [joint] = &model.modes[..] {
+        if joint.is_joint() {
+            let merged = || joint.merges.iter().map(|m| m.name.as_str()).collect::<Vec<_>>().join(", ");
+            let find = |name: &'static str| {
+                joint.merges.iter().position(|m| m.name == name).ok_or_else(|| RenderError::MissingMode {
+                    name,
+                    available: format!("{} (merged in `{}`)", merged(), joint.name),
+                })
+            };
+            let (il, iv) = (find(ILLUM)?, find(VIEW)?);
+            if joint.merges.len() != 2 {
+                return Err(RenderError::UnsupportedModes { count: joint.merges.len() });
+            }
+            let dims: Vec<usize> = joint.merges.iter().map(|m| m.directions.len()).collect();
+            let strides = [dims[1], 1];
+            let rank = joint.rank();
+            let rows =
+                (0..joint.samples()).flat_map(|r| (0..rank).map(move |k| (r, k))).map(|rk| joint.u[rk]).collect();
+            let layout = Layout::Joint { light_stride: strides[il], view_stride: strides[iv], rank, rows };
+            return Ok((layout, Cow::Owned(unfolding(joint, il)), Cow::Owned(unfolding(joint, iv))));
+        }
+    }
+    let illum = find_mode(model, ILLUM)?;
+    let view = find_mode(model, VIEW)?;
+    if model.modes.len() != 2 {
+        return Err(RenderError::UnsupportedModes { count: model.modes.len() });
+    }
+    Ok((Layout::Pair { illum, view }, Cow::Borrowed(&model.modes[illum]), Cow::Borrowed(&model.modes[view])))
+}
+
+/// Σ_il Σ_iv w_l(il) · w_v(iv) · C[il·ls + iv·vs, :] accumulated in f64 (a single pair of weights 1 reproduces the
+/// row bit for bit), into `out` (the joint mode's rank).
+fn blend_joint(layout: &Layout, wv: &Weights, wl: &Weights, acc: &mut [f64], out: &mut [f32]) {
+    let Layout::Joint { light_stride, view_stride, rank, rows } = layout else { return };
+    let samples = rows.len() / (*rank).max(1);
+    acc.iter_mut().for_each(|a| *a = 0.0);
+    for &(il, a) in wl.entries() {
+        for &(iv, b) in wv.entries() {
+            let w = a * b;
+            let r = il * light_stride + iv * view_stride;
+            if w == 0.0 || r >= samples {
+                continue;
+            }
+            for (x, &c) in acc.iter_mut().zip(&rows[r * rank..(r + 1) * rank]) {
+                *x += w * c;
+            }
+        }
+    }
+    for (o, &a) in out.iter_mut().zip(acc.iter()) {
+        *o = a as f32;
+    }
+}
+
 impl<'a> Renderer<'a> {
-    /// Validates the model, finds the modes named `illum` and `view` and triangulates their sampled directions.
+    /// Validates the model, finds the modes named `illum` and `view` (two factor modes, or one joint mode merging
+    /// them: a PCA model) and triangulates their sampled directions.
     ///
-    /// Errors when the model is inconsistent, lacks either mode, has a number of factor modes other than 2 (use
-    /// `tt_core::contract::contract` with explicit coefficient vectors for those), or a mode's directions cannot be
-    /// triangulated.
+    /// Errors when the model is inconsistent, lacks either mode, has a number of factor modes other than 2 (or a
+    /// joint mode merging other than these 2; use `tt_core::contract::contract` with explicit coefficient
+    /// vectors for those), or a mode's directions cannot be triangulated.
     pub fn new(model: &'a TensorTexture, interp: Interp) -> Result<Self> {
         model.validate()?;
-        let illum = find_mode(model, ILLUM)?;
-        let view = find_mode(model, VIEW)?;
-        if model.modes.len() != 2 {
-            return Err(RenderError::UnsupportedModes { count: model.modes.len() });
-        }
-        let light_hemi = hemisphere(&model.modes[illum])?;
-        let view_hemi = hemisphere(&model.modes[view])?;
-        let auto_light = light_hemi.choose(&model.modes[illum]);
-        let auto_view = view_hemi.choose(&model.modes[view]);
-        Ok(Self { model, interp, illum, view, light_hemi, view_hemi, auto_light, auto_view })
+        let (layout, illum_mode, view_mode) = layout(model)?;
+        let light_hemi = hemisphere(&illum_mode)?;
+        let view_hemi = hemisphere(&view_mode)?;
+        let auto_light = light_hemi.choose(&illum_mode);
+        let auto_view = view_hemi.choose(&view_mode);
+        Ok(Self { model, interp, layout, illum_mode, view_mode, light_hemi, view_hemi, auto_light, auto_view })
+    }
+
+    /// True for a PCA model (one joint `illum*view` mode).
+    pub fn is_joint(&self) -> bool {
+        matches!(self.layout, Layout::Joint { .. })
     }
 
     /// The model rendered.
@@ -72,14 +162,15 @@ impl<'a> Renderer<'a> {
         }
     }
 
-    /// The illumination mode.
+    /// The illumination mode. For a PCA model, the joint mode matrix unfolded along the light samples (row il
+    /// holds the coefficient vectors of every view under light il; its directions are the light directions).
     pub fn illum_mode(&self) -> &FactorMode {
-        &self.model.modes[self.illum]
+        &self.illum_mode
     }
 
-    /// The view mode.
+    /// The view mode (for a PCA model, the joint mode matrix unfolded along the view samples).
     pub fn view_mode(&self) -> &FactorMode {
-        &self.model.modes[self.view]
+        &self.view_mode
     }
 
     /// The hemisphere of the sampled light directions.
@@ -99,19 +190,26 @@ impl<'a> Renderer<'a> {
     }
 
     /// The representation vectors `(v, l)` of a (view, light) pair (rows of Û_view and Û_illum blended with the
-    /// interpolation weights, paper §4).
+    /// interpolation weights, paper §4). A PCA model has no separate vectors: it gives its joint coefficient
+    /// vector ([`Renderer::contraction_weights`]) and an empty one.
     pub fn coefficients(&self, view: Direction, light: Direction, interp: Interp) -> (Vec<f32>, Vec<f32>) {
         let (wv, wl) = self.lookup(view, light, interp);
+        if let Layout::Joint { rank, .. } = self.layout {
+            let mut c = vec![0.0f32; rank];
+            blend_joint(&self.layout, &wv, &wl, &mut vec![0.0; rank], &mut c);
+            return (c, Vec::new());
+        }
         (self.view_hemi.representation(self.view_mode(), &wv), self.light_hemi.representation(self.illum_mode(), &wl))
     }
 
-    /// The contraction weights w = l ⊗ v of eq. (8) (in the model's mode order) for a (view, light) pair.
+    /// The contraction weights of eq. (8) for a (view, light) pair: w = l ⊗ v in the model's mode order; for a PCA
+    /// model the product-weight blend Σ_il Σ_iv w_l(il) · w_v(iv) · C[row(il, iv)] of its coefficient vectors.
     pub fn contraction_weights(&self, view: Direction, light: Direction, interp: Interp) -> Vec<f32> {
         let (v, l) = self.coefficients(view, light, interp);
-        if self.illum < self.view {
-            kron(&[&l, &v])
-        } else {
-            kron(&[&v, &l])
+        match self.layout {
+            Layout::Joint { .. } => v,
+            Layout::Pair { illum, view } if illum < view => kron(&[&l, &v]),
+            Layout::Pair { .. } => kron(&[&v, &l]),
         }
     }
 
@@ -132,15 +230,21 @@ impl<'a> Renderer<'a> {
 
     /// Per-row scratch state for many lookups in a row (curved surfaces): hints plus representation buffers.
     pub(crate) fn scratch(&self) -> Scratch {
-        let ri = self.illum_mode().rank();
-        let rv = self.view_mode().rank();
+        let (ri, rv, p) = match self.layout {
+            Layout::Pair { .. } => {
+                let (ri, rv) = (self.illum_mode().rank(), self.view_mode().rank());
+                (ri, rv, ri * rv)
+            }
+            Layout::Joint { rank, .. } => (0, 0, rank),
+        };
         Scratch {
             view_hint: Hint::default(),
             light_hint: Hint::default(),
             l: vec![0.0; ri],
             v: vec![0.0; rv],
-            w: vec![0.0; ri * rv],
-            texel: vec![0.0; ri * rv],
+            w: vec![0.0; p],
+            texel: vec![0.0; p],
+            acc: vec![0.0; if ri == 0 { p } else { 0 }],
         }
     }
 
@@ -149,9 +253,14 @@ impl<'a> Renderer<'a> {
         let (iv, il) = self.resolve(interp);
         let wv = self.view_hemi.weights_with_hint(view, iv, &mut s.view_hint);
         let wl = self.light_hemi.weights_with_hint(light, il, &mut s.light_hint);
+        if let Layout::Joint { .. } = self.layout {
+            blend_joint(&self.layout, &wv, &wl, &mut s.acc, &mut s.w);
+            return;
+        }
         representation_into(self.view_mode(), &wv, &mut s.v);
         representation_into(self.illum_mode(), &wl, &mut s.l);
-        let (first, second) = if self.illum < self.view { (&s.l, &s.v) } else { (&s.v, &s.l) };
+        let light_first = matches!(self.layout, Layout::Pair { illum, view } if illum < view);
+        let (first, second) = if light_first { (&s.l, &s.v) } else { (&s.v, &s.l) };
         let n2 = second.len();
         for (a, &x) in first.iter().enumerate() {
             for (b, &y) in second.iter().enumerate() {
@@ -169,4 +278,6 @@ pub(crate) struct Scratch {
     pub(crate) v: Vec<f32>,
     pub(crate) w: Vec<f32>,
     pub(crate) texel: Vec<f32>,
+    /// The f64 accumulator of a PCA model's blend.
+    pub(crate) acc: Vec<f64>,
 }

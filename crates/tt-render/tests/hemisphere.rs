@@ -38,8 +38,13 @@ fn queries() -> Vec<Direction> {
 fn sampled_direction_returns_its_own_row_exactly() {
     let dirs = lights();
     let h = Hemisphere::new(&dirs).unwrap();
-    let mode =
-        FactorMode { name: ILLUM.into(), directions: dirs.clone(), u: orthonormal(dirs.len(), 6), sigma: vec![] };
+    let mode = FactorMode {
+        name: ILLUM.into(),
+        directions: dirs.clone(),
+        u: orthonormal(dirs.len(), 6),
+        sigma: vec![],
+        merges: vec![],
+    };
     for interp in ALL {
         for (i, &d) in dirs.iter().enumerate() {
             let w = h.weights(d, interp);

@@ -164,6 +164,7 @@ fn models_with_other_than_two_modes_are_refused() {
         directions: vec![deg(0.0, 0.0), deg(10.0, 0.0)],
         u: DMatrix::identity(2, 2),
         sigma: vec![1.0; 2],
+        merges: vec![],
     };
     m3.modes.push(time);
     let ranks = vec![m.modes[0].rank(), m.modes[1].rank(), 2];

@@ -24,6 +24,7 @@
 //!     directions: dirs.clone(),
 //!     u: DMatrix::identity(4, 4),
 //!     sigma: vec![1.0; 4],
+//!     merges: vec![],
 //! };
 //! let model = TensorTexture {
 //!     format: ImageFormat { width: 2, height: 2, channels: 1, encoding: ValueEncoding::Float, linearized: false },

@@ -12,8 +12,9 @@ use nalgebra::DMatrix;
 use rayon::prelude::*;
 use safetensors::tensor::TensorInfo;
 use safetensors::{Dtype, SafeTensorError, SafeTensors};
+use tt_core::mode::JOINT_SEPARATOR;
 use tt_core::{
-    Basis, BasisValues, Direction, FactorMode, FitStats, ImageFormat, TensorTexture, TtError, ValueEncoding,
+    Basis, BasisValues, Direction, FactorMode, FitStats, ImageFormat, MergedMode, TensorTexture, TtError, ValueEncoding,
 };
 
 use super::checksum::{checksum, chunk_hashes, dtype_name, scan_basis, Digest};
@@ -213,9 +214,20 @@ pub fn load_model(path: &Path) -> Result<LoadedModel, ModelFileError> {
     }
 
     // Tensors: exactly the expected set.
+    // A joint mode `a*b` (PCA) has `u.a*b` and `sigma.a*b`, and the directions of the modes it merges.
+    let merged_names = |n: &str| -> Vec<String> { n.split(JOINT_SEPARATOR).map(str::to_string).collect() };
     let mut expected: Vec<String> = vec!["basis".into()];
     for n in &mode_names {
-        expected.extend([format!("u.{n}"), format!("sigma.{n}"), format!("directions.{n}")]);
+        expected.extend([format!("u.{n}"), format!("sigma.{n}")]);
+        for list in merged_names(n) {
+            if list.is_empty() || expected.contains(&format!("directions.{list}")) {
+                return Err(bad_meta(
+                    KEY_MODES,
+                    format!("{modes_str:?}: {n:?} names the directions of {list:?} twice or empty"),
+                ));
+            }
+            expected.push(format!("directions.{list}"));
+        }
     }
     let infos = st_meta.tensors();
     let mut unexpected: Vec<&String> = infos.keys().filter(|k| !expected.contains(k)).collect();
@@ -286,25 +298,62 @@ pub fn load_model(path: &Path) -> Result<LoadedModel, ModelFileError> {
         finite(&sname, &sigma)?;
         digest(&sname, info, data, None);
 
-        let dname = format!("directions.{n}");
-        let (info, data) = tensor(&dname, &[Dtype::F64])?;
-        if info.shape[..] != [samples, 2] {
-            return Err(tensor_err(&dname, format!("shape {:?}, expected [{samples}, 2]", info.shape)));
+        if rank > samples {
+            return Err(tensor_err(
+                &uname,
+                format!("rank {rank} exceeds its {samples} samples (shape {:?})", info.shape),
+            ));
         }
-        let dvals = decode_f64(data);
-        finite(&dname, &dvals)?;
-        digest(&dname, info, data, None);
-        let mut directions = Vec::with_capacity(samples);
-        for (i, pair) in dvals.chunks_exact(2).enumerate() {
-            let (theta, phi) = (pair[0], pair[1]);
-            if !(0.0..90.0).contains(&theta) {
-                return Err(tensor_err(&dname, format!("row {i}: θ = {theta}° is outside [0°, 90°)")));
+
+        let lists = merged_names(n);
+        let joint = lists.len() > 1;
+        let mut merges = Vec::with_capacity(lists.len());
+        for list in &lists {
+            let dname = format!("directions.{list}");
+            let (info, data) = tensor(&dname, &[Dtype::F64])?;
+            match info.shape[..] {
+                [s, 2] if joint && s > 0 => {}
+                [s, 2] if s == samples => {}
+                _ if joint => {
+                    return Err(tensor_err(&dname, format!("shape {:?}, expected [directions, 2]", info.shape)));
+                }
+                _ => return Err(tensor_err(&dname, format!("shape {:?}, expected [{samples}, 2]", info.shape))),
             }
-            let d = Direction::new(theta.to_radians(), phi.to_radians())
-                .map_err(|e| tensor_err(&dname, format!("row {i}: {e}")))?;
-            directions.push(d);
+            let dvals = decode_f64(data);
+            finite(&dname, &dvals)?;
+            digest(&dname, info, data, None);
+            let mut directions = Vec::with_capacity(dvals.len() / 2);
+            for (i, pair) in dvals.chunks_exact(2).enumerate() {
+                let (theta, phi) = (pair[0], pair[1]);
+                if !(0.0..90.0).contains(&theta) {
+                    return Err(tensor_err(&dname, format!("row {i}: θ = {theta}° is outside [0°, 90°)")));
+                }
+                let d = Direction::new(theta.to_radians(), phi.to_radians())
+                    .map_err(|e| tensor_err(&dname, format!("row {i}: {e}")))?;
+                directions.push(d);
+            }
+            merges.push(MergedMode { name: list.clone(), directions });
         }
-        modes.push(FactorMode { name: n.to_string(), directions, u, sigma });
+        if !joint {
+            let directions = merges.pop().map(|m| m.directions).unwrap_or_default();
+            modes.push(FactorMode { name: n.to_string(), directions, u, sigma, merges: Vec::new() });
+            continue;
+        }
+        // The joint mode's rows are every combination of its merged modes' samples.
+        let sizes: Vec<usize> = merges.iter().map(|m| m.directions.len()).collect();
+        let covered = sizes.iter().try_fold(1usize, |a, &d| a.checked_mul(d));
+        if covered != Some(samples) {
+            let sizes: Vec<String> = sizes.iter().map(|s| s.to_string()).collect();
+            return Err(tensor_err(
+                &uname,
+                format!(
+                    "{samples} rows, but the joint mode {n:?} covers {} = {} samples",
+                    sizes.join(" × "),
+                    covered.map_or("overflow".into(), |c| c.to_string())
+                ),
+            ));
+        }
+        modes.push(FactorMode { name: n.to_string(), directions: Vec::new(), u, sigma, merges });
     }
 
     let (binfo, bdata) = tensor("basis", &[Dtype::F32, Dtype::F16])?;

@@ -121,12 +121,15 @@ pub fn save_model(model: &TensorTexture, path: &Path, extra: &ModelMeta) -> Resu
                 m.samples()
             )));
         }
-        for (i, d) in m.directions.iter().enumerate() {
-            if !(d.theta.is_finite() && (0.0..std::f64::consts::FRAC_PI_2).contains(&d.theta) && d.phi.is_finite()) {
-                return Err(invalid(format!(
-                    "mode {} direction {i}: θ={} rad, φ={} rad is not a direction above the surface",
-                    m.name, d.theta, d.phi
-                )));
+        for (list, dirs) in m.direction_lists() {
+            for (i, d) in dirs.iter().enumerate() {
+                if !(d.theta.is_finite() && (0.0..std::f64::consts::FRAC_PI_2).contains(&d.theta) && d.phi.is_finite())
+                {
+                    return Err(invalid(format!(
+                        "mode {list} direction {i}: θ={} rad, φ={} rad is not a direction above the surface",
+                        d.theta, d.phi
+                    )));
+                }
             }
         }
     }
@@ -177,11 +180,14 @@ pub fn save_model(model: &TensorTexture, path: &Path, extra: &ModelMeta) -> Resu
             format!("sigma.{}", m.name),
             TensorBytes { dtype: Dtype::F64, shape: vec![m.sigma.len()], bytes: sigma.into() },
         ));
-        let dirs = f64_bytes(m.directions.iter().flat_map(|d| [rad_to_deg_exact(d.theta), rad_to_deg_exact(d.phi)]));
-        tensors.push((
-            format!("directions.{}", m.name),
-            TensorBytes { dtype: Dtype::F64, shape: vec![m.directions.len(), 2], bytes: dirs.into() },
-        ));
+        // A plain mode's directions, or each merged mode's for a joint mode (`directions.illum`, `directions.view`).
+        for (list, d) in m.direction_lists() {
+            let dirs = f64_bytes(d.iter().flat_map(|d| [rad_to_deg_exact(d.theta), rad_to_deg_exact(d.phi)]));
+            tensors.push((
+                format!("directions.{list}"),
+                TensorBytes { dtype: Dtype::F64, shape: vec![d.len(), 2], bytes: dirs.into() },
+            ));
+        }
     }
     let (basis_dtype, basis_bytes) = match model.basis.values() {
         BasisValues::F32(v) => (Dtype::F32, f32_bytes(v.as_ref().as_ref())),

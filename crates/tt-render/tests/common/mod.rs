@@ -69,6 +69,7 @@ pub fn identity_model(
         directions: dirs.to_vec(),
         u: DMatrix::identity(dirs.len(), dirs.len()),
         sigma: vec![1.0; dirs.len()],
+        merges: vec![],
     };
     TensorTexture {
         format: ImageFormat { width, height, channels, encoding: ValueEncoding::Float, linearized: false },
