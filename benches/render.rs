@@ -35,7 +35,13 @@ fn mode(name: &str, rank: usize) -> FactorMode {
     let dirs = tt_synth::bonn_directions();
     let n = dirs.len();
     let q = DMatrix::<f64>::from_fn(n, rank, |i, j| ((i * 7 + j * 13) % 17) as f64 - 8.0).qr().q();
-    FactorMode { name: name.into(), directions: dirs, u: q.columns(0, rank).into_owned(), sigma: vec![1.0; n], merges: vec![] }
+    FactorMode {
+        name: name.into(),
+        directions: dirs,
+        u: q.columns(0, rank).into_owned(),
+        sigma: vec![1.0; n],
+        merges: vec![],
+    }
 }
 
 fn model() -> TensorTexture {

@@ -195,6 +195,15 @@ pub fn info_json(i: &ModelInfo) -> Json {
                 ("directions", Json::from(m.directions)),
                 ("rank", Json::from(m.rank)),
                 ("sigma", Json::from(m.sigma.clone())),
+                (
+                    "merges",
+                    Json::Arr(
+                        m.merges
+                            .iter()
+                            .map(|(n, d)| Json::obj([("name", Json::from(n.as_str())), ("directions", Json::from(*d))]))
+                            .collect(),
+                    ),
+                ),
             ])
         })
         .collect();
@@ -210,6 +219,7 @@ pub fn info_json(i: &ModelInfo) -> Json {
         ("channels", Json::from(f.channels)),
         ("encoding", Json::from(f.encoding.name())),
         ("linearized", Json::from(f.linearized)),
+        ("method", Json::from(i.method)),
         ("basis", Json::from(i.basis)),
         ("basis_dtype", Json::from(i.basis_dtype)),
         ("images", Json::from(i.images)),
@@ -251,6 +261,11 @@ pub fn info(i: &ModelInfo, as_json: bool) {
         let described = tt_io::colour::ColourSpace::from_name(c).map_or(c.as_str(), |cs| cs.describe());
         say(format_args!("  colour space  {described}"));
     }
+    if i.method == "pca" {
+        say(format_args!("  method        PCA (eigentextures), K = {} basis images", i.basis));
+    } else {
+        say(format_args!("  method        TensorTextures"));
+    }
     say(format_args!(
         "  basis         {} vectors ({}), {:.1}% compression of {} images",
         i.basis,
@@ -264,6 +279,19 @@ pub fn info(i: &ModelInfo, as_json: bool) {
     ));
     for m in &i.modes {
         let shown: Vec<String> = m.sigma.iter().take(8).map(|s| format!("{s:.4}")).collect();
+        if !m.merges.is_empty() {
+            let merged: Vec<String> = m.merges.iter().map(|(n, d)| format!("{d} {n}")).collect();
+            say(format_args!(
+                "  mode {} (joint: {} directions = {} samples), rank {}, σ = {}{}",
+                m.name,
+                merged.join(" × "),
+                m.directions,
+                m.rank,
+                shown.join(" "),
+                if m.sigma.len() > 8 { " …" } else { "" }
+            ));
+            continue;
+        }
         say(format_args!(
             "  mode {:<8} {} directions, rank {}, σ = {}{}",
             m.name,

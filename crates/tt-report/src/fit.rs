@@ -352,6 +352,8 @@ pub struct ModeInfo {
     pub rank: usize,
     /// Its singular values, largest first.
     pub sigma: Vec<f64>,
+    /// For a joint mode (PCA), the modes it merges with their direction counts; empty otherwise.
+    pub merges: Vec<(String, usize)>,
 }
 
 /// A model file's description (`tt info`).
@@ -385,6 +387,8 @@ pub struct ModelInfo {
     pub rms: f64,
     /// HOOI sweeps of the fit.
     pub iterations: usize,
+    /// `tensortextures`, or `pca` for a model of one joint mode.
+    pub method: &'static str,
     /// The modes, in stored order.
     pub modes: Vec<ModeInfo>,
     /// The colour space recorded at fit time (`None` for files written before it was recorded).
@@ -411,6 +415,7 @@ pub fn describe(path: &Path) -> Result<ModelInfo> {
         error_bound: m.stats.rel_error_bound(),
         rms: model_rms_unit(m) * m.format.encoding.scale(),
         iterations: m.stats.iterations,
+        method: if m.is_pca() { "pca" } else { "tensortextures" },
         colour_space: lm.meta.extra.iter().find(|(k, _)| k == tt_io::colour::COLOUR_SPACE_KEY).map(|(_, v)| v.clone()),
         modes: m
             .modes
@@ -420,6 +425,7 @@ pub fn describe(path: &Path) -> Result<ModelInfo> {
                 directions: md.samples(),
                 rank: md.rank(),
                 sigma: md.sigma.clone(),
+                merges: md.merges.iter().map(|x| (x.name.clone(), x.directions.len())).collect(),
             })
             .collect(),
     })

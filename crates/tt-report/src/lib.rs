@@ -31,6 +31,7 @@ pub mod fig8;
 pub mod fit;
 pub mod json;
 pub mod metrics;
+pub mod pca;
 pub mod plot;
 pub mod progress;
 pub mod render;

@@ -5,8 +5,9 @@ use std::path::PathBuf;
 use anyhow::{bail, Result};
 use clap::Args;
 use tt_report::fit::{compress_model, CompressJob};
+use tt_report::pca::compress_model_pca;
 
-use super::{check_output_parent, job_error, ModelOptions};
+use super::{check_output_parent, job_error, Method, ModelOptions};
 use crate::progress::Bars;
 
 /// `tt compress`.
@@ -25,6 +26,10 @@ pub struct CompressArgs {
 /// Checks the arguments, compresses, and prints the summary.
 pub fn run(a: &CompressArgs, bars: &Bars) -> Result<()> {
     let o = &a.opts;
+    let method = o.method()?;
+    if method != Method::TensorTextures && a.report.is_some() {
+        bail!("--report compares TensorTextures with PCA itself; drop --method pca to write it");
+    }
     check_output_parent(&o.output, "-o")?;
     if let Some(r) = &a.report {
         if r.exists() && !r.is_dir() {
@@ -39,7 +44,11 @@ pub fn run(a: &CompressArgs, bars: &Bars) -> Result<()> {
         f16: o.f16,
         report: a.report.clone(),
     };
-    let s = compress_model(&job, bars).map_err(job_error)?;
+    let s = match method {
+        Method::Pca(k) => compress_model_pca(&job, k, bars),
+        Method::TensorTextures => compress_model(&job, bars),
+    };
+    let s = s.map_err(job_error)?;
     let heading = format!("compressed {} → {}", a.model.display(), o.output.display());
     crate::present::model_summary(&s, &heading, o.json);
     Ok(())

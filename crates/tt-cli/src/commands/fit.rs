@@ -2,12 +2,13 @@
 
 use std::path::PathBuf;
 
-use anyhow::Result;
+use anyhow::{bail, Result};
 use clap::Args;
 use tt_report::btf::fit_btf;
 use tt_report::fit::{fit_folder, FitJob};
+use tt_report::pca::fit_folder_pca;
 
-use super::{check_output_parent, job_error, ModelOptions};
+use super::{check_output_parent, job_error, Method, ModelOptions};
 use crate::progress::Bars;
 
 /// `tt fit`.
@@ -27,6 +28,7 @@ pub struct FitArgs {
 /// Checks the arguments, fits, and prints the summary.
 pub fn run(a: &FitArgs, bars: &Bars) -> Result<()> {
     let o = &a.opts;
+    let method = o.method()?;
     check_output_parent(&o.output, "-o")?;
     let job = FitJob {
         dir: a.dir.clone(),
@@ -36,7 +38,15 @@ pub fn run(a: &FitArgs, bars: &Bars) -> Result<()> {
         linearize: a.linearize,
         f16: o.f16,
     };
-    let s = if tt_io::btf::is_btf(&a.dir) { fit_btf(&job, bars) } else { fit_folder(&job, bars) };
+    let is_btf = tt_io::btf::is_btf(&a.dir);
+    let s = match method {
+        Method::Pca(_) if is_btf => {
+            bail!("--method pca fits a folder of images; for a .btf file, fit TensorTextures and run `tt compress --method pca` on the model ({})", a.dir.display())
+        }
+        Method::Pca(k) => fit_folder_pca(&job, k, bars),
+        Method::TensorTextures if is_btf => fit_btf(&job, bars),
+        Method::TensorTextures => fit_folder(&job, bars),
+    };
     let s = s.map_err(job_error)?;
     let heading = format!("fitted {} → {}", a.dir.display(), o.output.display());
     crate::present::model_summary(&s, &heading, o.json);

@@ -44,6 +44,34 @@ pub struct ModelOptions {
     /// Print one JSON object instead of text.
     #[arg(long)]
     pub json: bool,
+    /// The representation: TensorTextures (the default), or PCA of the images (eigentextures, one joint
+    /// `illum*view` mode, rendered by blending the sampled coefficient vectors with the product of the view and
+    /// light weights).
+    #[arg(long, value_enum, default_value_t = MethodArg::Tensortextures)]
+    pub method: MethodArg,
+    /// With `--method pca`: the number K of basis images (default: all of them).
+    #[arg(long)]
+    pub basis: Option<usize>,
+}
+
+/// `--method`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum MethodArg {
+    /// TensorTextures (the N-mode SVD, ranks by --illum-rank and --view-rank).
+    #[value(alias = "tt")]
+    Tensortextures,
+    /// PCA of the images (eigentextures), K basis images by --basis.
+    #[value(alias = "eigentextures")]
+    Pca,
+}
+
+/// The representation `--method` and `--basis` ask for, checked.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Method {
+    /// TensorTextures at the ranks of `--illum-rank` and `--view-rank`.
+    TensorTextures,
+    /// PCA with this many basis images (all when `None`).
+    Pca(Option<usize>),
 }
 
 impl ModelOptions {
@@ -51,6 +79,34 @@ impl ModelOptions {
     pub fn ranks(&self) -> Vec<(String, usize)> {
         let named = [(ILLUM, self.illum_rank), (VIEW, self.view_rank)];
         named.into_iter().filter_map(|(m, r)| r.map(|r| (m.to_string(), r))).collect()
+    }
+
+    /// The representation, after checking that `--basis` goes with `--method pca` and the rank flags without it.
+    pub fn method(&self) -> Result<Method> {
+        match self.method {
+            MethodArg::Pca => {
+                if let Some((flag, r)) = [("--illum-rank", self.illum_rank), ("--view-rank", self.view_rank)]
+                    .into_iter()
+                    .find_map(|(f, r)| r.map(|r| (f, r)))
+                {
+                    bail!(
+                        "--method pca has one basis count, --basis K; {flag} {r} sets a TensorTextures rank (drop it, \
+                         or drop --method pca)"
+                    );
+                }
+                if self.basis == Some(0) {
+                    bail!("the basis count must be at least 1 (--basis 0)");
+                }
+                Ok(Method::Pca(self.basis))
+            }
+            MethodArg::Tensortextures => match self.basis {
+                Some(k) => bail!(
+                    "--basis sets the number of PCA basis images and needs --method pca (--basis {k}); \
+                     TensorTextures takes --illum-rank and --view-rank"
+                ),
+                None => Ok(Method::TensorTextures),
+            },
+        }
     }
 
     /// HOOI's stopping rule, after checking `--tol`.
@@ -73,6 +129,13 @@ fn rank_flag(mode: &str) -> String {
 /// A job's error, with a rank error told in terms of its flag (`rank 22 is larger than … (--illum-rank 22)`).
 pub fn job_error(e: ReportError) -> anyhow::Error {
     match e {
+        // A joint mode (PCA) has one basis count, --basis.
+        ReportError::RankZero { mode } if mode.contains(tt_core::mode::JOINT_SEPARATOR) => {
+            anyhow::anyhow!("the basis count must be at least 1 (--basis 0)")
+        }
+        ReportError::RankTooLarge { mode, rank, limit } if mode.contains(tt_core::mode::JOINT_SEPARATOR) => {
+            anyhow::anyhow!("basis count {rank} is larger than {limit} (--basis {rank})")
+        }
         ReportError::RankZero { mode } => anyhow::anyhow!("rank must be at least 1 ({} 0)", rank_flag(&mode)),
         ReportError::RankTooLarge { mode, rank, limit } => {
             anyhow::anyhow!("rank {rank} is larger than {limit} ({} {rank})", rank_flag(&mode))

@@ -1,0 +1,110 @@
+//! PCA as a renderable model (`tt fit --method pca`, `tt compress --method pca`): the one-joint-mode model of
+//! [`tt_core::pca::fit_pca`] and [`tt_core::pca::pca_model`], with the same summary, saving and budget checks as
+//! the TensorTextures paths of [`crate::fit`].
+
+use std::time::Instant;
+
+use tt_core::mode::joint_name;
+use tt_core::pca::{fit_pca, pca_model};
+use tt_core::MergedMode;
+use tt_io::dataset::{self, Dataset, LoadOptions};
+use tt_io::model_file::{load_model, save_model};
+
+use crate::error::{ReportError, Result};
+use crate::fit::{ended, save_fit, stage_message, CompressJob, FitJob, ModelSummary, StageSeconds};
+use crate::metrics::images;
+use crate::progress::Progress;
+use crate::{ILLUM, TOOL_VERSION, VIEW};
+
+/// The joint mode of a BTF's PCA model, `illum*view`.
+pub fn joint_mode() -> String {
+    joint_name(&Dataset::MODES)
+}
+
+/// Checks a PCA basis count `k` against the `max` that `limit` describes; ranks by mode name have no meaning for
+/// one joint mode and are refused.
+fn check_basis(k: usize, max: usize, ranks: &[(String, usize)], limit: impl FnOnce() -> String) -> Result<()> {
+    let mode = joint_mode();
+    if let Some((name, _)) = ranks.first() {
+        return Err(ReportError::UnknownMode { mode: name.clone(), modes: mode });
+    }
+    match k {
+        0 => Err(ReportError::RankZero { mode }),
+        k if k > max => Err(ReportError::RankTooLarge { mode, rank: k, limit: limit() }),
+        _ => Ok(()),
+    }
+}
+
+/// Fits the PCA of a folder's images with `k` basis images (all of them when `None`) and saves it as a model with
+/// one joint `illum*view` mode. `k` is checked against the folder's image count before any pixel is decoded;
+/// `job.ranks` must be empty.
+pub fn fit_folder_pca(job: &FitJob, k: Option<usize>, progress: &dyn Progress) -> Result<ModelSummary> {
+    let start = Instant::now();
+    let need = tt_io::budget::check_fit(&job.dir, &tt_io::budget::process_budget())?;
+    let k = k.unwrap_or(need.images);
+    check_basis(k, need.images, &job.ranks, || format!("the {} images of the data", need.images))?;
+    progress.begin("decoding", Some(0));
+    let cb = |done: usize, total: usize| progress.count(done, total);
+    let ds = dataset::load(&job.dir, &LoadOptions { linearize: job.linearize, progress: Some(&cb) })?;
+    progress.end();
+    let load_s = start.elapsed().as_secs_f64();
+    progress.begin("image Gram and its eigenvectors", None);
+    let merges = vec![
+        MergedMode { name: ILLUM.to_string(), directions: ds.lights },
+        MergedMode { name: VIEW.to_string(), directions: ds.views },
+    ];
+    let fit = fit_pca(ds.tensor, merges, ds.format, k, &|s| progress.message(&stage_message(s)));
+    let (mut model, timings) = ended(progress, fit)?;
+    let extra = vec![
+        ("ignored_files".into(), ds.ignored.to_string()),
+        (tt_io::colour::COLOUR_SPACE_KEY.into(), ds.colour_space.name().into()),
+        ("method".into(), "pca".into()),
+    ];
+    save_fit(&mut model, job, start, extra, progress)?;
+    let stages = StageSeconds {
+        load: Some(load_s),
+        decompose: timings.decompose,
+        basis: Some(timings.basis),
+        ..Default::default()
+    };
+    let mut s = ModelSummary::of(&model, &job.output, start.elapsed().as_secs_f64(), stages);
+    s.ignored_files = Some(ds.ignored);
+    Ok(s)
+}
+
+/// The PCA with `k` basis images (when `None`, as many as the model's basis holds) of the images a stored model
+/// represents (a TensorTextures or a PCA model), saved as a one-joint-mode model. `job.ranks` must be empty and
+/// `job.report` unset.
+pub fn compress_model_pca(job: &CompressJob, k: Option<usize>, progress: &dyn Progress) -> Result<ModelSummary> {
+    let start = Instant::now();
+    let lm = load_model(&job.model)?;
+    let m = &lm.model;
+    let (p, samples) = (m.basis.per_texel(), images(m));
+    let max = p.min(samples);
+    let k = k.unwrap_or(max);
+    check_basis(k, max, &job.ranks, || format!("the {p} basis images of the model"))?;
+    if job.report.is_some() {
+        return Err(ReportError::Modes { path: job.model.clone() });
+    }
+    let basis_f32 = (m.basis.texels() as u64).saturating_mul(p as u64).saturating_mul(4);
+    tt_io::budget::process_budget()
+        .check(basis_f32.saturating_mul(2), || format!("compressing {}", job.model.display()))?;
+    progress.begin("SVD of the basis", None);
+    let t = Instant::now();
+    let out = pca_model(m, k, &job.hooi, &|s| progress.message(&stage_message(s)));
+    let mut out = ended(progress, out)?;
+    let decompose = t.elapsed().as_secs_f64();
+    if job.f16 {
+        out.basis = out.basis.to_f16();
+    }
+    let mut meta = lm.meta.clone();
+    meta.tool_version = TOOL_VERSION.to_string();
+    meta.extra.retain(|(k, _)| k != "compressed_from" && k != "method");
+    meta.extra.push(("compressed_from".into(), job.model.display().to_string()));
+    meta.extra.push(("method".into(), "pca".into()));
+    let saved = save_model(&out, &job.output, &meta);
+    progress.end();
+    saved?;
+    let stages = StageSeconds { decompose, ..Default::default() };
+    Ok(ModelSummary::of(&out, &job.output, start.elapsed().as_secs_f64(), stages))
+}
