@@ -120,6 +120,15 @@ impl Prepared {
     /// the model's, reduces it with `tt_core::fit::compress` (HOOI).
     pub fn new(model: Arc<TensorTexture>, ranks: &[usize]) -> Result<Self> {
         model.validate()?;
+        if model.is_pca() {
+            return Err(ViewError::Model {
+                detail: format!(
+                    "a PCA model (one joint `{}` mode) has no separate view and light coefficients for the viewer's \
+                     per-mode grids; render it with `tt render`",
+                    model.modes[0].name
+                ),
+            });
+        }
         let find = |name: &'static str| {
             model.mode_index(name).ok_or_else(|| ViewError::Model {
                 detail: format!(

@@ -11,6 +11,21 @@
 //! | `sigma.NAME`    | F64         | `[k_n]`, `k_n ≤ samples_n`    | the mode's singular values, descending          |
 //! | `directions.NAME` | F64       | `[samples_n, 2]`              | sample i's direction: θ, φ **in degrees**       |
 //!
+//! A **joint** mode merges several data-tensor modes into one (PCA, the paper's Fig. 8 baseline:
+//! [`tt_core::FactorMode::merges`]). It is named after them, joined by `*` (`illum*view`; no plain mode name holds a
+//! `*`), and for a PCA model it is the only mode (`modes` = `illum*view`):
+//!
+//! | tensor                  | dtype      | shape                 | contents                                            |
+//! |-------------------------|------------|-----------------------|-----------------------------------------------------|
+//! | `basis`                 | F32 or F16 | `[texels, K]`         | the K eigentextures scaled so that basis × u = image |
+//! | `u.illum*view`          | F64        | `[n_illum · n_view, K]` | the coefficient rows; light il, view iv at row `il · n_view + iv` (the data tensor's flat order) |
+//! | `sigma.illum*view`      | F64        | `[k]`, `k ≤ samples`  | the singular values of the images, descending       |
+//! | `directions.illum`, `directions.view` | F64 | `[n, 2]`       | the merged modes' directions, as above (no `directions.illum*view`) |
+//!
+//! Loading checks that `K ≤ samples`, that the rows of `u.NAME` are exactly the product of the merged modes'
+//! direction counts, and that every merged mode's `directions.*` is present, each failure a
+//! [`ModelFileError::Tensor`](super::ModelFileError::Tensor) naming the file and tensor.
+//!
 //! `texels = width · height · channels`, and texel `t = (row · width + col) · channels + c` with image row 0 at
 //! the top. θ is the polar angle from the surface normal, in `[0°, 90°)`; φ the azimuth counter-clockwise from
 //! the texture's +x axis (image columns), in `[0°, 360°)`. Degrees are for people reading the file; in code
@@ -44,10 +59,16 @@
 //! `directions.view`) is `d = T ×₂ Û_illum[il] ×₃ Û_view[iv]` (eq. 8). In Python (values on the model's scale:
 //! `[0, 1]` for 8/16-bit input, linear when `linearized` is `true`):
 //!
+//! A PCA model's image of that sample is `d = T · u.illum*view[il · n_view + iv]`. For either kind:
+//!
 //! ```python
 //! import numpy as np, safetensors, safetensors.numpy; p = "model.safetensors"
-//! m = safetensors.numpy.load_file(p); meta = safetensors.safe_open(p, "np").metadata()
-//! d = np.einsum('tij,i,j->t', m["basis"].astype(np.float64), m["u.illum"][il], m["u.view"][iv]).reshape(int(meta["height"]), int(meta["width"]), int(meta["channels"]))
+//! m = safetensors.numpy.load_file(p); meta = safetensors.safe_open(p, "np").metadata(); T = m["basis"].astype(np.float64)
+//! if meta["modes"] == "illum*view":  # PCA: one joint mode, row il · n_view + iv
+//!     d = T @ m["u.illum*view"][il * len(m["directions.view"]) + iv]
+//! else:                              # TensorTextures (modes=illum,view), eq. 8
+//!     d = np.einsum('tij,i,j->t', T, m["u.illum"][il], m["u.view"][iv])
+//! d = d.reshape(int(meta["height"]), int(meta["width"]), int(meta["channels"]))
 //! ```
 //!
 //! # Checksum
