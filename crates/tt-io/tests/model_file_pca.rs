@@ -67,7 +67,7 @@ fn a_pca_model_round_trips_with_both_direction_lists() {
     let st = SafeTensors::deserialize(&bytes).unwrap();
     let (_, md) = SafeTensors::read_metadata(&bytes).unwrap();
     assert_eq!(md.metadata().as_ref().unwrap()["modes"], "illum*view");
-    let mut names: Vec<String> = st.names().into_iter().cloned().collect();
+    let mut names: Vec<String> = st.names().into_iter().map(str::to_string).collect();
     names.sort();
     assert_eq!(names, ["basis", "directions.illum", "directions.view", "sigma.illum*view", "u.illum*view"]);
     assert_eq!(st.tensor("u.illum*view").unwrap().shape(), &[6, 4]);
@@ -137,6 +137,7 @@ fn damaged_joint_mode_files_give_typed_errors() {
     save();
     rewrite(&path, |t| {
         t.insert("u.illum*view".into(), (Dtype::F64, vec![5, 4], f64_bytes((0..20).map(|i| i as f64))));
+        t.insert("sigma.illum*view".into(), (Dtype::F64, vec![5], f64_bytes((0..5).map(|i| 5.0 - i as f64))));
         t.insert("basis".into(), (Dtype::F32, vec![TEXELS, 4], vec![0u8; TEXELS * 4 * 4]));
     });
     let (name, detail) = tensor_error(&path);
