@@ -134,6 +134,7 @@ fn factor_modes(
             directions: directions.unwrap_or_default(),
             u,
             sigma,
+            merges: Vec::new(),
         })
         .collect())
 }
@@ -266,7 +267,13 @@ pub fn compress(
                     up.column_mut(c).neg_mut();
                 }
             }
-            FactorMode { name: m.name.clone(), directions: m.directions.clone(), u, sigma: m.sigma.clone() }
+            FactorMode {
+                name: m.name.clone(),
+                directions: m.directions.clone(),
+                u,
+                sigma: m.sigma.clone(),
+                merges: m.merges.clone(),
+            }
         })
         .collect::<Vec<_>>();
     let basis = tensortextures_basis(src, &rot)?;

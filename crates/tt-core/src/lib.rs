@@ -84,7 +84,7 @@ pub use basis::BasisSink;
 pub use direction::Direction;
 pub use error::{Result, TtError};
 pub use mode::Ranks;
-pub use model::{Basis, BasisValues, FactorMode, FitStats, ImageFormat, TensorTexture, ValueEncoding};
+pub use model::{Basis, BasisValues, FactorMode, FitStats, ImageFormat, MergedMode, TensorTexture, ValueEncoding};
 /// The ndarray version the array conversions use.
 pub use ndarray;
 pub use source::{BlockSource, Source, TexelBlocks};

@@ -188,13 +188,17 @@ impl ModelWriter {
                     m.samples()
                 )));
             }
-            for (i, d) in m.directions.iter().enumerate() {
-                if !(d.theta.is_finite() && (0.0..std::f64::consts::FRAC_PI_2).contains(&d.theta) && d.phi.is_finite())
-                {
-                    return Err(invalid(format!(
-                        "mode {} direction {i}: θ={} rad, φ={} rad is not a direction above the surface",
-                        m.name, d.theta, d.phi
-                    )));
+            for (list, dirs) in m.direction_lists() {
+                for (i, d) in dirs.iter().enumerate() {
+                    if !(d.theta.is_finite()
+                        && (0.0..std::f64::consts::FRAC_PI_2).contains(&d.theta)
+                        && d.phi.is_finite())
+                    {
+                        return Err(invalid(format!(
+                            "mode {list} direction {i}: θ={} rad, φ={} rad is not a direction above the surface",
+                            d.theta, d.phi
+                        )));
+                    }
                 }
             }
         }
@@ -235,9 +239,11 @@ impl ModelWriter {
             let u = f64_bytes((0..rows).flat_map(|i| (0..cols).map(move |j| (i, j))).map(|ij| m.u[ij]));
             small.push((format!("u.{}", m.name), vec![rows, cols], u));
             small.push((format!("sigma.{}", m.name), vec![m.sigma.len()], f64_bytes(m.sigma.iter().copied())));
-            let dirs =
-                f64_bytes(m.directions.iter().flat_map(|d| [rad_to_deg_exact(d.theta), rad_to_deg_exact(d.phi)]));
-            small.push((format!("directions.{}", m.name), vec![m.directions.len(), 2], dirs));
+            // A plain mode's directions, or each merged mode's for a joint mode (`directions.illum`, `directions.view`).
+            for (list, d) in m.direction_lists() {
+                let dirs = f64_bytes(d.iter().flat_map(|d| [rad_to_deg_exact(d.theta), rad_to_deg_exact(d.phi)]));
+                small.push((format!("directions.{list}"), vec![d.len(), 2], dirs));
+            }
         }
         small.sort_by(|a, b| a.0.cmp(&b.0));
         let (basis_dtype, width) = match head.precision {
@@ -458,7 +464,7 @@ fn check_head(head: &ModelHead<'_>) -> tt_core::Result<()> {
                 detail: format!("mode {} ({}) has a {}×{} matrix", n, m.name, m.samples(), m.rank()),
             });
         }
-        if m.directions.len() != m.samples() {
+        if !m.is_joint() && m.directions.len() != m.samples() {
             return Err(TtError::Shape {
                 arg: "modes",
                 detail: format!(
