@@ -98,9 +98,19 @@ fn huge_png_headers_are_refused_before_allocation() {
 fn huge_jpeg_headers_are_refused_before_allocation() {
     let t = tempfile::tempdir().unwrap();
     let dir = t.path().join("jpg");
-    let files = grid(&dir, ImageFileFormat::Jpeg { quality: 90 }, |b| patch_jpeg(b, 40000, 40000));
+    // Padded after the end marker to the length a 40000² JPEG needs at least (one bit per 8 × 8 block), so that
+    // the size, not the length, is what is refused; unpadded, the file is refused as truncated.
+    let patch = |b: &mut Vec<u8>| {
+        patch_jpeg(b, 40000, 40000);
+        b.resize(3_200_000, 0);
+    };
+    let files = grid(&dir, ImageFileFormat::Jpeg { quality: 90 }, patch);
     let out = t.path().join("m.safetensors");
     fails_with(&["fit", s(&dir), "-o", s(&out)], &[first(&files), "40000×40000", "160.9 GiB"]);
+    assert!(!out.exists());
+    let short = t.path().join("short");
+    let files = grid(&short, ImageFileFormat::Jpeg { quality: 90 }, |b| patch_jpeg(b, 40000, 40000));
+    fails_with(&["fit", s(&short), "-o", s(&out)], &[first(&files), "40000 × 40000", "truncated"]);
     assert!(!out.exists());
 }
 
