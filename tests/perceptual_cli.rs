@@ -106,10 +106,12 @@ fn compress_report_heldout_has_the_new_columns_and_agrees_with_eval() {
     for key in ["rms", "ssim", "flip"] {
         assert!((num(h, key) - num(&e, key)).abs() < 2e-3, "{key}: report {} vs eval {}", h[key], e[key]);
     }
-    // Its model bytes are the file's tensors: the file adds only its header and the small σ / direction tensors.
+    // Its model bytes are the file's tensors: the file adds only its header (with its reserved metadata room) and
+    // the small σ / direction tensors.
     let file = std::fs::metadata(&small).unwrap().len() as f64;
     let bytes = num(tt_row, "model_bytes");
-    assert!(bytes < file && file - bytes < 16384.0, "model bytes {bytes} for a {file}-byte file");
+    let slack = (tt_io::model_file::META_ROOM + 16384) as f64;
+    assert!(bytes < file && file - bytes < slack, "model bytes {bytes} for a {file}-byte file");
     // PCA's row at the same basis count: basis [texels, 150] + coefficients [777, 150].
     let pca_row = rows.iter().find(|r| r["method"] == "PCA" && r["basis"] == 150).unwrap();
     assert_eq!(num(pca_row, "model_bytes"), (12 * 12 * 3 * 150 * 4 + 777 * 150 * 8) as f64);
