@@ -211,22 +211,31 @@ fn read_heldout(dir: &Path, input: &TensorTexture) -> Result<Vec<Reference>> {
     Ok(refs)
 }
 
-/// Running sums of one method's figures over a set of images.
+/// Running sums of one method's figures over a set of images; the perceptual metrics are computed by
+/// [`Scores::score`], in parallel over the images (ꟻLIP and SSIM run on one thread each).
 #[derive(Default)]
-struct Scores {
+struct Scores<'a> {
     sum_sq: f64,
     count: usize,
+    pairs: Vec<(&'a [f32], Vec<f32>)>,
     ssim: Vec<f64>,
     flip: Vec<f64>,
 }
 
-impl Scores {
-    fn add(&mut self, reference: &[f32], test: &[f32], input: &TensorTexture) {
-        self.sum_sq += squared_error(test, reference);
+impl<'a> Scores<'a> {
+    fn add(&mut self, reference: &'a [f32], test: Vec<f32>) {
+        self.sum_sq += squared_error(&test, reference);
         self.count += test.len();
-        let p = perceptual(reference, test, &input.format);
-        self.ssim.push(p.ssim);
-        self.flip.push(p.flip);
+        self.pairs.push((reference, test));
+    }
+
+    /// SSIM and ꟻLIP of every image added, in the order added.
+    fn score(&mut self, input: &TensorTexture) {
+        use rayon::prelude::*;
+        let p: Vec<_> = self.pairs.par_iter().map(|(r, t)| perceptual(r, t, &input.format)).collect();
+        self.ssim = p.iter().map(|p| p.ssim).collect();
+        self.flip = p.iter().map(|p| p.flip).collect();
+        self.pairs.clear();
     }
 
     fn heldout(&self, scale: f64) -> HeldOut {
@@ -343,9 +352,11 @@ pub fn fig8_table(
         for (s, reference) in &inputs.training {
             let [a, b] = inputs.indices(*s);
             let w = kron(&[&project(&inputs.rows[0][a], &proj[0]), &project(&inputs.rows[1][b], &proj[1])]);
-            tt_train.add(reference, &inputs.render(&w)?, input);
-            pca_train.add(reference, &inputs.render(&pca.weights(&inputs.x(*s), kp)?)?, input);
+            tt_train.add(reference, inputs.render(&w)?);
+            pca_train.add(reference, inputs.render(&pca.weights(&inputs.x(*s), kp)?)?);
         }
+        tt_train.score(input);
+        pca_train.score(input);
         // At the held-out directions.
         let (mut tt_held, mut pca_held) = (Scores::default(), Scores::default());
         if !inputs.heldout.is_empty() {
@@ -354,12 +365,14 @@ pub fn fig8_table(
             let vk = pca.vectors.columns(0, kp);
             for (h, wl, wv, reps) in &inputs.heldout {
                 let w = kron(&[&project(&reps[0], &proj[0]), &project(&reps[1], &proj[1])]);
-                tt_held.add(&h.values, &inputs.render(&w)?, input);
+                tt_held.add(&h.values, inputs.render(&w)?);
                 let c = pca_coefficients(&coefficients, kp, |i, j| inputs.sample(i, j), wl, wv);
                 let c = nalgebra::DVector::from_iterator(kp, c.iter().map(|&x| f64::from(x)));
                 let w: Vec<f32> = (vk * c).iter().map(|&x| x as f32).collect();
-                pca_held.add(&h.values, &inputs.render(&w)?, input);
+                pca_held.add(&h.values, inputs.render(&w)?);
             }
+            tt_held.score(input);
+            pca_held.score(input);
         }
         let held = |s: &Scores| (!inputs.heldout.is_empty()).then(|| s.heldout(sc));
         out.push(Fig8Row {
