@@ -14,7 +14,7 @@ fn input(target: &str, name: &str) -> Vec<u8> {
 #[test]
 fn exr_block_sized_by_width_is_over_budget() {
     tt_fuzz::init();
-    let dir = tempfile_dir();
+    let dir = tempfile_dir("wide");
     let p = dir.join("wide.exr");
     std::fs::write(&p, input("image", "crash-alloc-1")).unwrap();
     let e = tt_io::dataset::read_image(&p, false).unwrap_err();
@@ -30,7 +30,7 @@ fn exr_block_sized_by_width_is_over_budget() {
 #[test]
 fn jpeg_too_short_for_its_size_is_truncated() {
     tt_fuzz::init();
-    let dir = tempfile_dir();
+    let dir = tempfile_dir("short");
     let p = dir.join("short.jpg");
     std::fs::write(&p, input("image", "slow-truncated-jpeg-1")).unwrap();
     let e = tt_io::dataset::probe_image(&p).unwrap_err();
@@ -40,8 +40,9 @@ fn jpeg_too_short_for_its_size_is_truncated() {
     tt_fuzz::cleanup();
 }
 
-fn tempfile_dir() -> std::path::PathBuf {
-    let d = std::env::temp_dir().join(format!("tt-fuzz-regr-{}", std::process::id()));
+/// A scratch folder of this process for one test (tests run in parallel, and each removes its own).
+fn tempfile_dir(test: &str) -> std::path::PathBuf {
+    let d = std::env::temp_dir().join(format!("tt-fuzz-regr-{}-{test}", std::process::id()));
     std::fs::create_dir_all(&d).unwrap();
     d
 }
