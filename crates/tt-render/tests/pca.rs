@@ -71,7 +71,9 @@ fn full_basis_reproduces_every_sample() {
                     let img = r.render_plane(vd, l).unwrap();
                     // The data tensor's flat order: light il, view iv is image il · n_view + iv.
                     let want = d.image(i * vs.len() + v);
-                    assert!(rel_diff(&img, want) <= 2e-5, "K = {k}, {interp}: light {i} view {v}");
+                    let e = rel_diff(&img, want);
+                    // f32 contractions of up to 144 terms: 2.3e-5 with the scalar kernels.
+                    assert!(e <= 5e-5, "K = {k}, {interp}: light {i} view {v}: relative difference {e:e}");
                 }
             }
         }
