@@ -3,7 +3,7 @@
 //!
 //! The data is a low-rank + noise tensor of the Bonn shape's directions (81 × 81) and `TT_CACHE_BENCH_TEXELS`
 //! texels (default 24576, an eighth of the Bonn shape's 196608, so that both fits fit this 2-core development
-//! machine many times over; 196608 needs a 5.2 GB tensor and about 11 GB for the in-memory fit). Both fits run at
+//! machine many times over; 196608 needs a 5.2 GB tensor and 2.1 times that for the in-memory fit). Both fits run at
 //! ranks 27 × 61 with exactly 3 HOOI sweeps (`tol` 0), so their work is the same. The cache file is written once,
 //! before the timed fits, in `CARGO_TARGET_TMPDIR` (the build's disk); its pages stay in the page cache, so the
 //! ratio measures the block reads (pread and the copy into factor-major blocks), not the disk.

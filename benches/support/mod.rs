@@ -154,8 +154,7 @@ pub fn coins_tensor(res: usize) -> DataTensor {
 }
 
 /// [`coins_tensor`] at `res`, its texels repeated to fill `t` texels: the same Grams up to a factor (so the same HOOI
-/// sweeps), at a size whose passes time like a large tensor's, without ray-casting every texel (rendering 6561
-/// images costs about 6 ms per texel on 2 cores).
+/// sweeps), at a size whose passes time like a large tensor's, without ray-casting every texel of 6561 images.
 pub fn coins_tiled(res: usize, t: usize) -> DataTensor {
     let d = coins_tensor(res);
     let t0 = d.texels();
