@@ -67,13 +67,10 @@ fn pca_fit_render_eval_info() {
     let e = ok(&["eval", s(&pca), s(&held), "--json"]);
     assert!(json_num(&e, "psnr") > 15.0, "{e}");
     let e_train = ok(&["eval", s(&pca), s(&set), "--json", "--interp", "barycentric"]);
-    // At the sampled directions the eval RMS is the fit's own error (up to the 8-bit rounding of the inputs). The
-    // fit reports it as ‖D‖² − Σ kept eigenvalues of the f32 image Gram, which cancels at an error this small
-    // (rel. error 0.002): the two agreed within 5% with the SIMD kernels and differed by 17% with the scalar ones.
-    assert!(
-        (json_num(&e_train, "rms") - json_num(&j, "rms")).abs() < 0.25 * json_num(&j, "rms") + 0.01,
-        "{e_train} {j}"
-    );
+    // At the sampled directions the eval RMS is the fit's own error, which the fit measures from its residual.
+    let (eval_rms, fit_rms) = (json_num(&e_train, "rms"), json_num(&j, "rms"));
+    eprintln!("PCA 111: eval RMS {eval_rms}, fit RMS {fit_rms}");
+    assert!((eval_rms - fit_rms).abs() < 0.02 * fit_rms, "{e_train} {j}");
     let plane = t.path().join("plane.png");
     ok(&["render", s(&pca), "--view", "30,45", "--light", "60,200", "-o", s(&plane), "-q"]);
     let sphere = t.path().join("sphere.png");
@@ -102,15 +99,15 @@ fn pca_fit_render_eval_info() {
     let tj = ok(&["info", s(&full), "--json"]);
     assert!(tj.contains("\"method\":\"pca\""), "{tj}");
 
-    // The PCA of a full-rank TensorTextures model is the PCA of its data: the same error as the direct fit (the
-    // reported errors come from f32 Gram eigenvalues, whose discarded tail is only good to a few per cent here
-    // with the SIMD kernels and differed by 18% with the scalar ones), and the same renders at held-out directions.
+    // The PCA of a full-rank TensorTextures model is the PCA of its data: the same error as the direct fit, and the
+    // same renders at held-out directions.
     let tt_full = t.path().join("tt.safetensors");
     ok(&["fit", s(&set), "-o", s(&tt_full), "-q"]);
     assert!(ok(&["info", s(&tt_full), "--json"]).contains("\"method\":\"tensortextures\""));
     let via = t.path().join("via.safetensors");
     let c = ok(&["compress", s(&tt_full), "-o", s(&via), "--method", "pca", "--basis", "111", "--json", "-q"]);
-    assert!((json_num(&c, "rel_error") - rel).abs() <= 0.25 * rel, "{c} vs {j}");
+    eprintln!("PCA 111 of the full-rank model: rel. error {} (direct fit {rel})", json_num(&c, "rel_error"));
+    assert!((json_num(&c, "rel_error") - rel).abs() <= 0.02 * rel, "{c} vs {j}");
     let ev = ok(&["eval", s(&via), s(&held), "--json"]);
     assert!((json_num(&ev, "psnr") - json_num(&e, "psnr")).abs() < 0.05, "{ev} vs {e}");
 }

@@ -356,3 +356,58 @@ fn pca_of_a_full_rank_basis_is_the_pca_of_the_images() {
     let direct = p.reconstruct(&d, i * 4 + v, k).unwrap();
     assert!(rel_diff(&via_basis, &direct) < 1e-4);
 }
+
+#[test]
+fn pca_model_error_is_its_residual_when_the_error_is_small() {
+    // Rank-4 images plus noise at 1e-4 of their size: ‖D − D̂‖² is 7·10⁻⁹ of ‖D‖², below the rounding of an f32
+    // image Gram, so an error taken as ‖D‖² − Σ kept eigenvalues is off by several times.
+    let (texels, dims, k) = (3000, [6usize, 7], 4);
+    let images = dims[0] * dims[1];
+    let mut rng = Rng(21);
+    let a = DMatrix::<f64>::from_fn(texels, k, |_, _| f64::from(rng.next_f32()));
+    let b = DMatrix::<f64>::from_fn(k, images, |_, _| f64::from(rng.next_f32()));
+    let clean = &a * &b;
+    // Image-major storage: value (t, j) at j·texels + t.
+    let mut v = vec![0f32; texels * images];
+    for j in 0..images {
+        for t in 0..texels {
+            v[j * texels + t] = (clean[(t, j)] + 1e-4 * f64::from(rng.next_f32())) as f32;
+        }
+    }
+    let d = DataTensor::from_vec(v, texels, &dims).unwrap();
+    // The reference: the discarded σ² of a dense f64 SVD of D_(texel) (Eckart–Young).
+    let sv = unfold(&d, 0).unwrap().svd(false, false).singular_values;
+    let mut s2: Vec<f64> = sv.iter().map(|x| x * x).collect();
+    s2.sort_by(|x, y| y.total_cmp(x));
+    let optimum: f64 = s2[k..].iter().sum();
+    let dirs =
+        |n: usize| (0..n).map(|i| tt_core::Direction::from_degrees(5.0 + 9.0 * i as f64, 0.0).unwrap()).collect();
+    let merges = vec![
+        tt_core::MergedMode { name: ILLUM.into(), directions: dirs(dims[0]) },
+        tt_core::MergedMode { name: VIEW.into(), directions: dirs(dims[1]) },
+    ];
+    let fmt = tt_core::ImageFormat {
+        width: texels,
+        height: 1,
+        channels: 1,
+        encoding: tt_core::ValueEncoding::Float,
+        linearized: false,
+    };
+    let (model, _) = tt_core::pca::fit_pca(d.clone(), merges, fmt, k, &|_| {}).unwrap();
+    // The model's own residual, in f64 from its stored f32 basis and mode matrix.
+    let joint = &model.modes[0].u;
+    let basis = model.basis.to_f32_vec();
+    let mut residual = 0f64;
+    for j in 0..images {
+        let img = d.image(j);
+        for t in 0..texels {
+            let r: f64 = (0..k).map(|c| f64::from(basis[t * k + c]) * joint[(j, c)]).sum();
+            residual += (f64::from(img[t]) - r).powi(2);
+        }
+    }
+    let e = model.stats.error_sq;
+    eprintln!("PCA error {e:e}, residual {residual:e}, optimum {optimum:e}, ‖D‖² {:e}", model.stats.data_norm_sq);
+    assert!((e - residual).abs() <= 1e-3 * residual, "reported {e:e}, residual {residual:e}");
+    assert!((e - optimum).abs() <= 1e-2 * optimum, "reported {e:e}, Eckart–Young {optimum:e}");
+    assert_eq!(model.stats.error_bound_sq, e);
+}

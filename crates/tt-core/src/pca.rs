@@ -206,6 +206,10 @@ pub fn fit_pca(
     let (Some(u), Some(sigma)) = (fit.u.pop(), fit.svd.sigma.pop()) else {
         return Err(TtError::Shape { arg: "fit", detail: "a one-mode fit returned no mode matrix".into() });
     };
+    // For one mode eq. (4) is an equality: the bound is the error.
+    let error_sq = residual_sq(Source::Data(&joint), &u, &fit.basis);
+    fit.stats.error_sq = error_sq;
+    fit.stats.error_bound_sq = error_sq;
     let mode = FactorMode { name, directions: Vec::new(), u, sigma, merges };
     let model = TensorTexture { format, modes: vec![mode], basis: fit.basis, stats: fit.stats };
     model.validate()?;
@@ -216,6 +220,43 @@ pub fn fit_pca(
 /// original images (`tt compress --method pca`).
 ///
 /// The model's image (i_1, …, i_N) is T · x with x = Û_1[i_1] ⊗ ⋯ ⊗ Û_N[i_N], so its images are T Xᵀ with
+/// ‖D − T Vᵀ‖² (eq. 3 for one factor mode) of a one-mode source D (`texels × images`), its mode matrix V
+/// (`images × k`) and basis T (`texels × k`), summed in f64 over texel blocks.
+///
+/// Measured from the residual itself: ‖D‖² − Σ kept eigenvalues of an f32-accumulated Gram cancels when the
+/// error is small (a rel. error of 0.002 leaves 4·10⁻⁶ of ‖D‖², near the Gram's own rounding).
+pub fn residual_sq(src: Source<'_>, v: &DMatrix<f64>, basis: &Basis) -> f64 {
+    const BLOCK: usize = 1024;
+    let (t, f, k) = (src.texels(), v.nrows(), v.ncols());
+    let v32 = Mat::<f32>::from_fn(f, k, |i, j| v[(i, j)] as f32);
+    let blocks = t.div_ceil(BLOCK);
+    (0..blocks)
+        .into_par_iter()
+        .map(|b| {
+            let (t0, t1) = (b * BLOCK, ((b + 1) * BLOCK).min(t));
+            let c = t1 - t0;
+            let tb: Vec<f32> = match basis.values() {
+                BasisValues::F32(s) => s.as_ref().as_ref()[t0 * k..t1 * k].to_vec(),
+                BasisValues::F16(s) => s.as_ref().as_ref()[t0 * k..t1 * k].iter().map(|h| h.to_f32()).collect(),
+            };
+            src.with_block(t0, t1, |blk| {
+                // E = D_block − V · T_blockᵀ (images × c).
+                let y = MatRef::from_row_major_slice_with_stride(blk.data, f, c, blk.row_stride);
+                let mut e = y.to_owned();
+                let tbm = MatRef::from_row_major_slice(&tb, c, k);
+                matmul(e.as_mut(), Accum::Add, v32.as_ref(), tbm.transpose(), -1.0, Par::Seq);
+                let mut sum = 0f64;
+                for j in 0..c {
+                    for i in 0..f {
+                        sum += f64::from(e[(i, j)]).powi(2);
+                    }
+                }
+                sum
+            })
+        })
+        .sum()
+}
+
 /// X = Û_1 ⊗ ⋯ ⊗ Û_N (orthonormal columns). With the SVD of the basis unfolded as one mode, T = (T U') U'ᵀ
 /// (U' the top-k right singular vectors, from the N-mode SVD of T with its modes merged), the PCA of T Xᵀ has the
 /// mode matrix C = X U' and the basis T U'. For a full-rank model this is exactly the PCA of the data; in general
@@ -261,10 +302,12 @@ pub fn pca_model(
     }
     let basis = tensortextures_basis(src, std::slice::from_ref(&up))?;
     progress(FitStage::Basis);
+    // The truncation's own error, measured; for one mode eq. (4) is an equality.
+    let truncation_sq = residual_sq(src, &up, &basis);
     let stats = FitStats {
         data_norm_sq: model.stats.data_norm_sq,
-        error_sq: model.stats.error_sq + tr.error_sq,
-        error_bound_sq: model.stats.error_sq + svd.error_bound_sq(&ranks),
+        error_sq: model.stats.error_sq + truncation_sq,
+        error_bound_sq: model.stats.error_sq + truncation_sq,
         iterations: 0,
     };
     let sigma = svd.sigma.into_iter().next().unwrap_or_default();
