@@ -121,6 +121,20 @@ fn compress_report_heldout_has_the_new_columns_and_agrees_with_eval() {
     }
     let sheet = image::open(report.join("sheet.png")).unwrap();
     assert_eq!((sheet.width(), sheet.height()), (5 * 12 + 4 * 8, 12), "five panels: 3 images and 2 ꟻLIP maps");
+    // `--interp` blends both methods' held-out directions with another interpolant: the TensorTextures row is then
+    // `tt eval --interp` of the same model, and differs from the barycentric figures.
+    let r3 = t.path().join("report3");
+    let small3 = t.path().join("small3.safetensors");
+    let args = ["--illum-rank", "5", "--view-rank", "30", "--report", s(&r3), "--heldout", s(&held)];
+    let c3 =
+        json(&ok(&[&["compress", s(&full), "-o", s(&small3)][..], &args, &["--interp", "natural", "--json"]].concat()));
+    let row3 = c3["report"]["table"].as_array().unwrap().iter().find(|r| r["illum_rank"] == 5 && r["view_rank"] == 30);
+    let h3 = &row3.unwrap()["heldout"];
+    let e3 = json(&ok(&["eval", s(&small3), s(&held), "--json", "--interp", "natural"]));
+    assert!((num(h3, "rms") - num(&e3, "rms")).abs() < 2e-3, "natural: report {} vs eval {}", h3["rms"], e3["rms"]);
+    assert!((num(h3, "rms") - num(h, "rms")).abs() > 1e-3, "natural {} = barycentric {}", h3["rms"], h["rms"]);
+    let o = tt(&["compress", s(&full), "-o", s(&small3), "--report", s(&r3), "--interp", "natural"]);
+    assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("--heldout"));
     // Without --heldout there are no held-out figures; --heldout needs an existing folder.
     let r2 = t.path().join("report2");
     let c = json(&ok(&["compress", s(&full), "-o", s(&small), "--illum-rank", "3", "--report", s(&r2), "--json"]));

@@ -102,6 +102,7 @@ pub fn demo(job: &DemoJob, progress: &dyn Progress) -> Result<DemoSummary> {
         f16: false,
         report: Some(out.join("report")),
         heldout: None,
+        heldout_interp: crate::fig8::HELDOUT_INTERP,
     };
     let compress = compress_model(&cj, progress)?;
     let deg = |t: f64, p: f64| Direction::new_unchecked(t.to_radians(), p.to_radians());

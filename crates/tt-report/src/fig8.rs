@@ -38,8 +38,8 @@ use crate::{ILLUM, VIEW};
 /// all of them when there are fewer): the RMS column is exact over every sample, from the spectra.
 pub const TRAINING_SUBSET: usize = 64;
 
-/// The interpolation of both methods at held-out directions: barycentric, so that the TensorTextures figures are
-/// those of `tt render --interp barycentric` on the compressed model, and PCA's coefficients get the same 3 × 3
+/// The default interpolation of both methods at held-out directions: barycentric, so that the TensorTextures figures
+/// are those of `tt render --interp barycentric` on the compressed model, and PCA's coefficients get the same 3 × 3
 /// blend.
 pub const HELDOUT_INTERP: Interp = Interp::Barycentric;
 
@@ -298,13 +298,15 @@ impl Inputs<'_> {
 /// The comparison table: for each pair of [`rank_pairs`], the TensorTexture's figures (HOOI on the input's basis,
 /// eq. 3, plus the input's own error) and PCA's with as many eigentextures. The requested pair's RMS is
 /// `compressed`'s own. `pca` is the PCA of `input`'s images ([`pca_of_basis`]); `heldout`, an optional folder of
-/// images at novel directions (in the input's encoding and geometry), adds the held-out figures.
+/// images at novel directions (in the input's encoding and geometry), adds the held-out figures, both methods
+/// blending with the hemisphere weights of `interp` ([`HELDOUT_INTERP`] unless the user chose).
 pub fn fig8_table(
     input: &TensorTexture,
     compressed: &TensorTexture,
     pca: &Pca,
     hooi_opts: &HooiOptions,
     heldout: Option<&Path>,
+    interp: Interp,
     progress: &dyn Progress,
 ) -> Result<Vec<Fig8Row>> {
     let (il, vw) = mode_indices(input);
@@ -327,10 +329,10 @@ pub fn fig8_table(
         inputs.training.push((s, img));
     }
     if let Some(dir) = heldout {
-        let r = Renderer::new(input, HELDOUT_INTERP)?;
+        let r = Renderer::new(input, interp)?;
         for h in read_heldout(dir, input)? {
-            let (wv, wl) = r.lookup(h.view, h.light, HELDOUT_INTERP);
-            let (v, l) = r.coefficients(h.view, h.light, HELDOUT_INTERP);
+            let (wv, wl) = r.lookup(h.view, h.light, interp);
+            let (v, l) = r.coefficients(h.view, h.light, interp);
             let reps = if il < vw { [l, v] } else { [v, l] };
             inputs.heldout.push((h, wl, wv, reps));
         }
@@ -561,13 +563,15 @@ pub fn table_json(rows: &[Fig8Row]) -> Json {
     )
 }
 
-/// Writes the report folder for `input` compressed to `compressed`; `heldout` adds the held-out columns.
+/// Writes the report folder for `input` compressed to `compressed`; `heldout` adds the held-out columns, blended
+/// with `interp` (see [`fig8_table`]).
 pub fn write_report(
     input: &TensorTexture,
     compressed: &TensorTexture,
     dir: &Path,
     hooi_opts: &HooiOptions,
     heldout: Option<&Path>,
+    interp: Interp,
     progress: &dyn Progress,
 ) -> Result<Fig8Report> {
     std::fs::create_dir_all(dir).map_err(|source| ReportError::CreateDir {
@@ -578,7 +582,7 @@ pub fn write_report(
     progress.begin("PCA of the image Gram", None);
     let table = pca_of_basis(&input.basis)
         .map_err(ReportError::from)
-        .and_then(|pca| Ok((fig8_table(input, compressed, &pca, hooi_opts, heldout, progress)?, pca)));
+        .and_then(|pca| Ok((fig8_table(input, compressed, &pca, hooi_opts, heldout, interp, progress)?, pca)));
     progress.end();
     let (rows, pca) = table?;
     let md = table_markdown(&rows);
@@ -611,7 +615,7 @@ pub fn write_report(
              blends the rows of its mode matrices, PCA its sampled coefficient vectors, both with the same {} \
              weights of the view and light hemispheres (w_l · w_v for PCA).",
             h.display(),
-            HELDOUT_INTERP.name()
+            interp.name()
         ),
         None => String::new(),
     };

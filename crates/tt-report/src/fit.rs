@@ -13,6 +13,7 @@ use tt_io::budget::{self, CachePlan, FitPath};
 use tt_io::dataset::cache::{self, CacheOptions};
 use tt_io::dataset::{self, Dataset, LoadOptions};
 use tt_io::model_file::{load_model, save_model, BasisPrecision, ModelHead, ModelMeta, ModelWriter};
+use tt_render::Interp;
 
 use crate::error::{ReportError, Result};
 use crate::fig8::{self, Fig8Report};
@@ -71,6 +72,9 @@ pub struct CompressJob {
     pub report: Option<PathBuf>,
     /// Held-out images at novel directions for the report's held-out columns.
     pub heldout: Option<PathBuf>,
+    /// The hemisphere interpolation of both methods at the held-out directions ([`fig8::HELDOUT_INTERP`] by
+    /// default).
+    pub heldout_interp: Interp,
 }
 
 /// Seconds of the stages of a fit or compression.
@@ -558,7 +562,9 @@ pub fn compress_model(job: &CompressJob, progress: &dyn Progress) -> Result<Mode
     progress.end();
     saved?;
     let report = match &job.report {
-        Some(dir) => Some(fig8::write_report(m, &out, dir, &job.hooi, job.heldout.as_deref(), progress)?),
+        Some(dir) => {
+            Some(fig8::write_report(m, &out, dir, &job.hooi, job.heldout.as_deref(), job.heldout_interp, progress)?)
+        }
         None => None,
     };
     let stages = StageSeconds { decompose, ..Default::default() };

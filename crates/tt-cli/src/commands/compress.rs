@@ -7,7 +7,7 @@ use clap::Args;
 use tt_report::fit::{compress_model, CompressJob};
 use tt_report::pca::compress_model_pca;
 
-use super::{check_output_parent, job_error, Method, ModelOptions};
+use super::{check_output_parent, interp, job_error, InterpArg, Method, ModelOptions};
 use crate::progress::Bars;
 
 /// `tt compress`.
@@ -25,6 +25,10 @@ pub struct CompressArgs {
     /// heldout folder); the table gains held-out RMS, PSNR, SSIM and ꟻLIP for both methods.
     #[arg(long, requires = "report")]
     pub heldout: Option<PathBuf>,
+    /// With --heldout: the hemisphere interpolation of both methods at the held-out directions (see `tt render`;
+    /// default: barycentric, the paper's blend).
+    #[arg(long, value_enum, requires = "heldout")]
+    pub interp: Option<InterpArg>,
 }
 
 /// Checks the arguments, compresses, and prints the summary.
@@ -53,6 +57,7 @@ pub fn run(a: &CompressArgs, bars: &Bars) -> Result<()> {
         f16: o.f16,
         report: a.report.clone(),
         heldout: a.heldout.clone(),
+        heldout_interp: a.interp.map_or(tt_report::fig8::HELDOUT_INTERP, |i| interp(Some(i))),
     };
     let s = match method {
         Method::Pca(k) => compress_model_pca(&job, k, bars),
