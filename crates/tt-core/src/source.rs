@@ -16,7 +16,8 @@ pub(crate) use crate::kernels::transpose::{transpose_f32, transpose_into};
 ///
 /// `read_block(t0, t1, out)` fills `out` (`images × (t1 − t0)` values, `images` = the product of
 /// [`TexelBlocks::factor_dims`]) with `out[f·(t1 − t0) + (t − t0)] = D[t, f]`, f the flat (row-major) factor index
-/// of [`crate::tensor`]'s layout. It is called concurrently from several threads.
+/// of [`crate::tensor`]'s layout. It is called concurrently from several threads. It must write every value of
+/// `out`: the buffer is reused and holds an earlier block's values.
 pub trait TexelBlocks: Sync {
     /// Number of texels T.
     fn texels(&self) -> usize;
@@ -53,18 +54,24 @@ impl<'a> BlockSource<'a> {
         Err(e.unwrap_or_else(|| TtError::Read { what: "texel block".into(), detail: "a block read failed".into() }))
     }
 
-    /// Reads a block into `out` (zero-filled by the caller), recording the first failure.
+    /// Reads a block into `out`, recording the first failure; a failed or skipped block is left zero.
     fn read(&self, t0: usize, t1: usize, out: &mut [f32]) {
         if self.failed.load(Ordering::Acquire) {
+            out.fill(0.0);
             return;
         }
         if let Err(e) = self.blocks.read_block(t0, t1, out) {
+            out.fill(0.0);
             if let Ok(mut g) = self.error.lock() {
                 g.get_or_insert(e);
             }
             self.failed.store(true, Ordering::Release);
         }
     }
+}
+
+thread_local! {
+    static BLOCK_BUF: std::cell::Cell<Vec<f32>> = const { std::cell::Cell::new(Vec::new()) };
 }
 
 /// A tensor with a texel mode and factor modes that can be streamed in texel blocks.
@@ -128,9 +135,14 @@ impl<'a> Source<'a> {
             }
             Source::Blocks(s) => {
                 let c = t1 - t0;
-                let mut buf = vec![0f32; dims.iter().product::<usize>() * c];
+                // A per-thread buffer (taken out while in use, so a nested call on this thread gets its own): a
+                // pass reads thousands of blocks of images × c values.
+                let mut buf = BLOCK_BUF.with(|b| b.take());
+                buf.resize(dims.iter().product::<usize>() * c, 0.0);
                 s.read(t0, t1, &mut buf);
-                f(BlockRef { data: &buf, dims, cols: c, row_stride: c })
+                let r = f(BlockRef { data: &buf, dims, cols: c, row_stride: c });
+                BLOCK_BUF.with(|b| b.set(buf));
+                r
             }
         }
     }

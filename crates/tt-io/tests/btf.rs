@@ -101,6 +101,8 @@ fn check_round_trip(sp: &Spec, bytes: &[u8], tol: f64) {
         let (t0, t1) = (w[0], w[1]);
         let mut out = vec![f32::NAN; n * (t1 - t0)];
         f.read_block(t0, t1, &mut out).unwrap();
+        // Every value written (a NaN left behind would not show in the max below).
+        assert!(out.iter().all(|x| x.is_finite()), "block {t0}..{t1} left values unwritten");
         for fi in 0..n {
             for tt in t0..t1 {
                 worst = worst.max((f64::from(out[fi * (t1 - t0) + tt - t0]) - want[fi * t + tt]).abs());

@@ -178,14 +178,14 @@ impl BtfFile {
         }
         let (p0, p1) = (t0 / nch, (t1 - 1) / nch + 1);
         let np = p1 - p0;
-        // tmp[c][r·np + p]: channel c of pixel p0 + p under row r, before the colour model.
-        let mut tmp = vec![0f32; nch * nrows * np];
-        let mut sxv = Vec::new();
-        let mut gathered = Vec::new();
+        // tmp[c][r·np + p]: channel c of pixel p0 + p under row r, before the colour model. The buffers are kept
+        // per thread: a pass decodes thousands of blocks of a few MB each.
+        let mut bufs = SCRATCH.with(|s| s.take());
+        let DecodeScratch { tmp, sxv, gathered } = &mut bufs;
+        tmp.resize(nch * nrows * np, 0.0);
         for (c, (ly, u)) in self.layout.iter().zip(&self.u).enumerate() {
             let (k, s) = (ly.components, ly.scalar_bytes);
-            sxv.clear();
-            sxv.resize(np * k, 0f32);
+            sxv.resize(np * k, 0.0);
             for p in 0..np {
                 let off = ly.sxv_offset + (p0 + p) * ly.sxv_row_bytes;
                 scalars(&self.map[off..off + k * s], s, &mut sxv[p * k..(p + 1) * k]);
@@ -197,42 +197,81 @@ impl BtfFile {
                     for &f in r {
                         gathered.extend_from_slice(&u[f * k..(f + 1) * k]);
                     }
-                    &gathered
+                    gathered
                 }
             };
             // tmp_c (rows × np) = U_c (rows × C) · SxV_cᵀ (C × np).
             let lhs = MatRef::from_row_major_slice(u_rows, nrows, k);
-            let rhs = MatRef::from_row_major_slice(&sxv, np, k).transpose();
+            let rhs = MatRef::from_row_major_slice(&sxv[..np * k], np, k).transpose();
             let dst = MatMut::from_row_major_slice_mut(&mut tmp[c * nrows * np..(c + 1) * nrows * np], nrows, np);
             matmul(dst, Accum::Replace, lhs, rhs, 1.0f32, Par::Seq);
         }
         let nv = self.dims[1];
         let model = if self.info.format == BtfFormat::Dfmf { self.info.colour_model } else { 0 };
         let drr = self.info.format == BtfFormat::Fmf && self.info.dynamic_range_reduction != 0;
-        let mut px = vec![0f32; nch];
+        // `restore_dynamic_range.m:41`, then the cosine (`@btf/btf.m:610-619` applies them in this order after the
+        // colour model).
+        let finish = |x: f32, scale: f32| if drr { (x.exp() - DRR_EPS) * scale } else { x * scale };
+        // Pixels p0 + p whose every channel lies in t0..t1 (the block's edges may cut a pixel).
+        let inner = (t0.div_ceil(nch) - p0)..((t1 / nch).max(t0.div_ceil(nch)) - p0);
         for r in 0..nrows {
             let f = rows.map_or(r, |rs| rs[r]);
             let scale = if self.inv_cos.is_empty() { 1.0 } else { self.inv_cos[f / nv] };
-            for p in 0..np {
-                for (c, x) in px.iter_mut().enumerate() {
-                    *x = tmp[(c * nrows + r) * np + p];
-                }
-                if model == 11 {
+            let row = &mut out[r * b..(r + 1) * b];
+            let src = |c: usize| &tmp[(c * nrows + r) * np..(c * nrows + r + 1) * np];
+            if model == 11 {
+                let (s0, s1, s2) = (src(0), src(1), src(2));
+                for p in 0..np {
+                    let mut px = [s0[p], s1[p], s2[p]];
                     undecorrelate_11(&mut px);
+                    if inner.contains(&p) {
+                        let at = (p0 + p) * 3 - t0;
+                        for (o, &x) in row[at..at + 3].iter_mut().zip(&px) {
+                            *o = finish(x, scale);
+                        }
+                    } else {
+                        for (c, &x) in px.iter().enumerate() {
+                            let t = (p0 + p) * 3 + c;
+                            if (t0..t1).contains(&t) {
+                                row[t - t0] = finish(x, scale);
+                            }
+                        }
+                    }
                 }
-                for (c, &x) in px.iter().enumerate() {
-                    let t = (p0 + p) * nch + c;
-                    if (t0..t1).contains(&t) {
-                        // `restore_dynamic_range.m:41`, then the cosine (`@btf/btf.m:610-619` applies them in
-                        // this order after the colour model).
-                        let x = if drr { x.exp() - DRR_EPS } else { x };
-                        out[r * b + t - t0] = x * scale;
+            } else {
+                for c in 0..nch {
+                    let s = src(c);
+                    // The cut pixels at either edge, then the whole ones with no range checks.
+                    for p in (0..inner.start).chain(inner.end.max(inner.start)..np) {
+                        let t = (p0 + p) * nch + c;
+                        if (t0..t1).contains(&t) {
+                            row[t - t0] = finish(s[p], scale);
+                        }
+                    }
+                    if !inner.is_empty() {
+                        let first = (p0 + inner.start) * nch + c - t0;
+                        for (o, &x) in row[first..].iter_mut().step_by(nch).zip(&s[inner.clone()]) {
+                            *o = finish(x, scale);
+                        }
                     }
                 }
             }
         }
+        SCRATCH.with(|s| s.set(bufs));
         Ok(())
     }
+}
+
+/// Per-thread buffers of [`BtfFile::decode`] (taken out while in use, so a re-entrant call gets fresh ones).
+#[derive(Default)]
+struct DecodeScratch {
+    tmp: Vec<f32>,
+    sxv: Vec<f32>,
+    gathered: Vec<f32>,
+}
+
+thread_local! {
+    static SCRATCH: std::cell::Cell<DecodeScratch> = std::cell::Cell::new(DecodeScratch::default());
 }
 
 /// Colour model 11 (`undecorrelate.m:93-97`): Y = exp(c₀) − ε, U = c₁·(Y + ε), V = c₂·(Y + ε), then YUV → RGB with
