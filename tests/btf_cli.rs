@@ -3,14 +3,10 @@
 
 #[path = "../crates/tt-io/tests/common/btf_writer.rs"]
 mod btf_writer;
-
-use std::process::{Command, Output};
+mod common;
 
 use btf_writer::{quant, write_dfmf, Factor, Spec};
-
-fn tt(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_tt")).args(args).output().expect("run tt")
-}
+use common::tt;
 
 fn small_dfmf() -> Vec<u8> {
     let (nv, nl, w, h, c) = (4usize, 5usize, 6u32, 5u32, 3usize);

@@ -3,9 +3,12 @@
 //! folder (same rel. error to 1e-6, same mode matrices to 1e-5), the cache gone after a fit and after a failed
 //! one, and a folder over the cache disk's free space refused before any image is decoded.
 
+mod common;
+
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
+use common::{json_num, s, succeeded};
 use tt_io::model_file::load_model;
 use tt_report::fit::{fit_folder_with, FitJob};
 use tt_report::ReportError;
@@ -20,13 +23,7 @@ fn tt(args: &[&str]) -> Output {
 }
 
 fn ok(args: &[&str]) -> String {
-    let o = tt(args);
-    assert!(o.status.success(), "tt {args:?} failed: {}", String::from_utf8_lossy(&o.stderr));
-    String::from_utf8_lossy(&o.stdout).into_owned()
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().unwrap()
+    succeeded(args, tt(args))
 }
 
 /// A coins set of 192² RGB texels under 9 views × 9 lights: a 35.8 MB data tensor.
@@ -40,14 +37,6 @@ fn synth_set(dir: &Path) -> PathBuf {
     let set = dir.join("set");
     ok(&["synth", "coins", s(&set), "--res", "192", "--directions", s(&dirs)]);
     set
-}
-
-fn json_num(json: &str, key: &str) -> f64 {
-    let pat = format!("\"{key}\":");
-    let i = json.find(&pat).unwrap_or_else(|| panic!("{key} missing in {json}")) + pat.len();
-    let rest = &json[i..];
-    let end = rest.find([',', '}']).unwrap();
-    rest[..end].parse().unwrap_or(f64::NAN)
 }
 
 fn files_in(dir: &Path) -> Vec<String> {

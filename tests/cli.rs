@@ -1,51 +1,11 @@
 //! End-to-end tests of the `tt` binary on small `tt synth` sets: the pipeline, `compress` = `fit`, and every
 //! documented bad input (non-zero exit, one clear `error:` line naming the culprit, no output file left behind).
 
+mod common;
+
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
 
-fn tt(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_tt")).args(args).output().expect("run tt")
-}
-
-fn ok(args: &[&str]) -> String {
-    let o = tt(args);
-    assert!(o.status.success(), "tt {args:?} failed: {}", String::from_utf8_lossy(&o.stderr));
-    String::from_utf8_lossy(&o.stdout).into_owned()
-}
-
-/// Runs a command that must fail; returns its stderr after the common checks.
-fn fails(args: &[&str], must_name: &str) -> String {
-    let o = tt(args);
-    let err = String::from_utf8_lossy(&o.stderr).into_owned();
-    assert!(!o.status.success(), "tt {args:?} should fail");
-    assert!(!err.contains("panicked"), "panic for {args:?}: {err}");
-    let lines: Vec<&str> = err.lines().filter(|l| !l.trim().is_empty()).collect();
-    assert!(lines.first().is_some_and(|l| l.starts_with("error")), "no error line for {args:?}: {err}");
-    assert!(err.contains(must_name), "error for {args:?} does not name {must_name:?}: {err}");
-    err
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().unwrap()
-}
-
-/// A small coins set (12² texels, the paper's 37 × 21 directions) with held-out pairs.
-fn synth_set(dir: &Path, extra: &[&str]) -> PathBuf {
-    let set = dir.join("set");
-    let mut args = vec!["synth", "coins", s(&set), "--res", "12", "--heldout", "4"];
-    args.extend_from_slice(extra);
-    ok(&args);
-    set
-}
-
-fn json_num(json: &str, key: &str) -> f64 {
-    let pat = format!("\"{key}\":");
-    let i = json.find(&pat).unwrap_or_else(|| panic!("{key} missing in {json}")) + pat.len();
-    let rest = &json[i..];
-    let end = rest.find([',', '}']).unwrap();
-    rest[..end].parse().unwrap_or(f64::NAN)
-}
+use common::{coins_set as synth_set, fails, json_num, ok, s};
 
 #[test]
 fn fit_compress_render_eval_pipeline() {

@@ -1,22 +1,15 @@
 //! End-to-end: modes are keyed by name. A model file storing its modes as `[view, illum]` (which the format and
 //! the renderer accept) compresses and renders exactly like the same model stored as `[illum, view]`.
 
+mod common;
+
 use std::path::Path;
-use std::process::Command;
+
+use common::{ok, s};
 
 use tt_core::mode::{ILLUM, VIEW};
 use tt_core::{Basis, TensorTexture};
 use tt_io::model_file::{load_model, save_model};
-
-fn ok(args: &[&str]) -> String {
-    let o = Command::new(env!("CARGO_BIN_EXE_tt")).args(args).output().expect("run tt");
-    assert!(o.status.success(), "tt {args:?} failed: {}", String::from_utf8_lossy(&o.stderr));
-    String::from_utf8_lossy(&o.stdout).into_owned()
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().unwrap()
-}
 
 /// The model with its two factor modes stored the other way round: the modes swapped and the basis transposed
 /// from `[t, r_0, r_1]` to `[t, r_1, r_0]` by explicit index arithmetic (independent of tt-core's array views).

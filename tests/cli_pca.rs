@@ -1,54 +1,14 @@
 //! End-to-end tests of PCA models (`--method pca --basis K`, one joint `illum*view` mode) through the `tt` binary:
 //! fit, compress, render, eval on held-out directions, info, and the bad inputs (one clear error, nothing written).
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+mod common;
 
-fn tt(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_tt")).args(args).output().expect("run tt")
-}
-
-fn ok(args: &[&str]) -> String {
-    let o = tt(args);
-    assert!(o.status.success(), "tt {args:?} failed: {}", String::from_utf8_lossy(&o.stderr));
-    String::from_utf8_lossy(&o.stdout).into_owned()
-}
-
-/// Runs a command that must fail with one `error:` line naming `must_name`.
-fn fails(args: &[&str], must_name: &str) -> String {
-    let o = tt(args);
-    let err = String::from_utf8_lossy(&o.stderr).into_owned();
-    assert!(!o.status.success(), "tt {args:?} should fail");
-    assert!(!err.contains("panicked"), "panic for {args:?}: {err}");
-    let lines: Vec<&str> = err.lines().filter(|l| !l.trim().is_empty()).collect();
-    assert!(lines.first().is_some_and(|l| l.starts_with("error")), "no error line for {args:?}: {err}");
-    assert!(err.contains(must_name), "error for {args:?} does not name {must_name:?}: {err}");
-    err
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().unwrap()
-}
-
-/// A small coins set (12² texels, the paper's 37 × 21 directions = 777 images) with held-out pairs.
-fn synth_set(dir: &Path) -> PathBuf {
-    let set = dir.join("set");
-    ok(&["synth", "coins", s(&set), "--res", "12", "--heldout", "4"]);
-    set
-}
-
-fn json_num(json: &str, key: &str) -> f64 {
-    let pat = format!("\"{key}\":");
-    let i = json.find(&pat).unwrap_or_else(|| panic!("{key} missing in {json}")) + pat.len();
-    let rest = &json[i..];
-    let end = rest.find([',', '}']).unwrap();
-    rest[..end].parse().unwrap_or(f64::NAN)
-}
+use common::{coins_set, fails, json_num, ok, s};
 
 #[test]
 fn pca_fit_render_eval_info() {
     let t = tempfile::tempdir().unwrap();
-    let set = synth_set(t.path());
+    let set = coins_set(t.path(), &[]);
     let held = set.with_file_name("set-heldout");
 
     // All 777 basis images: every sample is reproduced (only the 8-bit rounding of the inputs remains).
@@ -115,7 +75,7 @@ fn pca_fit_render_eval_info() {
 #[test]
 fn bad_pca_arguments_fail_clearly_and_write_nothing() {
     let t = tempfile::tempdir().unwrap();
-    let set = synth_set(t.path());
+    let set = coins_set(t.path(), &[]);
     let out = t.path().join("out.safetensors");
     let o = s(&out);
     fails(&["fit", s(&set), "-o", o, "--method", "pca", "--basis", "0"], "--basis 0");

@@ -2,18 +2,12 @@
 //! machine can hold, and the `--memory` budget. Each must end in exit code 1 (not an abort's 134) with one
 //! `error:` line naming the file and the sizes, before any heavy work, and leave no output behind.
 
+mod common;
+
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
 
+use common::{s, tt};
 use tt_io::write::{write_image, ImageFileFormat};
-
-fn tt(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_tt")).args(args).output().expect("run tt")
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().unwrap()
-}
 
 /// Runs a command that must fail with exit code 1 and one error line containing every `needles` entry.
 fn fails_with(args: &[&str], needles: &[&str]) -> String {

@@ -2,24 +2,12 @@
 //! overall, and `tt compress --report --heldout` writes the Fig. 8 table with model bytes and held-out columns whose
 //! TensorTextures row agrees with `tt eval` of the compressed model.
 
+mod common;
+
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
 
+use common::{coins_set, ok, s, tt};
 use serde_json::Value;
-
-fn tt(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_tt")).args(args).output().expect("run tt")
-}
-
-fn ok(args: &[&str]) -> String {
-    let o = tt(args);
-    assert!(o.status.success(), "tt {args:?} failed: {}", String::from_utf8_lossy(&o.stderr));
-    String::from_utf8_lossy(&o.stdout).into_owned()
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().unwrap()
-}
 
 fn json(text: &str) -> Value {
     serde_json::from_str(text.trim()).unwrap_or_else(|e| panic!("not JSON ({e}): {text}"))
@@ -31,10 +19,7 @@ fn num(v: &Value, key: &str) -> f64 {
 
 /// A small coins set (12² texels, the paper's 37 × 21 directions) with 4 held-out pairs, fitted at full rank.
 fn fitted(dir: &Path, extra: &[&str]) -> (PathBuf, PathBuf, PathBuf) {
-    let set = dir.join("set");
-    let mut args = vec!["synth", "coins", s(&set), "--res", "12", "--heldout", "4"];
-    args.extend_from_slice(extra);
-    ok(&args);
+    let set = coins_set(dir, extra);
     let full = dir.join("full.safetensors");
     ok(&["fit", s(&set), "-o", s(&full), "-q"]);
     (set.clone(), set.with_file_name("set-heldout"), full)
