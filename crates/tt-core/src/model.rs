@@ -456,14 +456,7 @@ impl TensorTexture {
     /// Checks that every part agrees with every other: unique mode names, texel counts, ranks, direction counts,
     /// joint modes (named after their merged modes, which cover exactly their rows), finiteness.
     pub fn validate(&self) -> Result<()> {
-        crate::mode::check_names(&self.modes.iter().map(|m| m.name.as_str()).collect::<Vec<_>>())?;
-        // Every direction list (a plain mode's, or each merged mode's) has its own name.
-        let lists: Vec<&str> =
-            self.modes.iter().flat_map(|m| m.direction_lists().into_iter().map(|(n, _)| n)).collect();
-        crate::mode::check_names(&lists)?;
-        for m in &self.modes {
-            check_joint(m)?;
-        }
+        validate_modes(&self.modes)?;
         if self.format.texels() != self.basis.texels() {
             return Err(TtError::Shape {
                 arg: "format",
@@ -482,38 +475,57 @@ impl TensorTexture {
                 detail: format!("{} modes but the basis has {} ranks", self.modes.len(), self.basis.ranks().len()),
             });
         }
-        for (n, m) in self.modes.iter().enumerate() {
-            if m.rank() != self.basis.ranks()[n] || m.rank() == 0 || m.rank() > m.samples() {
+        for (n, (m, &r)) in self.modes.iter().zip(self.basis.ranks()).enumerate() {
+            if m.rank() != r {
                 return Err(TtError::Shape {
                     arg: "modes",
                     detail: format!(
-                        "mode {} ({}) has a {}×{} matrix but basis rank {}",
+                        "mode {} ({}) has a {}×{} matrix but basis rank {r}",
                         n,
                         m.name,
                         m.samples(),
-                        m.rank(),
-                        self.basis.ranks()[n]
+                        m.rank()
                     ),
                 });
-            }
-            if !m.is_joint() && m.directions.len() != m.samples() {
-                return Err(TtError::Shape {
-                    arg: "modes",
-                    detail: format!(
-                        "mode {} ({}) has {} directions for {} rows",
-                        n,
-                        m.name,
-                        m.directions.len(),
-                        m.samples()
-                    ),
-                });
-            }
-            if m.u.iter().any(|x| !x.is_finite()) || m.sigma.iter().any(|x| !x.is_finite()) {
-                return Err(TtError::NonFinite { arg: "mode matrix", count: 1, first: 0 });
             }
         }
         Ok(())
     }
+}
+
+/// Checks factor modes on their own, before there is a basis (a model file streamed as it is computed checks its
+/// head with this): unique names, joint modes well formed, each rank in 1 ..= samples, one direction per row of a
+/// plain mode, finite matrices. [`TensorTexture::validate`] adds the checks against the basis.
+pub fn validate_modes(modes: &[FactorMode]) -> Result<()> {
+    crate::mode::check_names(&modes.iter().map(|m| m.name.as_str()).collect::<Vec<_>>())?;
+    // Every direction list (a plain mode's, or each merged mode's) has its own name.
+    let lists: Vec<&str> = modes.iter().flat_map(|m| m.direction_lists().into_iter().map(|(n, _)| n)).collect();
+    crate::mode::check_names(&lists)?;
+    for (n, m) in modes.iter().enumerate() {
+        check_joint(m)?;
+        if m.rank() == 0 || m.rank() > m.samples() {
+            return Err(TtError::Shape {
+                arg: "modes",
+                detail: format!("mode {} ({}) has a {}×{} matrix", n, m.name, m.samples(), m.rank()),
+            });
+        }
+        if !m.is_joint() && m.directions.len() != m.samples() {
+            return Err(TtError::Shape {
+                arg: "modes",
+                detail: format!(
+                    "mode {} ({}) has {} directions for {} rows",
+                    n,
+                    m.name,
+                    m.directions.len(),
+                    m.samples()
+                ),
+            });
+        }
+        if m.u.iter().any(|x| !x.is_finite()) || m.sigma.iter().any(|x| !x.is_finite()) {
+            return Err(TtError::NonFinite { arg: "mode matrix", count: 1, first: 0 });
+        }
+    }
+    Ok(())
 }
 
 /// A plain mode's name holds no [`crate::mode::JOINT_SEPARATOR`]; a joint mode is named after its merged modes (at

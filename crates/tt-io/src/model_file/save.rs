@@ -453,34 +453,10 @@ fn add_extra(kv: &mut BTreeMap<String, String>, extra: &[(String, String)]) -> R
 
 /// [`TensorTexture::validate`] for a model whose basis is yet to come (its shape follows from the head).
 fn check_head(head: &ModelHead<'_>) -> tt_core::Result<()> {
-    tt_core::mode::check_names(&head.modes.iter().map(|m| m.name.as_str()).collect::<Vec<_>>())?;
     if head.modes.is_empty() || head.format.texels() == 0 {
         return Err(TtError::Shape { arg: "modes", detail: "a model needs texels and factor modes".into() });
     }
-    for (n, m) in head.modes.iter().enumerate() {
-        if m.rank() == 0 || m.rank() > m.samples() {
-            return Err(TtError::Shape {
-                arg: "modes",
-                detail: format!("mode {} ({}) has a {}×{} matrix", n, m.name, m.samples(), m.rank()),
-            });
-        }
-        if !m.is_joint() && m.directions.len() != m.samples() {
-            return Err(TtError::Shape {
-                arg: "modes",
-                detail: format!(
-                    "mode {} ({}) has {} directions for {} rows",
-                    n,
-                    m.name,
-                    m.directions.len(),
-                    m.samples()
-                ),
-            });
-        }
-        if m.u.iter().any(|x| !x.is_finite()) || m.sigma.iter().any(|x| !x.is_finite()) {
-            return Err(TtError::NonFinite { arg: "mode matrix", count: 1, first: 0 });
-        }
-    }
-    Ok(())
+    tt_core::model::validate_modes(head.modes)
 }
 
 /// The header length for `entries`: their JSON entries plus [`META_ROOM`], rounded up to 8 (the alignment the
