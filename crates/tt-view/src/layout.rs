@@ -23,11 +23,12 @@ use half::f16;
 use tt_core::fit::compress;
 use tt_core::hooi::HooiOptions;
 use tt_core::mode::{ILLUM, VIEW};
-use tt_core::{Direction, Ranks, TensorTexture};
+use tt_core::{Direction, ImageFormat, Ranks, TensorTexture};
 use tt_render::hemisphere::inverse_stereographic;
-use tt_render::{Hemisphere, Interp};
+use tt_render::{Hemisphere, Interp, Renderer};
 
 use crate::error::{Result, ViewError};
+use crate::pca::PcaFactors;
 
 /// Texels per side of each mode's direction grid.
 pub const GRID_SIZE: usize = 128;
@@ -54,11 +55,24 @@ pub fn basis_bytes(texels_2d: usize, channels: usize, per_texel: usize) -> usize
     texels_2d * basis_layers(channels, per_texel) * 4 * 2
 }
 
-/// The ranks to view `model` with: its own when they fit `limits`, else the pair (for the two factor modes) of the
-/// largest product ∏ r ≤ the model's ranks that fits (ties: the more balanced pair). Errors when the image itself
+/// The ranks the viewer shows `model` at before any reduction: a TensorTextures model's own; for a PCA model the
+/// ranks [r_l, r_v] of its coefficients' exact two-mode form ([`crate::pca`]).
+pub fn view_ranks(model: &TensorTexture) -> Result<Vec<usize>> {
+    if model.is_pca() {
+        return Ok(PcaFactors::new(model, None)?.full_ranks.to_vec());
+    }
+    Ok(model.basis.ranks().to_vec())
+}
+
+/// The ranks to view `model` with: [`view_ranks`] when they fit `limits`, else the pair (for the two factor modes)
+/// of the largest product ∏ r ≤ those ranks that fits (ties: the more balanced pair). Errors when the image itself
 /// exceeds the texture size or no ranks fit.
 pub fn fit_ranks(model: &TensorTexture, limits: &Limits) -> Result<Vec<usize>> {
-    let f = model.format;
+    fit_ranks_from(model.format, &view_ranks(model)?, limits)
+}
+
+/// [`fit_ranks`] for an image of format `f` viewed at `ranks` before any reduction.
+pub fn fit_ranks_from(f: ImageFormat, ranks: &[usize], limits: &Limits) -> Result<Vec<usize>> {
     if f.width > limits.max_size || f.height > limits.max_size {
         return Err(ViewError::TooLarge {
             detail: format!(
@@ -67,7 +81,7 @@ pub fn fit_ranks(model: &TensorTexture, limits: &Limits) -> Result<Vec<usize>> {
             ),
         });
     }
-    let ranks = model.basis.ranks().to_vec();
+    let ranks = ranks.to_vec();
     let fits = |p: usize| {
         basis_layers(f.channels, p) <= limits.max_layers
             && basis_bytes(f.width * f.height, f.channels, p) <= limits.max_bytes
@@ -97,37 +111,44 @@ pub fn fit_ranks(model: &TensorTexture, limits: &Limits) -> Result<Vec<usize>> {
     })
 }
 
+/// What the viewer shows of a PCA model ([`crate::pca`]).
+#[derive(Debug, Clone)]
+pub struct PcaView {
+    /// The factorisation of its coefficients at the viewed ranks.
+    pub factors: PcaFactors,
+    /// The PCA model's own relative error (of its K components).
+    pub rel_error: f64,
+}
+
 /// A model ready to serve: its basis and direction grids in the GPU layout, and the hemispheres for per-frame
 /// plane coefficients.
 #[derive(Debug)]
 pub struct Prepared {
-    /// The model viewed (the original, or its HOOI reduction).
+    /// The model viewed: the original, its HOOI reduction, or the two-mode form of a PCA model ([`crate::pca`]).
     pub model: Arc<TensorTexture>,
-    /// The ranks of the original model, when this one was reduced from it.
+    /// The ranks the model is viewed at without reduction ([`view_ranks`]), when this one was reduced from them.
     pub reduced_from: Option<Vec<usize>>,
-    /// Index of the `illum` mode in the model's mode order.
+    /// Index of the `illum` mode in the viewed model's mode order.
     pub illum: usize,
     /// Index of the `view` mode.
     pub view: usize,
+    /// For a PCA model: its factorisation at the viewed ranks.
+    pub pca: Option<PcaView>,
     hemispheres: Vec<Hemisphere>,
     /// Per mode, what `tt render`'s default interpolant stands for ([`Interp::Auto`] is resolved per mode by
-    /// [`Hemisphere::choose`], as `tt_render::Renderer` does).
+    /// [`Hemisphere::choose`], as `tt_render::Renderer` does; for a PCA model, the Renderer's own resolution on
+    /// the PCA's unfoldings).
     interps: Vec<Interp>,
 }
 
 impl Prepared {
-    /// Checks the model (two modes named `illum` and `view`, triangulable directions) and, when `ranks` differ from
-    /// the model's, reduces it with `tt_core::fit::compress` (HOOI).
+    /// Checks the model (two modes named `illum` and `view`, or a PCA model whose joint mode merges them;
+    /// triangulable directions) and, when `ranks` differ from [`view_ranks`], reduces it: a TensorTextures model
+    /// with `tt_core::fit::compress` (HOOI), a PCA model's coefficients with HOOI ([`PcaFactors::new`]).
     pub fn new(model: Arc<TensorTexture>, ranks: &[usize]) -> Result<Self> {
         model.validate()?;
         if model.is_pca() {
-            return Err(ViewError::Model {
-                detail: format!(
-                    "a PCA model (one joint `{}` mode) has no separate view and light coefficients for the viewer's \
-                     per-mode grids; render it with `tt render`",
-                    model.modes[0].name
-                ),
-            });
+            return Self::new_pca(&model, ranks);
         }
         let find = |name: &'static str| {
             model.mode_index(name).ok_or_else(|| ViewError::Model {
@@ -151,14 +172,7 @@ impl Prepared {
             let reduced = compress(&model, &named, &HooiOptions::default(), &|_| {})?;
             (Arc::new(reduced), Some(model.basis.ranks().to_vec()))
         };
-        let hemispheres = model
-            .modes
-            .iter()
-            .map(|m| {
-                Hemisphere::new(&m.directions)
-                    .map_err(|e| ViewError::Model { detail: format!("mode `{}`: {e}", m.name) })
-            })
-            .collect::<Result<Vec<_>>>()?;
+        let hemispheres = Self::hemispheres(&model)?;
         let interps = hemispheres
             .iter()
             .zip(&model.modes)
@@ -167,7 +181,59 @@ impl Prepared {
                 i => i,
             })
             .collect();
-        Ok(Self { model, reduced_from, illum, view, hemispheres, interps })
+        Ok(Self { model, reduced_from, illum, view, pca: None, hemispheres, interps })
+    }
+
+    /// The PCA case of [`Prepared::new`]: the two-mode form (illum, view) at `ranks`, with the interpolants
+    /// `tt_render::Renderer` resolves for the PCA model.
+    fn new_pca(pca: &TensorTexture, ranks: &[usize]) -> Result<Self> {
+        let r = Renderer::new(pca, Interp::default()).map_err(|e| ViewError::Model { detail: e.to_string() })?;
+        let (view_interp, light_interp) = r.resolve(Interp::default());
+        let &[rl, rv] = ranks else {
+            return Err(ViewError::Model {
+                detail: format!("ranks {ranks:?} for a PCA model (it needs 2: illum, view)"),
+            });
+        };
+        let factors = PcaFactors::new(pca, Some([rl, rv]))?;
+        let full = factors.full_ranks.to_vec();
+        let model = Arc::new(factors.model(pca)?);
+        let reduced_from = (model.basis.ranks() != full.as_slice()).then_some(full);
+        let hemispheres = Self::hemispheres(&model)?;
+        Ok(Self {
+            model,
+            reduced_from,
+            illum: 0,
+            view: 1,
+            pca: Some(PcaView { factors, rel_error: pca.stats.rel_error() }),
+            hemispheres,
+            interps: vec![light_interp, view_interp],
+        })
+    }
+
+    fn hemispheres(model: &TensorTexture) -> Result<Vec<Hemisphere>> {
+        model
+            .modes
+            .iter()
+            .map(|m| {
+                Hemisphere::new(&m.directions)
+                    .map_err(|e| ViewError::Model { detail: format!("mode `{}`: {e}", m.name) })
+            })
+            .collect()
+    }
+
+    /// The interpolants used per mode (model order), as `tt render` resolves its default.
+    pub fn interps(&self) -> &[Interp] {
+        &self.interps
+    }
+
+    /// For a PCA model, its joint coefficient vector at a (view, light) pair, `c = Z ×₁ l ×₂ v` from the viewed
+    /// representation vectors ([`crate::pca`]); `None` for a TensorTextures model.
+    pub fn joint_coefficients(&self, view: Direction, light: Direction) -> Option<Vec<f32>> {
+        let f = &self.pca.as_ref()?.factors;
+        let wide = |v: Vec<f32>| v.into_iter().map(f64::from).collect::<Vec<_>>();
+        let l = wide(self.coefficients(self.illum, light));
+        let v = wide(self.coefficients(self.view, view));
+        Some(f.coefficients(&l, &v).into_iter().map(|x| x as f32).collect())
     }
 
     /// The representation vector (blended row of Û, paper §4) of mode `mode` at `d` with the default interpolant.

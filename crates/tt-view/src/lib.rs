@@ -41,6 +41,7 @@
 
 pub mod error;
 pub mod layout;
+pub mod pca;
 pub mod server;
 
 pub use error::{Result, ViewError};

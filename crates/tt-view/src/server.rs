@@ -7,7 +7,11 @@
 //! - `/basis.bin?ranks=a,b`, `/grid.bin?ranks=a,b`: the basis and direction grids of a model announced by
 //!   `/model.json`, in the layout of [`crate::layout`];
 //! - `/coeffs?ranks=a,b&view=θ,φ&light=θ,φ`: the representation vectors of both modes at a (view, light) pair in
-//!   degrees, with the default interpolant (the plane's per-frame coefficients).
+//!   degrees, with the default interpolant (the plane's per-frame coefficients), as `modes`; for a PCA model also
+//!   its joint coefficient vector c (`joint`, [`crate::pca`]), `null` otherwise.
+//!
+//! A PCA model is served in its two-mode form ([`crate::pca`]): `/model.json` says `"kind": "pca"` and gives
+//! `pca.rank` (K), `pca.core_ranks` (the exact form's ranks), its relative error and that of any reduction.
 
 use std::io::Cursor;
 use std::sync::{Arc, Mutex};
@@ -16,9 +20,10 @@ use std::thread::JoinHandle;
 use serde_json::json;
 use tiny_http::{Header, Request, Response};
 use tt_core::{Direction, TensorTexture};
+use tt_render::{Interp, Renderer};
 
 use crate::error::{Result, ViewError};
-use crate::layout::{basis_bytes, basis_layers, fit_ranks, Limits, Prepared, GRID_SIZE};
+use crate::layout::{basis_bytes, basis_layers, fit_ranks_from, view_ranks, Limits, Prepared, GRID_SIZE};
 use crate::ViewOptions;
 
 const INDEX_HTML: &str = include_str!("../web/index.html");
@@ -70,16 +75,27 @@ impl Drop for Server {
 }
 
 struct State {
-    original: Arc<Prepared>,
-    reduced: Mutex<Vec<Arc<Prepared>>>,
+    /// The model the viewer was started with.
+    source: Arc<TensorTexture>,
+    /// The ranks it is viewed at before any reduction ([`crate::layout::view_ranks`]).
+    full: Vec<usize>,
+    /// The prepared models, by viewed ranks.
+    prepared: Mutex<Vec<Arc<Prepared>>>,
     max_bytes: usize,
 }
 
 /// Checks that `model` can be viewed, binds 127.0.0.1 (`opts.port`, or a free port) and serves the viewer on a
 /// background thread until the returned [`Server`] is stopped or dropped.
 pub fn serve(model: TensorTexture, opts: &ViewOptions) -> Result<Server> {
-    let ranks = model.basis.ranks().to_vec();
-    let original = Arc::new(Prepared::new(Arc::new(model), &ranks)?);
+    let source = Arc::new(model);
+    let full = view_ranks(&source)?;
+    let mut prepared = Vec::new();
+    if source.is_pca() {
+        // Checks its modes and hemispheres now; its two-mode form is made for the ranks the browser can take.
+        Renderer::new(&source, Interp::default()).map_err(|e| ViewError::Model { detail: e.to_string() })?;
+    } else {
+        prepared.push(Arc::new(Prepared::new(Arc::clone(&source), &full)?));
+    }
     let addr = format!("127.0.0.1:{}", opts.port.unwrap_or(0));
     let http =
         tiny_http::Server::http(&addr).map_err(|e| ViewError::Bind { addr: addr.clone(), detail: e.to_string() })?;
@@ -89,7 +105,7 @@ pub fn serve(model: TensorTexture, opts: &ViewOptions) -> Result<Server> {
         .map(|a| a.port())
         .ok_or_else(|| ViewError::Bind { addr: addr.clone(), detail: "not an IP socket".into() })?;
     let http = Arc::new(http);
-    let state = State { original, reduced: Mutex::new(Vec::new()), max_bytes: opts.max_basis_bytes };
+    let state = State { source, full, prepared: Mutex::new(prepared), max_bytes: opts.max_basis_bytes };
     let h = Arc::clone(&http);
     let thread = std::thread::Builder::new()
         .name("tt-view".into())
@@ -160,7 +176,8 @@ fn route(state: &State, url: &str) -> Result<Reply> {
                     let light = q.direction("light")?;
                     let modes: Vec<Vec<f32>> =
                         (0..2).map(|m| p.coefficients(m, if m == p.illum { light } else { view })).collect();
-                    reply(200, "application/json", json!({ "modes": modes }).to_string().into_bytes())
+                    let joint = p.joint_coefficients(view, light);
+                    reply(200, "application/json", json!({ "modes": modes, "joint": joint }).to_string().into_bytes())
                 }
             }
         }
@@ -169,20 +186,17 @@ fn route(state: &State, url: &str) -> Result<Reply> {
 }
 
 fn find_prepared(state: &State, ranks: &[usize]) -> Option<Arc<Prepared>> {
-    if state.original.model.basis.ranks() == ranks {
-        return Some(Arc::clone(&state.original));
-    }
-    let cache = state.reduced.lock().ok()?;
+    let cache = state.prepared.lock().ok()?;
     cache.iter().find(|p| p.model.basis.ranks() == ranks).cloned()
 }
 
 fn prepared_for(state: &State, limits: &Limits) -> Result<Arc<Prepared>> {
-    let ranks = fit_ranks(&state.original.model, limits)?;
+    let ranks = fit_ranks_from(state.source.format, &state.full, limits)?;
     if let Some(p) = find_prepared(state, &ranks) {
         return Ok(p);
     }
-    let p = Arc::new(Prepared::new(Arc::clone(&state.original.model), &ranks)?);
-    if let Ok(mut cache) = state.reduced.lock() {
+    let p = Arc::new(Prepared::new(Arc::clone(&state.source), &ranks)?);
+    if let Ok(mut cache) = state.prepared.lock() {
         cache.push(Arc::clone(&p));
     }
     Ok(p)
@@ -200,7 +214,17 @@ fn metadata(p: &Prepared) -> serde_json::Value {
             json!({ "name": mode.name, "rank": mode.rank(), "samples": mode.samples(), "directions": dirs })
         })
         .collect();
+    let pca = p.pca.as_ref().map(|v| {
+        json!({
+            "rank": v.factors.rank,
+            "core_ranks": v.factors.full_ranks,
+            "rel_error": v.rel_error,
+            "reduction_rel_error": v.factors.rel_error(),
+        })
+    });
     json!({
+        "kind": if pca.is_some() { "pca" } else { "tensortextures" },
+        "pca": pca,
         "width": f.width,
         "height": f.height,
         "channels": f.channels,
@@ -212,6 +236,7 @@ fn metadata(p: &Prepared) -> serde_json::Value {
         "illum": p.illum,
         "view": p.view,
         "modes": modes,
+        "interps": p.interps().iter().map(|i| i.name()).collect::<Vec<_>>(),
         "layers": basis_layers(f.channels, per),
         "groups": per.div_ceil(4),
         "basis_bytes": basis_bytes(f.width * f.height, f.channels, per),

@@ -237,11 +237,20 @@ $("info").textContent =
   `${model.width}×${model.height}, ${model.channels} channel(s), ${model.encoding}` +
   `${model.linearized ? " (linearized)" : ""}\nranks ${names.map((n, i) => `${n} ${model.ranks[i]}`).join(", ")}` +
   ` · ${(model.basis_bytes / 1048576).toFixed(1)} MiB of f16 basis in ${model.layers} layers`;
+const pct = (x) => `${(100 * x).toFixed(2)}%`;
+if (model.kind === "pca") {
+  // The PCA's coefficients in their exact two-mode form (crates/tt-view/src/pca.rs): illum × view ranks.
+  $("info").textContent +=
+    `\nPCA, ${model.pca.rank} components (relative error ${pct(model.pca.rel_error)}), viewed as ` +
+    `${model.pca.core_ranks.join("×")} light × view coefficients`;
+}
 if (model.reduced_from) {
+  const what = model.kind === "pca" ? "HOOI of the PCA coefficients" : "HOOI";
+  const extra = model.kind === "pca" ? ` (the reduction alone: ${pct(model.pca.reduction_rel_error)} of the PCA render)` : "";
   $("note").textContent =
-    `Reduced for viewing from ranks ${model.reduced_from.join("×")} to ${model.ranks.join("×")} (HOOI) to fit ` +
+    `Reduced for viewing from ranks ${model.reduced_from.join("×")} to ${model.ranks.join("×")} (${what}) to fit ` +
     `this browser (${maxLayers} texture layers, ${maxSize}² texels) and the basis memory cap; ` +
-    `relative error ${(100 * model.rel_error).toFixed(2)}%.`;
+    `relative error ${pct(model.rel_error)}${extra}.`;
 }
 
 const prog = gl.createProgram();

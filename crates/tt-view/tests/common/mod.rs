@@ -7,7 +7,8 @@ use std::time::{Duration, Instant};
 
 use tt_core::fit::{fit, FitOptions};
 use tt_core::mode::{ILLUM, VIEW};
-use tt_core::{ImageFormat, TensorTexture, ValueEncoding};
+use tt_core::pca::fit_pca;
+use tt_core::{ImageFormat, MergedMode, TensorTexture, ValueEncoding};
 use tt_synth::{Synth, SynthOptions};
 
 /// A full-rank fit of the synthetic coins at `res`² texels over the paper's 37 views × 21 lights.
@@ -19,6 +20,21 @@ pub fn synth_model(res: usize) -> TensorTexture {
     let format =
         ImageFormat { width: res, height: res, channels: 3, encoding: ValueEncoding::Unorm8, linearized: false };
     f.into_model(format, vec![(ILLUM.into(), lights), (VIEW.into(), views)]).unwrap()
+}
+
+/// The PCA (one joint `illum*view` mode) with `k` components of the synthetic coins at `res`² texels over the
+/// paper's 37 views × 21 lights.
+pub fn synth_pca(res: usize, k: usize) -> TensorTexture {
+    let synth = Synth::new(SynthOptions { res, ..SynthOptions::default() }).unwrap();
+    let (views, lights) = tt_synth::paper_directions();
+    let d = synth.tensor(&views, &lights).unwrap();
+    let merges = vec![
+        MergedMode { name: ILLUM.into(), directions: lights },
+        MergedMode { name: VIEW.into(), directions: views },
+    ];
+    let format =
+        ImageFormat { width: res, height: res, channels: 3, encoding: ValueEncoding::Unorm8, linearized: false };
+    fit_pca(d, merges, format, k, &|_| {}).unwrap().0
 }
 
 /// Debian's `chromium` (or `chromium-browser`) on the PATH, or `$TT_CHROMIUM`.
