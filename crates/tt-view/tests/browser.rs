@@ -1,11 +1,12 @@
 //! The viewer in a real browser: headless Chromium (software WebGL) loads the page for a fitted synthetic model,
 //! and the screenshot's canvas matches `tt_render`'s CPU render of the same scene (eq. 8 on the plane, eq. 9 on
-//! curved surfaces) at ≥ 35 dB PSNR.
+//! curved surfaces) at ≥ 35 dB PSNR, for a TensorTextures model and for a PCA model.
 
 mod common;
 
-use common::{chromium, psnr, screenshot, synth_model};
+use common::{chromium, psnr, screenshot, synth_model, synth_pca};
 use tt_core::Direction;
+use tt_core::TensorTexture;
 use tt_render::{Interp, Renderer, Surface, SurfaceRender};
 use tt_view::{serve, ViewOptions};
 
@@ -26,10 +27,24 @@ fn screenshots_match_the_cpu_render() {
         eprintln!("SKIPPED: chromium not found (install Debian's `chromium`, or set TT_CHROMIUM)");
         return;
     };
-    let model = synth_model(32);
+    check_screenshots(&bin, &synth_model(32), &CASES);
+}
+
+/// A PCA model (40 components, one joint `illum*view` mode), viewed in its two-mode form, against `tt render` of
+/// the PCA model itself on the plane, the sphere and the cylinder.
+#[test]
+fn pca_screenshots_match_the_cpu_render() {
+    let Some(bin) = chromium() else {
+        eprintln!("SKIPPED: chromium not found (install Debian's `chromium`, or set TT_CHROMIUM)");
+        return;
+    };
+    check_screenshots(&bin, &synth_pca(32, 40), &CASES[..3]);
+}
+
+fn check_screenshots(bin: &std::path::Path, model: &TensorTexture, cases: &[(Surface, [f64; 2], [f64; 2], f64)]) {
     let server = serve(model.clone(), &ViewOptions::default()).unwrap();
-    let r = Renderer::new(&model, Interp::default()).unwrap();
-    for (surface, v, l, tile) in CASES {
+    let r = Renderer::new(model, Interp::default()).unwrap();
+    for &(surface, v, l, tile) in cases {
         let url = format!(
             "{}?view={},{}&light={},{}&surface={}&size={SIZE}&tile={tile}",
             server.url(),
@@ -39,7 +54,7 @@ fn screenshots_match_the_cpu_render() {
             l[1],
             surface.name()
         );
-        let shot = screenshot(&bin, &url, SIZE + 340, SIZE + 200);
+        let shot = screenshot(bin, &url, SIZE + 340, SIZE + 200);
         let opts = SurfaceRender {
             surface,
             view: Direction::from_degrees(v[0], v[1]).unwrap(),
