@@ -16,6 +16,16 @@
 //! the default interpolant's weights at the direction projecting to the texel centre. Points outside the unit disk
 //! project from below the horizon and take the clamped lookup of `tt_render::hemisphere::clamped_unit`, so the
 //! grid continues smoothly past the rim. Each mode's grid is `⌈R/4⌉` RGBA16F layers.
+//!
+//! # PCA models
+//! A PCA model (one joint `illum*view` mode of rank K) has no per-mode rows to bake. It is laid out as its exact
+//! two-mode form ([`crate::pca`]): mode matrices U_l, U_v (orthonormal bases of its coefficient tensor's light and
+//! view unfoldings, ranks r_l × r_v) and basis T' = T ×_k Z with the core Z = C ×₁ U_lᵀ ×₂ U_vᵀ, in the layouts
+//! above (`illum` is mode 0, `view` mode 1). The basis texture then holds `C·⌈r_l·r_v/4⌉` layers, the grids hold
+//! U_lᵀ w_l(d) and U_vᵀ w_v(d), and the shader is the TensorTextures one; the interpolants are those
+//! `tt_render::Renderer` resolves on the PCA model's own unfoldings, so the page matches `tt render` of the PCA
+//! model. All K components stay in T'; over the browser's limits the ranks r_l × r_v are reduced (HOOI of the
+//! σ-weighted coefficient tensor, [`crate::pca::PcaFactors::new`]) instead.
 
 use std::sync::Arc;
 

@@ -11,6 +11,9 @@
 //! A model too large for the browser (texture layers, texture size, [`ViewOptions::max_basis_bytes`]) is reduced
 //! with `tt_core::fit::compress` (HOOI) to the largest ranks that fit, and the page says so.
 //!
+//! A PCA model (one joint `illum*view` mode) is shown in the exact two-mode form of its coefficients ([`pca`]):
+//! the same page and shader, the same pictures as `tt render` of the PCA model.
+//!
 //! ```
 //! use nalgebra::DMatrix;
 //! use tt_core::{Basis, Direction, FactorMode, FitStats, ImageFormat, TensorTexture, ValueEncoding};
