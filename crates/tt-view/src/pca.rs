@@ -20,13 +20,14 @@
 
 use nalgebra::DMatrix;
 use tt_core::hooi::{hooi, HooiOptions};
-use tt_core::hosvd::nmode_svd;
+use tt_core::hosvd::nmode_svd_from_grams;
 use tt_core::mode::{ILLUM, VIEW};
 use tt_core::{Basis, BasisValues, DataTensor, FactorMode, FitStats, Source, TensorTexture};
 
 use crate::error::{Result, ViewError};
 
-/// Singular values below this fraction of the largest are rounding noise: the unfolding's rank stops there.
+/// Singular values below this fraction of the largest are rounding noise (of f64 Gram matrices): the unfolding's
+/// rank stops there.
 const RANK_TOL: f64 = 1e-6;
 
 /// Texels per block of the T' = T ×_k Z product.
@@ -93,14 +94,36 @@ fn weighted(joint: &FactorMode, il: usize, iv: usize) -> Result<DataTensor> {
     Ok(d)
 }
 
+/// The Gram matrices of the light and view unfoldings of C ×_k diag(σ), in f64 from the joint mode matrix (so that
+/// the unfoldings' ranks are found to f64 precision, not that of an f32 copy).
+fn weighted_grams(joint: &FactorMode, il: usize, iv: usize) -> [DMatrix<f64>; 2] {
+    let dims = [joint.merges[il].directions.len(), joint.merges[iv].directions.len()];
+    let (k, inner) = (joint.rank(), joint.merges[1].directions.len());
+    let w = DMatrix::from_fn(joint.samples(), k, |r, c| joint.sigma.get(c).copied().unwrap_or(1.0) * joint.u[(r, c)]);
+    let row = |l: usize, v: usize| {
+        let mut pos = [0usize; 2];
+        pos[il] = l;
+        pos[iv] = v;
+        pos[0] * inner + pos[1]
+    };
+    // G_m = Σ over the other mode's samples j of B_j B_jᵀ, B_j the rows of W for that j.
+    [0, 1].map(|m| {
+        let mut g = DMatrix::<f64>::zeros(dims[m], dims[m]);
+        for j in 0..dims[1 - m] {
+            let rows: Vec<usize> = (0..dims[m]).map(|i| if m == 0 { row(i, j) } else { row(j, i) }).collect();
+            let b = w.select_rows(rows.iter());
+            g += &b * b.transpose();
+        }
+        g
+    })
+}
+
 impl PcaFactors {
     /// Factorises the coefficients of the PCA model `model` at `ranks` = [r_l, r_v] (`None`: the unfoldings' own
     /// ranks, the exact factorisation). Ranks above those are lowered to them.
     pub fn new(model: &TensorTexture, ranks: Option<[usize; 2]>) -> Result<Self> {
         let (joint, il, iv) = joint_of(model)?;
-        let w = weighted(joint, il, iv)?;
-        let src = Source::Data(&w);
-        let svd = nmode_svd(src)?;
+        let svd = nmode_svd_from_grams(&weighted_grams(joint, il, iv))?;
         let full = [0, 1].map(|m| {
             let s = &svd.sigma[m];
             let top = s.first().copied().unwrap_or(0.0);
@@ -111,7 +134,8 @@ impl PcaFactors {
             let u: Vec<DMatrix<f64>> = (0..2).map(|m| svd.u[m].columns(0, ranks[m]).into_owned()).collect();
             (u, svd.error_bound_sq(&ranks))
         } else {
-            let tr = hooi(src, &svd, &ranks, &HooiOptions::default())?;
+            let w = weighted(joint, il, iv)?;
+            let tr = hooi(Source::Data(&w), &svd, &ranks, &HooiOptions::default())?;
             (tr.u, tr.error_sq)
         };
         let [u_light, u_view]: [DMatrix<f64>; 2] =

@@ -47,23 +47,27 @@ fn max_abs(a: &[f64]) -> f64 {
 
 #[test]
 fn the_factorisation_reproduces_the_joint_blend() {
-    let pca = synth_pca(8, 40);
-    let f = PcaFactors::new(&pca, None).unwrap();
-    // 21 lights and 37 views, with 40 components: both unfoldings have full row rank.
-    assert_eq!(f.full_ranks, [21, 37]);
-    assert_eq!(f.ranks(), [21, 37]);
-    assert!(f.rel_error() < 1e-6, "{}", f.rel_error());
-    let mut seed = 7;
-    for _ in 0..5 {
-        let wl: Vec<f64> = (0..21).map(|_| rand(&mut seed)).collect();
-        let wv: Vec<f64> = (0..37).map(|_| rand(&mut seed)).collect();
-        let a: Vec<f64> = (0..21).map(|r| (0..21).map(|i| wl[i] * f.u_light[(i, r)]).sum()).collect();
-        let b: Vec<f64> = (0..37).map(|r| (0..37).map(|i| wv[i] * f.u_view[(i, r)]).sum()).collect();
-        let c = f.coefficients(&a, &b);
-        let direct = direct_blend(&pca, &wl, &wv);
-        let (d, m) = (max_abs_diff(&c, &direct), max_abs(&direct));
-        eprintln!("random weights: max |Δc| = {d:.2e} of max |c| = {m:.3}");
-        assert!(d <= 1e-6 * m, "{d} vs {m}");
+    // 21 lights and 37 views: with 40 components both unfoldings have full row rank; with one, the view
+    // unfolding (37 × 21) has rank 21.
+    for (k, ranks) in [(40, [21, 37]), (1, [21, 21])] {
+        let pca = synth_pca(8, k);
+        let f = PcaFactors::new(&pca, None).unwrap();
+        assert_eq!(f.full_ranks, ranks);
+        assert_eq!(f.ranks(), ranks);
+        assert!(f.rel_error() < 1e-6, "{}", f.rel_error());
+        let [rl, rv] = ranks;
+        let mut seed = 7;
+        for _ in 0..5 {
+            let wl: Vec<f64> = (0..21).map(|_| rand(&mut seed)).collect();
+            let wv: Vec<f64> = (0..37).map(|_| rand(&mut seed)).collect();
+            let a: Vec<f64> = (0..rl).map(|r| (0..21).map(|i| wl[i] * f.u_light[(i, r)]).sum()).collect();
+            let b: Vec<f64> = (0..rv).map(|r| (0..37).map(|i| wv[i] * f.u_view[(i, r)]).sum()).collect();
+            let c = f.coefficients(&a, &b);
+            let direct = direct_blend(&pca, &wl, &wv);
+            let (d, m) = (max_abs_diff(&c, &direct), max_abs(&direct));
+            eprintln!("K = {k}, random weights: max |Δc| = {d:.2e} of max |c| = {m:.3}");
+            assert!(d <= 1e-6 * m, "K = {k}: {d} vs {m}");
+        }
     }
 }
 
