@@ -4,7 +4,7 @@
 //! `cargo run --release -p tt-view --example fps -- RES [ILLUM_RANK VIEW_RANK] [CAP_MIB]`: fits the synthetic
 //! coins at RES² over the paper's 21 lights × 37 views, compresses to the given ranks (HOOI), serves it with a
 //! basis cap of CAP_MIB (default 512; smaller caps force the viewer's reduction) and renders 512² frames of the
-//! plane and the sphere. The page's own timer (`#bench`) runs under Chromium's virtual time, so each browser figure is the
+//! plane and the sphere. `… -- RES pca K [CAP_MIB]` does the same for the PCA of the images with K components. The page's own timer (`#bench`) runs under Chromium's virtual time, so each browser figure is the
 //! wall-clock difference of two page loads that draw N₁ and N₂ frames, divided by N₂ − N₁.
 
 #[path = "../tests/common/mod.rs"]
@@ -24,6 +24,7 @@ const N1: usize = 1;
 const N2: usize = 4;
 
 fn main() {
+    let pca = std::env::args().any(|a| a == "pca");
     let args: Vec<usize> = std::env::args().skip(1).filter_map(|a| a.parse().ok()).collect();
     let res = args.first().copied().unwrap_or(128);
     let Some(bin) = common::chromium() else {
@@ -31,11 +32,15 @@ fn main() {
         return;
     };
     let t = Instant::now();
-    let mut model = common::synth_model(res);
-    if let (Some(&a), Some(&b)) = (args.get(1), args.get(2)) {
-        model = compress(&model, &Ranks::from([(ILLUM, a), (VIEW, b)]), &HooiOptions::default(), &|_| {}).unwrap();
-    }
-    let cap = args.get(3).copied().unwrap_or(512);
+    let (model, cap) = if pca {
+        (common::synth_pca(res, args.get(1).copied().unwrap_or(111)), args.get(2).copied().unwrap_or(512))
+    } else {
+        let mut model = common::synth_model(res);
+        if let (Some(&a), Some(&b)) = (args.get(1), args.get(2)) {
+            model = compress(&model, &Ranks::from([(ILLUM, a), (VIEW, b)]), &HooiOptions::default(), &|_| {}).unwrap();
+        }
+        (model, args.get(3).copied().unwrap_or(512))
+    };
     eprintln!("model {res}² ranks {:?} built in {:.1} s", model.basis.ranks(), t.elapsed().as_secs_f64());
     let server = serve(model.clone(), &ViewOptions { max_basis_bytes: cap << 20, ..Default::default() }).unwrap();
     let r = Renderer::new(&model, Interp::default()).unwrap();
