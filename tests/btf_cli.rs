@@ -52,6 +52,32 @@ fn info_fit_eval_on_a_btf_file() {
         out.split("\"rms\":").nth(1).and_then(|r| r.split([',', '}']).next()).unwrap().trim().parse().unwrap();
     assert!(rms < 1e-5, "full-rank eval RMS {rms}: {out}");
 
+    // `--samples 3` compares 3 of the 20 samples, evenly spaced over l·n_view + v (0, 6, 13), each with the same
+    // figures as in the whole evaluation of a reduced model.
+    let small = dir.path().join("small.safetensors");
+    let o = tt(&["fit", fs, "-o", small.to_str().unwrap(), "--illum-rank", "2", "--view-rank", "2", "-q"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let eval = |extra: &[&str]| -> serde_json::Value {
+        let o = tt(&[&["eval", small.to_str().unwrap(), fs, "--json"][..], extra].concat());
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        serde_json::from_slice(&o.stdout).unwrap()
+    };
+    let (all, some) = (eval(&[]), eval(&["--samples", "3"]));
+    let files = |v: &serde_json::Value| -> Vec<String> {
+        v["images"].as_array().unwrap().iter().map(|i| i["file"].as_str().unwrap().to_string()).collect()
+    };
+    assert_eq!(files(&all).len(), 20);
+    let picked = files(&some);
+    assert_eq!(picked.len(), 3);
+    for (name, want) in picked.iter().zip(["light 0 view 0", "light 1 view 2", "light 3 view 1"]) {
+        assert!(name.ends_with(want), "{name} is not {want}");
+        let a = all["images"].as_array().unwrap().iter().find(|i| i["file"] == name.as_str()).unwrap();
+        let b = some["images"].as_array().unwrap().iter().find(|i| i["file"] == name.as_str()).unwrap();
+        assert_eq!(a["rms"], b["rms"], "{name}");
+    }
+    let o = tt(&["eval", small.to_str().unwrap(), fs, "--samples", "0"]);
+    assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("--samples"));
+
     // A lying file: one error line naming the file and the field, no model written.
     let mut bad = small_dfmf();
     bad.truncate(bad.len() - 3);

@@ -1,6 +1,8 @@
 //! Jobs on Bonn `.btf` files: the fit streams the file block by block through [`Source::Blocks`], so the decoded
-//! data (44 GB for a UBO2014 material) is never held; `evaluate_btf` compares a model with every sample it holds.
+//! data (44 GB for a UBO2014 material) is never held; `evaluate_btf` compares a model with every sample it holds, or
+//! with an evenly spaced subset of them.
 
+use std::num::NonZeroUsize;
 use std::path::Path;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Instant;
@@ -79,8 +81,16 @@ pub fn fit_btf(job: &FitJob, progress: &dyn Progress) -> Result<ModelSummary> {
     Ok(s)
 }
 
-/// Renders `model` at every (light, view) sample of a `.btf` file and compares it with the decoded sample.
-pub fn evaluate_btf(model: &Path, btf: &Path, interp: Interp, progress: &dyn Progress) -> Result<EvalSummary> {
+/// Renders `model` at the (light, view) samples of a `.btf` file and compares each with the decoded sample: all of
+/// them, or with `samples = Some(n)` n evenly spaced over the flat index `l·n_view + v` (a UBO2014 file holds 22801
+/// images of 480000 values).
+pub fn evaluate_btf(
+    model: &Path,
+    btf: &Path,
+    interp: Interp,
+    samples: Option<NonZeroUsize>,
+    progress: &dyn Progress,
+) -> Result<EvalSummary> {
     let lm = load_model(model)?;
     let model = &lm.model;
     let file = BtfFile::open(btf)?;
@@ -94,20 +104,21 @@ pub fn evaluate_btf(model: &Path, btf: &Path, interp: Interp, progress: &dyn Pro
             model: (fmt.width, fmt.height, fmt.channels),
         });
     }
-    let r = crate::render::releasing(Renderer::new(model, interp)?, &lm);
     let (nl, nv) = (info.lights.len(), info.views.len());
-    progress.begin("eval", Some(nl * nv));
+    let all = nl * nv;
+    let n = samples.map_or(all, |n| n.get().min(all));
+    let r = crate::render::releasing(Renderer::new(model, interp)?, &lm);
+    progress.begin("eval", Some(n));
     let result = (|| -> Result<EvalSummary> {
         let (mut reference, mut out) = (vec![0f32; info.texels()], vec![0f32; info.texels()]);
         let mut tally = Tally::new(fmt);
-        for l in 0..nl {
-            for v in 0..nv {
-                file.decode_image(l, v, &mut reference)?;
-                r.render_plane_into(info.views[v], info.lights[l], &mut out)?;
-                to_stored(model, &mut out);
-                tally.add(btf, format!("light {l} view {v}"), &out, &reference);
-                progress.count(l * nv + v + 1, nl * nv);
-            }
+        for k in 0..n {
+            let (l, v) = ((k * all / n) / nv, (k * all / n) % nv);
+            file.decode_image(l, v, &mut reference)?;
+            r.render_plane_into(info.views[v], info.lights[l], &mut out)?;
+            to_stored(model, &mut out);
+            tally.add(btf, format!("light {l} view {v}"), &out, &reference);
+            progress.count(k + 1, n);
         }
         Ok(tally.summary(interp))
     })();

@@ -2,7 +2,7 @@
 
 use std::path::PathBuf;
 
-use anyhow::Result;
+use anyhow::{bail, Result};
 use clap::Args;
 use tt_report::btf::evaluate_btf;
 use tt_report::eval::evaluate;
@@ -20,6 +20,9 @@ pub struct EvalArgs {
     /// Hemisphere interpolation (see `tt render`).
     #[arg(long, value_enum, ignore_case = true)]
     pub interp: Option<InterpArg>,
+    /// For a `.btf` file: compare only N of its samples, evenly spaced (default: all of them).
+    #[arg(long, value_name = "N")]
+    pub samples: Option<std::num::NonZeroUsize>,
     /// Print one JSON object instead of text.
     #[arg(long)]
     pub json: bool,
@@ -28,7 +31,9 @@ pub struct EvalArgs {
 /// Evaluates and prints the per-image and overall errors.
 pub fn run(a: &EvalArgs, bars: &Bars) -> Result<()> {
     let s = if tt_io::btf::is_btf(&a.dir) {
-        evaluate_btf(&a.model, &a.dir, interp(a.interp), bars)
+        evaluate_btf(&a.model, &a.dir, interp(a.interp), a.samples, bars)
+    } else if a.samples.is_some() {
+        bail!("--samples applies to a .btf file; {} is a folder (tt eval compares all of its images)", a.dir.display());
     } else {
         evaluate(&a.model, &a.dir, interp(a.interp), bars)
     };
