@@ -254,6 +254,34 @@ pub(crate) fn save_fit(
     Ok(saved?)
 }
 
+/// The end of an in-memory folder fit (TensorTextures or PCA): the model saved by [`save_fit`] with the folder's
+/// ignored-file count, colour space and `extra`, and its summary.
+pub(crate) fn finish_folder_fit(
+    mut model: TensorTexture,
+    job: &FitJob,
+    start: Instant,
+    (load_s, timings): (f64, tt_core::fit::Timings),
+    (ignored, colour): (usize, tt_io::colour::ColourSpace),
+    extra: Vec<(String, String)>,
+    progress: &dyn Progress,
+) -> Result<ModelSummary> {
+    let mut meta = vec![
+        ("ignored_files".into(), ignored.to_string()),
+        (tt_io::colour::COLOUR_SPACE_KEY.into(), colour.name().into()),
+    ];
+    meta.extend(extra);
+    save_fit(&mut model, job, start, meta, progress)?;
+    let stages = StageSeconds {
+        load: Some(load_s),
+        decompose: timings.decompose,
+        basis: Some(timings.basis),
+        ..Default::default()
+    };
+    let mut s = ModelSummary::of(&model, &job.output, start.elapsed().as_secs_f64(), stages);
+    s.ignored_files = Some(ignored);
+    Ok(s)
+}
+
 /// Bytes of the basis a streamed fit computes and writes at a time: an eighth of the memory budget, at most
 /// 256 MiB (the tensortextures_basis_into piece).
 fn basis_piece_bytes() -> usize {
@@ -422,22 +450,9 @@ fn fit_in_memory(job: &FitJob, ranks: Ranks, start: Instant, progress: &dyn Prog
     let fit = ended(progress, fit)?;
     let timings = fit.timings;
     let format: ImageFormat = ds.format;
-    let mut model = fit.into_model(format, vec![(ILLUM.to_string(), ds.lights), (VIEW.to_string(), ds.views)])?;
+    let model = fit.into_model(format, vec![(ILLUM.to_string(), ds.lights), (VIEW.to_string(), ds.views)])?;
     drop(ds.tensor);
-    let extra = vec![
-        ("ignored_files".into(), ds.ignored.to_string()),
-        (tt_io::colour::COLOUR_SPACE_KEY.into(), ds.colour_space.name().into()),
-    ];
-    save_fit(&mut model, job, start, extra, progress)?;
-    let stages = StageSeconds {
-        load: Some(load_s),
-        decompose: timings.decompose,
-        basis: Some(timings.basis),
-        ..Default::default()
-    };
-    let mut s = ModelSummary::of(&model, &job.output, start.elapsed().as_secs_f64(), stages);
-    s.ignored_files = Some(ds.ignored);
-    Ok(s)
+    finish_folder_fit(model, job, start, (load_s, timings), (ds.ignored, ds.colour_space), Vec::new(), progress)
 }
 
 /// A block producer with the thread-seconds spent in its reads.

@@ -11,7 +11,7 @@ use tt_io::dataset::{self, Dataset, LoadOptions};
 use tt_io::model_file::{load_model, save_model};
 
 use crate::error::{ReportError, Result};
-use crate::fit::{ended, save_fit, stage_message, CompressJob, FitJob, ModelSummary, StageSeconds};
+use crate::fit::{ended, finish_folder_fit, stage_message, CompressJob, FitJob, ModelSummary, StageSeconds};
 use crate::metrics::images;
 use crate::progress::Progress;
 use crate::{ILLUM, TOOL_VERSION, VIEW};
@@ -54,22 +54,9 @@ pub fn fit_folder_pca(job: &FitJob, k: Option<usize>, progress: &dyn Progress) -
         MergedMode { name: VIEW.to_string(), directions: ds.views },
     ];
     let fit = fit_pca(ds.tensor, merges, ds.format, k, &|s| progress.message(&stage_message(s)));
-    let (mut model, timings) = ended(progress, fit)?;
-    let extra = vec![
-        ("ignored_files".into(), ds.ignored.to_string()),
-        (tt_io::colour::COLOUR_SPACE_KEY.into(), ds.colour_space.name().into()),
-        ("method".into(), "pca".into()),
-    ];
-    save_fit(&mut model, job, start, extra, progress)?;
-    let stages = StageSeconds {
-        load: Some(load_s),
-        decompose: timings.decompose,
-        basis: Some(timings.basis),
-        ..Default::default()
-    };
-    let mut s = ModelSummary::of(&model, &job.output, start.elapsed().as_secs_f64(), stages);
-    s.ignored_files = Some(ds.ignored);
-    Ok(s)
+    let (model, timings) = ended(progress, fit)?;
+    let extra = vec![("method".into(), "pca".into())];
+    finish_folder_fit(model, job, start, (load_s, timings), (ds.ignored, ds.colour_space), extra, progress)
 }
 
 /// The PCA with `k` basis images (when `None`, as many as the model's basis holds) of the images a stored model
