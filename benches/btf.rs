@@ -12,7 +12,7 @@ mod btf_writer;
 
 use std::path::Path;
 
-use btf_writer::{quant, write_dfmf, Factor, Spec};
+use btf_writer::random_dfmf;
 use criterion::{criterion_group, criterion_main, Criterion, SamplingMode};
 use nalgebra::DMatrix;
 use tt_core::basis::tensortextures_basis_into;
@@ -24,21 +24,7 @@ use tt_io::btf::BtfFile;
 use tt_io::model_file::{save_model, BasisPrecision, ModelHead, ModelMeta, ModelWriter};
 
 fn dfmf() -> Vec<u8> {
-    let (nv, nl, w, h, c) = (21usize, 37usize, 128u32, 128u32, 16usize);
-    let mut st = 5u64;
-    let mut rnd = || {
-        st = st.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-        ((st >> 11) as f64 / (1u64 << 53) as f64) - 0.5
-    };
-    let factors = (0..3)
-        .map(|_| Factor {
-            s: (0..c).map(|k| quant(10.0 / (k + 1) as f64, 2)).collect(),
-            u: (0..nv * nl * c).map(|_| quant(rnd(), 2)).collect(),
-            sxv: (0..(w * h) as usize * c).map(|_| quant(rnd() * 0.1, 2)).collect(),
-        })
-        .collect();
-    let dirs = |n: usize, a: f32| (0..n).map(|k| (1.2 * k as f32 / n as f32, a + 0.3 * k as f32)).collect();
-    write_dfmf(&Spec::dfmf(dirs(nv, 0.3), dirs(nl, -1.0), w, h, factors))
+    random_dfmf([21, 37, 128, 128, 16], 5, 0.1, 1.2 / 37.0)
 }
 
 struct Sink<'a>(&'a mut ModelWriter);

@@ -5,7 +5,7 @@
 #[path = "../../tt-io/tests/common/btf_writer.rs"]
 mod btf_writer;
 
-use btf_writer::{quant, write_dfmf, Factor, Spec};
+use btf_writer::random_dfmf;
 use tt_core::fit::{fit, FitOptions};
 use tt_core::mode::{ILLUM, VIEW};
 use tt_core::Ranks;
@@ -17,21 +17,7 @@ use tt_report::progress::NoProgress;
 
 /// A 5-view × 6-light DFMF file of 80 × 60 RGB texels (14400 texels: several blocks of every pass), half floats.
 fn dfmf() -> Vec<u8> {
-    let (nv, nl, w, h, c) = (5usize, 6usize, 80u32, 60u32, 4usize);
-    let mut st = 11u64;
-    let mut rnd = || {
-        st = st.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-        ((st >> 11) as f64 / (1u64 << 53) as f64) - 0.5
-    };
-    let factors = (0..3)
-        .map(|_| Factor {
-            s: (0..c).map(|k| quant(3.0 / (1 << k) as f64, 2)).collect(),
-            u: (0..nv * nl * c).map(|_| quant(rnd(), 2)).collect(),
-            sxv: (0..(w * h) as usize * c).map(|_| quant(rnd(), 2)).collect(),
-        })
-        .collect();
-    let dirs = |n: usize, a: f32| (0..n).map(|k| (0.1 + 0.2 * k as f32, a + k as f32)).collect();
-    write_dfmf(&Spec::dfmf(dirs(nv, 0.3), dirs(nl, -1.0), w, h, factors))
+    random_dfmf([5, 6, 80, 60, 4], 11, 1.0, 0.2)
 }
 
 #[test]

@@ -214,3 +214,24 @@ pub fn write_fmf(sp: &Spec) -> Vec<u8> {
     }
     b
 }
+
+/// A random half-float RGB DFMF file of `[nv, nl, w, h, c]`: `nv` views × `nl` lights × `w × h` texels with `c`
+/// components per channel
+/// (U entries in [−0.5, 0.5), SxV entries scaled by `sxv_scale`, S falling as 10/(k+1)), for benchmarks and tests
+/// that need data of a given shape, not of a given look. Directions: θ = `theta_step`·k, φ rising by 0.3 rad.
+pub fn random_dfmf([nv, nl, w, h, c]: [usize; 5], seed: u64, sxv_scale: f64, theta_step: f32) -> Vec<u8> {
+    let mut st = seed;
+    let mut rnd = || {
+        st = st.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        ((st >> 11) as f64 / (1u64 << 53) as f64) - 0.5
+    };
+    let factors = (0..3)
+        .map(|_| Factor {
+            s: (0..c).map(|k| quant(10.0 / (k + 1) as f64, 2)).collect(),
+            u: (0..nv * nl * c).map(|_| quant(rnd(), 2)).collect(),
+            sxv: (0..w * h * c).map(|_| quant(rnd() * sxv_scale, 2)).collect(),
+        })
+        .collect();
+    let dirs = |n: usize, a: f32| (0..n).map(|k| (theta_step * k as f32, a + 0.3 * k as f32)).collect();
+    write_dfmf(&Spec::dfmf(dirs(nv, 0.3), dirs(nl, -1.0), w as u32, h as u32, factors))
+}
