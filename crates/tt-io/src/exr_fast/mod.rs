@@ -14,7 +14,6 @@ use exr::meta::attribute::{IntegerBounds, SampleType};
 use exr::meta::header::Header;
 use exr::meta::{BlockDescription, MetaData};
 use exr::prelude::f16;
-use half::slice::{HalfBitsSliceExt, HalfFloatSliceExt};
 use rayon::prelude::*;
 
 thread_local! {
@@ -118,8 +117,8 @@ fn decode_block(
         let sizes: Vec<usize> = types.iter().map(|t| t.bytes_per_sample() / 2).collect();
         return PIZ.with(|p| {
             let mut p = p.borrow_mut();
-            let words = p.decompress(&bytes, &sizes, w, h).map_err(|e| format!("compressed PIZ data ({})", e.0))?;
-            Ok(scatter_planes(words, &types, slots, w, h, nc, out))
+            let planes = p.decompress(&bytes, &sizes, w, h).map_err(|e| format!("compressed PIZ data ({})", e.0))?;
+            Ok(scatter_planes(&planes, &types, slots, w, h, nc, out))
         });
     }
     let ne =
@@ -179,10 +178,10 @@ fn scatter_lines(
     bad
 }
 
-/// Copies PIZ's planar 16-bit words (channel after channel, line after line; 32-bit samples as low, high words)
-/// into `out`.
+/// Maps PIZ's planar 16-bit words (channel after channel, line after line; 32-bit samples as low, high words)
+/// through the block's reverse look-up table into `out`, HALF samples through its `f32` form: one pass per sample.
 fn scatter_planes(
-    words: &[u16],
+    planes: &piz::Planes<'_>,
     types: &[SampleType],
     slots: &[Option<usize>],
     w: usize,
@@ -190,29 +189,29 @@ fn scatter_planes(
     nc: usize,
     out: &mut [f32],
 ) -> usize {
+    let (lut, lut_f32) = (planes.lut, planes.lut_f32);
     let mut bad = 0;
     let mut start = 0;
-    let mut tmp = vec![0f32; w];
     for (&t, &slot) in types.iter().zip(slots) {
         let size = t.bytes_per_sample() / 2;
-        let plane = &words[start..start + w * h * size];
+        let Some(plane) = planes.words.get(start..start + w * h * size) else { break };
         start += w * h * size;
         let Some(k) = slot else { continue };
-        for (row, src) in plane.chunks_exact(w * size).enumerate() {
-            let line = out[row * w * nc..(row + 1) * w * nc].iter_mut().skip(k).step_by(nc);
+        for (src, line) in plane.chunks_exact(w * size).zip(out.chunks_exact_mut(w * nc)) {
             match t {
                 SampleType::F16 => {
-                    // One line at a time through the half crate's slice conversion (F16C where present).
-                    src.reinterpret_cast::<f16>().convert_to_f32_slice(&mut tmp);
-                    for (d, &v) in line.zip(&tmp) {
-                        *d = v;
-                        bad += usize::from(!v.is_finite());
+                    for (d, &v) in line.chunks_exact_mut(nc).zip(src) {
+                        d[k] = lut_f32[usize::from(v)];
+                    }
+                    if !planes.all_finite {
+                        bad += line.chunks_exact(nc).filter(|d| !d[k].is_finite()).count();
                     }
                 }
                 SampleType::F32 => {
-                    for (d, s) in line.zip(src.chunks_exact(2)) {
-                        *d = f32::from_bits(u32::from(s[0]) | u32::from(s[1]) << 16);
-                        bad += usize::from(!d.is_finite());
+                    for (d, s) in line.chunks_exact_mut(nc).zip(src.chunks_exact(2)) {
+                        let (lo, hi) = (lut[usize::from(s[0])], lut[usize::from(s[1])]);
+                        d[k] = f32::from_bits(u32::from(lo) | u32::from(hi) << 16);
+                        bad += usize::from(!d[k].is_finite());
                     }
                 }
                 SampleType::U32 => {}

@@ -15,17 +15,22 @@ const BITMAP_SIZE: usize = U16_RANGE >> 3;
 
 /// Literal bits (`HUF_ENCBITS`) and the symbols, one more than the 16-bit values: the run-length code.
 const ENC_SIZE: usize = (1 << 16) + 1;
-/// Bits resolved by one look-up (`HUF_DECBITS`).
-const DEC_BITS: u32 = 14;
+/// Bits resolved by the first-level look-up: codes up to this long are one table read; longer ones are found by
+/// comparing the bit window with each length's first canonical code (OpenEXR 3's `FastHufDecoder` idea), so a
+/// block's set-up costs its codes plus 2^12 slots, not OpenEXR's 2^14.
+const DEC_BITS: u32 = 12;
 const DEC_SIZE: usize = 1 << DEC_BITS;
-const DEC_MASK: u64 = DEC_SIZE as u64 - 1;
+/// Longest code length the 6-bit table can state.
+const MAX_LEN: usize = 58;
+/// Longest code we decode: the bit window holds 56 bits after a refill. A Huffman code this long needs symbol
+/// frequencies growing like Fibonacci numbers up to F(57) ≈ 3.6·10^11, far beyond any block's values.
+const MAX_DECODED_LEN: usize = 56;
 const SHORT_ZEROCODE_RUN: u64 = 59;
 const LONG_ZEROCODE_RUN: u64 = 63;
 const SHORTEST_LONG_RUN: u64 = 2 + LONG_ZEROCODE_RUN - SHORT_ZEROCODE_RUN;
 
-/// A decoding-table entry that points into [`Piz::long`] (codes longer than [`DEC_BITS`]).
-const LONG: u32 = 1 << 31;
-/// A short entry holds `len << LEN_SHIFT | symbol` (symbols need 17 bits, lengths 1..=14).
+/// A first-level entry holds `len << LEN_SHIFT | symbol` (symbols need 17 bits, lengths 1..=12); 0 means "a longer
+/// code or none".
 const LEN_SHIFT: u32 = 24;
 const SYM_MASK: u32 = (1 << LEN_SHIFT) - 1;
 
@@ -36,30 +41,52 @@ const INVALID_TABLE_ENTRY: PizError = PizError("invalid Huffman code table entry
 const TABLE_TOO_LONG: PizError = PizError("Huffman code table is longer than expected");
 const END_OF_TABLE: PizError = PizError("unexpected end of Huffman code table data");
 
-/// A symbol's canonical Huffman code (an entry of `hcode` in ImfHuf.cpp, kept only for symbols that have one).
+/// A symbol with a code and its code length (an entry of `hcode` in ImfHuf.cpp, kept only for symbols that have
+/// one).
 #[derive(Clone, Copy)]
 struct Code {
     sym: u32,
     len: u32,
-    code: u64,
 }
 
-/// The reusable state of the decoder (a few hundred kB once grown).
+/// The reusable state of the decoder (about 400 kB once grown).
 pub(crate) struct Piz {
     /// The symbols of the block's `[im, iM]` with a code, ascending: OpenEXR's 65 537-entry table without its
     /// zeros, so that a block's table costs the symbols it uses.
     codes: Vec<Code>,
-    /// 14-bit look-up: 0 (no code), a short code, or [`LONG`] `|` the first index into `long`.
+    /// First-level look-up by the next [`DEC_BITS`] bits: `len << LEN_SHIFT | symbol` for codes up to
+    /// [`DEC_BITS`] long, 0 otherwise.
     dec: Vec<u32>,
-    /// `(14-bit prefix, code)` of the codes longer than 14 bits, sorted by prefix.
-    long: Vec<(u32, Code)>,
+    /// Canonical decoding of the longer codes: `first[l]` is the first (numerically lowest) code of length `l`,
+    /// `count[l]` how many there are, their symbols ascending at `long[start[l]..]`.
+    first: [u64; MAX_LEN + 1],
+    count: [u32; MAX_LEN + 1],
+    start: [u32; MAX_LEN + 1],
+    long: Vec<u32>,
+    /// The longest code length present.
+    max_len: usize,
     bitmap: Vec<u8>,
     /// Reverse look-up: wavelet-domain value → 16-bit sample (`reverseLutFromBitmap`).
     /// Entries past the block's values are 0, as in OpenEXR; `lut_len` is how many were set.
     lut: Box<[u16; U16_RANGE]>,
     lut_len: usize,
-    /// The decoded block, channel after channel, each channel's lines one after another.
+    /// The same table as HALF values converted to `f32` (filled by [`Piz::decompress`] when a channel is HALF),
+    /// and whether its set entries are all finite.
+    lut_f32: Box<[f32; U16_RANGE]>,
+    lut_f32_len: usize,
+    lut_f32_finite: bool,
+    /// The decoded block in the wavelet's value domain (before `lut`), channel after channel, each channel's
+    /// lines one after another.
     out: Vec<u16>,
+}
+
+/// A decompressed block: 16-bit words still to be mapped through `lut` (or `lut_f32` for HALF samples).
+pub(crate) struct Planes<'a> {
+    pub(crate) words: &'a [u16],
+    pub(crate) lut: &'a [u16; U16_RANGE],
+    pub(crate) lut_f32: &'a [f32; U16_RANGE],
+    /// Whether every value `lut_f32` maps to is finite (no per-value check needed).
+    pub(crate) all_finite: bool,
 }
 
 impl Piz {
@@ -67,18 +94,27 @@ impl Piz {
         Self {
             codes: Vec::new(),
             dec: vec![0; DEC_SIZE],
+            first: [0; MAX_LEN + 1],
+            count: [0; MAX_LEN + 1],
+            start: [0; MAX_LEN + 1],
             long: Vec::new(),
+            max_len: 0,
             bitmap: vec![0; BITMAP_SIZE],
             lut: Box::new([0; U16_RANGE]),
             lut_len: 0,
+            lut_f32: vec![0.0; U16_RANGE].into_boxed_slice().try_into().unwrap_or_else(|_| unreachable!()),
+            lut_f32_len: 0,
+            lut_f32_finite: true,
             out: Vec::new(),
         }
     }
 
     /// Decompresses one PIZ block of `nx × ny` pixels whose channels hold `sizes[c]` 16-bit words per sample
     /// (1 for HALF, 2 for FLOAT and UINT). Returns the samples planar: channel `c` starts at the sum of the earlier
-    /// channels' `nx·ny·sizes`, its lines one after another, 32-bit samples as (low, high) little-endian words.
-    pub(crate) fn decompress(&mut self, data: &[u8], sizes: &[usize], nx: usize, ny: usize) -> Result<&[u16]> {
+    /// channels' `nx·ny·sizes`, its lines one after another, 32-bit samples as (low, high) little-endian words,
+    /// each word still to be mapped through the returned reverse look-up table (so that the caller maps and
+    /// converts in one pass).
+    pub(crate) fn decompress(&mut self, data: &[u8], sizes: &[usize], nx: usize, ny: usize) -> Result<Planes<'_>> {
         let words_per_pixel: usize = sizes.iter().sum();
         let total = nx.checked_mul(ny).and_then(|n| n.checked_mul(words_per_pixel)).ok_or(TOO_MUCH_DATA)?;
         let (min_nz, rest) = read_u16(data)?;
@@ -122,11 +158,24 @@ impl Piz {
             }
             start += n;
         }
-        for v in out.iter_mut() {
-            *v = self.lut[usize::from(*v)];
-        }
         self.out = out;
-        Ok(&self.out)
+        if sizes.contains(&1) {
+            self.half_lut();
+        }
+        Ok(Planes { words: &self.out, lut: &self.lut, lut_f32: &self.lut_f32, all_finite: self.lut_f32_finite })
+    }
+
+    /// Fills `lut_f32` from `lut` (HALF bits to `f32`), zeros past the block's values as in `lut`.
+    fn half_lut(&mut self) {
+        use half::slice::{HalfBitsSliceExt, HalfFloatSliceExt};
+        let k = self.lut_len;
+        let (set, rest) = self.lut_f32.split_at_mut(k);
+        self.lut[..k].reinterpret_cast::<half::f16>().convert_to_f32_slice(set);
+        if let Some(stale) = rest.get_mut(..self.lut_f32_len.saturating_sub(k)) {
+            stale.fill(0.0);
+        }
+        self.lut_f32_len = k;
+        self.lut_f32_finite = set.iter().all(|v| v.is_finite());
     }
 
     /// `reverseLutFromBitmap`: the sorted values present (0 always), returning the largest wavelet-domain value.
@@ -173,9 +222,8 @@ impl Piz {
         if nbits > 8 * rest.len() {
             return Err(PizError("invalid number of bits"));
         }
-        self.canonical_table();
-        self.build_dec_table()?;
-        self.decode(&rest[..nbytes], nbits, i_max as u32, out)
+        self.build_tables()?;
+        self.decode(&rest[..nbytes], nbits as u64, i_max as u32, out)
     }
 
     /// `hufUnpackEncTable`: 6-bit code lengths, 59..=62 a short run of zero lengths, 63 + 8 bits a long one.
@@ -202,7 +250,7 @@ impl Piz {
                 (l - SHORT_ZEROCODE_RUN + 2) as usize
             } else {
                 if l > 0 {
-                    self.codes.push(Code { sym: i as u32, len: l as u32, code: 0 });
+                    self.codes.push(Code { sym: i as u32, len: l as u32 });
                 }
                 i += 1;
                 continue;
@@ -215,99 +263,104 @@ impl Piz {
         Ok(p)
     }
 
-    /// `hufCanonicalCodeTable`: shorter codes are numerically higher; equal lengths count up with the symbol.
-    fn canonical_table(&mut self) {
-        let mut n = [0u64; 59];
+    /// `hufCanonicalCodeTable` and `hufBuildDecTable`: shorter codes are numerically higher, equal lengths count
+    /// up with the symbol. Codes up to [`DEC_BITS`] long fill the first-level slots they prefix; longer ones are
+    /// kept per length. A table whose codes are not prefix-free (OpenEXR finds most such tables when slots
+    /// collide) is refused, so that every accepted stream has one decoding.
+    fn build_tables(&mut self) -> Result<()> {
+        self.count = [0; MAX_LEN + 1];
+        let mut min_len = MAX_LEN + 1;
+        self.max_len = 0;
         for c in &self.codes {
-            n[c.len as usize] += 1;
-        }
-        let mut c = 0u64;
-        for v in n.iter_mut().skip(1).rev() {
-            let next = (c + *v) >> 1;
-            *v = c;
-            c = next;
-        }
-        for c in &mut self.codes {
             let l = c.len as usize;
-            c.code = n[l];
-            n[l] += 1;
+            self.count[l] += 1;
+            min_len = min_len.min(l);
+            self.max_len = self.max_len.max(l);
         }
-    }
-
-    /// `hufBuildDecTable`: short codes fill every 14-bit slot they prefix; longer codes share their prefix's slot.
-    fn build_dec_table(&mut self) -> Result<()> {
-        self.dec.fill(0);
-        self.long.clear();
-        for &code in &self.codes {
-            let (c, l, sym) = (code.code, code.len, code.sym);
-            if c >> l != 0 {
+        if self.max_len > MAX_DECODED_LEN {
+            return Err(PizError("Huffman code longer than 56 bits"));
+        }
+        // Longest first: length l's codes are first[l]..first[l] + count[l]; the next shorter length starts at
+        // half their end, which must be whole where shorter codes follow (else a shorter code prefixes one of
+        // these) and fit in l bits.
+        let mut c = 0u64;
+        for l in (1..=MAX_LEN).rev() {
+            let end = c + u64::from(self.count[l]);
+            if self.count[l] > 0 && end > 1 << l {
                 return Err(INVALID_TABLE_ENTRY);
             }
-            if l > DEC_BITS {
-                let prefix = (c >> (l - DEC_BITS)) as usize;
-                if self.dec.get(prefix).copied().unwrap_or(1) != 0 {
-                    return Err(INVALID_TABLE_ENTRY);
-                }
-                self.long.push((prefix as u32, code));
-            } else if l > 0 {
-                let start = (c << (DEC_BITS - l)) as usize;
-                let slots = self.dec.get_mut(start..start + (1 << (DEC_BITS - l))).ok_or(INVALID_TABLE_ENTRY)?;
-                if slots.iter().any(|&s| s != 0) {
-                    return Err(INVALID_TABLE_ENTRY);
-                }
-                slots.fill((l << LEN_SHIFT) | sym);
+            if l > min_len && end & 1 != 0 {
+                return Err(INVALID_TABLE_ENTRY);
             }
+            self.first[l] = c;
+            c = end >> 1;
         }
-        // Symbols stay in ascending order within a prefix (a stable sort), as OpenEXR appends them.
-        self.long.sort_by_key(|&(prefix, _)| prefix);
-        let mut last = u32::MAX;
-        for (k, &(prefix, _)) in self.long.iter().enumerate() {
-            if prefix != last {
-                let slot = &mut self.dec[prefix as usize];
-                if *slot != 0 {
-                    return Err(INVALID_TABLE_ENTRY);
+        let mut at = 0u32;
+        for l in DEC_BITS as usize + 1..=MAX_LEN {
+            self.start[l] = at;
+            at += self.count[l];
+        }
+        self.long.clear();
+        self.long.resize(at as usize, 0);
+        self.dec.fill(0);
+        let mut next = self.first;
+        let mut fill = self.start;
+        for &Code { sym, len } in &self.codes {
+            let l = len as usize;
+            let code = next[l];
+            next[l] += 1;
+            if len <= DEC_BITS {
+                // In range: code < 2^l, checked above.
+                let from = (code << (DEC_BITS - len)) as usize;
+                if let Some(slots) = self.dec.get_mut(from..from + (1 << (DEC_BITS - len))) {
+                    slots.fill((len << LEN_SHIFT) | sym);
                 }
-                *slot = LONG | k as u32;
-                last = prefix;
+            } else if let Some(slot) = self.long.get_mut(fill[l] as usize) {
+                *slot = sym;
+                fill[l] += 1;
             }
         }
         Ok(())
     }
 
-    /// `hufDecode`: codes MSB first; the symbol `rlc` (= iM) repeats the previous value by the next 8 bits.
-    fn decode(&self, input: &[u8], nbits: usize, rlc: u32, out: &mut [u16]) -> Result<()> {
-        let mut s = Bits { input, pos: 0, c: 0, lc: 0 };
+    /// `hufDecode`: codes MSB first; the symbol `rlc` (= iM) repeats the previous value by the next 8 bits. The
+    /// first `nbits` bits of `input` must be whole codes (OpenEXR decodes the same codes; a code reaching into
+    /// the padding is an error).
+    fn decode(&self, input: &[u8], nbits: u64, rlc: u32, out: &mut [u16]) -> Result<()> {
+        let mut s = Bits { input, pos: 0, window: 0, bits: 0 };
         let mut n = 0usize;
-        // OpenEXR reads a byte and decodes while 14 bits are buffered; reading up to 7 bytes at once and decoding
-        // the same way gives the same codes (only the low `lc` bits of `c` are ever used).
-        while s.pos < input.len() {
-            s.refill()?;
-            while s.lc >= DEC_BITS {
-                let e = self.dec[((s.c >> (s.lc - DEC_BITS)) & DEC_MASK) as usize];
-                let sym = if e & LONG == 0 {
-                    let len = e >> LEN_SHIFT;
-                    if len == 0 {
-                        return Err(INVALID_CODE);
-                    }
-                    s.lc -= len;
-                    e & SYM_MASK
-                } else {
-                    self.long_code(e & !LONG, &mut s)?
-                };
-                put(sym, rlc, &mut s, out, &mut n)?;
+        loop {
+            let used = s.used();
+            if used >= nbits {
+                break;
             }
-        }
-        let skip = (8 - (nbits % 8) as u32) & 7;
-        s.c >>= skip;
-        s.lc = s.lc.checked_sub(skip).ok_or(INVALID_CODE)?;
-        while s.lc > 0 {
-            let e = self.dec[((s.c << (DEC_BITS - s.lc)) & DEC_MASK) as usize];
-            let len = e >> LEN_SHIFT;
-            if e & LONG != 0 || len == 0 || len > s.lc {
+            s.refill();
+            let e = self.dec[(s.window >> (64 - DEC_BITS)) as usize];
+            let (sym, len) = if e != 0 { (e & SYM_MASK, e >> LEN_SHIFT) } else { self.long_code(s.window)? };
+            if used + u64::from(len) > nbits {
                 return Err(INVALID_CODE);
             }
-            s.lc -= len;
-            put(e & SYM_MASK, rlc, &mut s, out, &mut n)?;
+            s.consume(len);
+            if sym == rlc {
+                if used + u64::from(len) + 8 > nbits {
+                    return Err(NOT_ENOUGH_DATA);
+                }
+                if s.bits < 8 {
+                    s.refill();
+                }
+                let run = (s.window >> 56) as usize;
+                s.consume(8);
+                if n + run > out.len() {
+                    return Err(TOO_MUCH_DATA);
+                }
+                let prev = *n.checked_sub(1).and_then(|i| out.get(i)).ok_or(NOT_ENOUGH_DATA)?;
+                out[n..n + run].fill(prev);
+                n += run;
+            } else {
+                // sym < iM = rlc ≤ 2^16: a 16-bit value.
+                *out.get_mut(n).ok_or(TOO_MUCH_DATA)? = sym as u16;
+                n += 1;
+            }
         }
         if n != out.len() {
             return Err(NOT_ENOUGH_DATA);
@@ -315,84 +368,70 @@ impl Piz {
         Ok(())
     }
 
-    /// The long code whose full bits match, among those sharing the 14-bit prefix starting at `long[first]`.
-    fn long_code(&self, first: u32, s: &mut Bits<'_>) -> Result<u32> {
-        let prefix = self.long.get(first as usize).ok_or(INVALID_CODE)?.0;
-        for &(p, Code { sym, len: l, code }) in self.long.iter().skip(first as usize) {
-            if p != prefix {
-                break;
+    /// A code longer than [`DEC_BITS`] at the top of `window` (at least [`MAX_DECODED_LEN`] bits valid): its
+    /// length is the shortest `l` whose first code is at most the window's first `l` bits (longer codes are
+    /// numerically lower; lengths without codes are skipped), its symbol the one that many codes into that length's list.
+    #[inline(never)]
+    fn long_code(&self, window: u64) -> Result<(u32, u32)> {
+        for l in DEC_BITS as usize + 1..=self.max_len {
+            if self.count[l] == 0 {
+                continue;
             }
-            while s.lc < l && s.pos < s.input.len() {
-                s.byte()?;
-            }
-            if s.lc >= l && (s.c >> (s.lc - l)) & ((1u64 << l) - 1) == code {
-                s.lc -= l;
-                return Ok(sym);
+            let prefix = window >> (64 - l);
+            if prefix >= self.first[l] {
+                let k = prefix - self.first[l];
+                if k >= u64::from(self.count[l]) {
+                    break;
+                }
+                let sym = self.long.get(self.start[l] as usize + k as usize).ok_or(INVALID_CODE)?;
+                return Ok((*sym, l as u32));
             }
         }
         Err(INVALID_CODE)
     }
 }
 
-/// The bit reader of `hufDecode`: `c` holds the last bytes read, its low `lc` bits not yet consumed.
+/// An MSB-first bit reader: `window` holds the next `bits` bits at its top (and possibly further stream bits
+/// below them); bytes past the input read as 0.
 struct Bits<'a> {
     input: &'a [u8],
     pos: usize,
-    c: u64,
-    lc: u32,
+    window: u64,
+    bits: u32,
 }
 
 impl Bits<'_> {
-    /// Buffers 1 to 7 more bytes (at least one; as many as fit in 64 bits where 8 remain).
+    /// Bits consumed so far.
     #[inline]
-    fn refill(&mut self) -> Result<()> {
-        match self.input.get(self.pos..self.pos + 8) {
-            Some(b) if self.lc <= 56 - 8 => {
-                let k = (63 - self.lc) / 8;
-                let v = u64::from_be_bytes([b[0], b[1], b[2], b[3], b[4], b[5], b[6], b[7]]);
-                self.c = (self.c << (8 * k)) | (v >> (64 - 8 * k));
-                self.pos += k as usize;
-                self.lc += 8 * k;
-                Ok(())
+    fn used(&self) -> u64 {
+        8 * self.pos as u64 - u64::from(self.bits)
+    }
+
+    /// Tops the window up to at least 56 bits: whole bytes, 8 at a time where 8 remain.
+    #[inline]
+    fn refill(&mut self) {
+        if let Some(b) = self.input.get(self.pos..self.pos + 8) {
+            let v = u64::from_be_bytes([b[0], b[1], b[2], b[3], b[4], b[5], b[6], b[7]]);
+            // Bits below the counted ones are the stream's next bits: or-ing them in again is harmless.
+            self.window |= v >> self.bits;
+            let k = (63 - self.bits) >> 3;
+            self.pos += k as usize;
+            self.bits += 8 * k;
+        } else {
+            while self.bits <= 56 {
+                let b = self.input.get(self.pos).copied().unwrap_or(0);
+                self.window |= u64::from(b) << (56 - self.bits);
+                self.pos += 1;
+                self.bits += 8;
             }
-            _ => self.byte(),
         }
     }
 
     #[inline]
-    fn byte(&mut self) -> Result<()> {
-        let b = *self.input.get(self.pos).ok_or(NOT_ENOUGH_DATA)?;
-        self.pos += 1;
-        self.c = (self.c << 8) | u64::from(b);
-        self.lc += 8;
-        Ok(())
+    fn consume(&mut self, n: u32) {
+        self.window <<= n;
+        self.bits -= n;
     }
-}
-
-/// `getCode`: one symbol, or a run of the previous one.
-#[inline]
-fn put(sym: u32, rlc: u32, s: &mut Bits<'_>, out: &mut [u16], n: &mut usize) -> Result<()> {
-    if sym == rlc {
-        if s.lc < 8 {
-            s.byte()?;
-        }
-        s.lc -= 8;
-        let run = usize::from((s.c >> s.lc) as u8);
-        if *n + run > out.len() {
-            return Err(TOO_MUCH_DATA);
-        }
-        if *n == 0 {
-            return Err(NOT_ENOUGH_DATA);
-        }
-        let v = out[*n - 1];
-        out[*n..*n + run].fill(v);
-        *n += run;
-    } else {
-        let slot = out.get_mut(*n).ok_or(TOO_MUCH_DATA)?;
-        *slot = u16::try_from(sym).map_err(|_| INVALID_CODE)?;
-        *n += 1;
-    }
-    Ok(())
 }
 
 fn read_u16(data: &[u8]) -> Result<(u16, &[u8])> {
