@@ -24,11 +24,17 @@ impl Rng {
 }
 
 /// How the sample values look: `Smooth` is an HDR image (gradients, a highlight, noise, negative values), `Wild`
-/// random finite bit patterns (many distinct values: the 16-bit wavelet and long Huffman codes).
+/// random finite bit patterns (many distinct values: the 16-bit wavelet and long Huffman codes), `Skewed` values
+/// whose frequencies fall off geometrically (Huffman codes from 1 bit to well past the 12-bit first-level table),
+/// `RunsAtEnd` noise in the first half of every 32-line PIZ block and a constant in the second (runs of equal
+/// values, the run-length code, at the end of each block's data), `Constant` one value everywhere.
 #[derive(Clone, Copy, Debug)]
 enum Values {
     Smooth,
     Wild,
+    Skewed,
+    RunsAtEnd,
+    Constant,
 }
 
 fn values(w: usize, h: usize, channel: usize, kind: Values, rng: &mut Rng) -> Vec<f32> {
@@ -48,6 +54,15 @@ fn values(w: usize, h: usize, channel: usize, kind: Values, rng: &mut Rng) -> Ve
                         break f;
                     }
                 },
+                Values::Skewed => {
+                    // Level k (probability 2^-(k+1)) holds 2^k values: each about 2^-(2k+1) likely.
+                    let k = rng.next().leading_zeros().min(12);
+                    let index = (1u64 << k) | (rng.next() & ((1 << k) - 1));
+                    f32::from(f16::from_bits(0x3c00 + index as u16))
+                }
+                Values::RunsAtEnd if y % 32 < 16 => 1.0 + rng.unit(),
+                Values::RunsAtEnd => 0.5,
+                Values::Constant => 2.0,
             };
             v.push(s);
         }
@@ -178,22 +193,37 @@ fn direct_read_equals_the_exr_crate_read_on_wild_values() {
     }
 }
 
+/// The Huffman decoder's paths: codes longer than its first-level table (and than OpenEXR's 14 bits), a 1-bit
+/// code, run-length codes ending a block, blocks narrower and wider than the decoder's 8-byte reads.
+#[test]
+fn direct_read_equals_the_exr_crate_read_on_code_length_extremes() {
+    let tmp = tempfile::tempdir().unwrap();
+    let mut n = 0;
+    for kind in [Values::Skewed, Values::RunsAtEnd, Values::Constant] {
+        for (names, half) in [(&["R", "G", "B"][..], &[true, true, true][..]), (&["Y"][..], &[false][..])] {
+            for size in [(1200, 64), (96, 40), (5, 33), (1, 1)] {
+                n += 1;
+                let path = tmp.path().join(format!("x{n}.exr"));
+                write(&path, names, half, size, Compression::PIZ, LineOrder::Increasing, kind, 2000 + n);
+                assert_same_bits(&path, &format!("{kind:?} {names:?} {half:?} {size:?}"));
+            }
+        }
+    }
+}
+
 /// Truncated files and corrupted bytes in PIZ blocks: a typed error naming the file or, where the damage leaves
 /// a decodable block, the same values as the exr crate's read; never a panic.
 #[test]
 fn corrupt_piz_blocks_are_typed_errors() {
+    for (kind, size) in [(Values::Smooth, (67, 70)), (Values::Skewed, (300, 40))] {
+        corrupt_piz_blocks(kind, size);
+    }
+}
+
+fn corrupt_piz_blocks(kind: Values, size: (usize, usize)) {
     let tmp = tempfile::tempdir().unwrap();
     let good = tmp.path().join("good.exr");
-    write(
-        &good,
-        &["R", "G", "B"],
-        &[true, true, true],
-        (67, 70),
-        Compression::PIZ,
-        LineOrder::Increasing,
-        Values::Smooth,
-        7,
-    );
+    write(&good, &["R", "G", "B"], &[true, true, true], size, Compression::PIZ, LineOrder::Increasing, kind, 7);
     let bytes = std::fs::read(&good).unwrap();
     let bad = tmp.path().join("bad.exr");
     // The pixel data starts after the header and the offset table, whose first entry points just past itself.
@@ -215,7 +245,11 @@ fn corrupt_piz_blocks_are_typed_errors() {
     };
     for cut in (header_end..bytes.len()).step_by(97).chain([bytes.len() - 1]) {
         std::fs::write(&bad, &bytes[..cut]).unwrap();
-        assert!(check_error(&format!("cut at {cut}")).is_none(), "a file cut at {cut} of {} read", bytes.len());
+        assert!(
+            check_error(&format!("{kind:?} cut at {cut}")).is_none(),
+            "{kind:?}: a file cut at {cut} of {} read",
+            bytes.len()
+        );
     }
     let (mut errors, mut same) = (0, 0);
     let mut rng = Rng(99);
@@ -226,16 +260,16 @@ fn corrupt_piz_blocks_are_typed_errors() {
             b[at] ^= 1 << (rng.next() % 8);
         }
         std::fs::write(&bad, &b).unwrap();
-        match check_error(&format!("trial {trial}")) {
+        match check_error(&format!("{kind:?} trial {trial}")) {
             None => errors += 1,
             Some(v) => {
                 // The damage left a decodable stream: the exr crate must decode the same values.
                 if let Ok(img) = std::panic::catch_unwind(|| reference(&bad)) {
-                    assert!(v.iter().zip(&img).all(|(a, b)| a.to_bits() == b.to_bits()), "trial {trial}");
+                    assert!(v.iter().zip(&img).all(|(a, b)| a.to_bits() == b.to_bits()), "{kind:?} trial {trial}");
                 }
                 same += 1;
             }
         }
     }
-    assert!(errors > 0 && errors + same == 400, "{errors} errors, {same} decoded");
+    assert!(errors > 0 && errors + same == 400, "{kind:?}: {errors} errors, {same} decoded");
 }

@@ -56,7 +56,7 @@ pub(crate) struct Piz {
     codes: Vec<Code>,
     /// First-level look-up by the next [`DEC_BITS`] bits: `len << LEN_SHIFT | symbol` for codes up to
     /// [`DEC_BITS`] long, 0 otherwise.
-    dec: Vec<u32>,
+    dec: Box<[u32; DEC_SIZE]>,
     /// Canonical decoding of the longer codes: `first[l]` is the first (numerically lowest) code of length `l`,
     /// `count[l]` how many there are, their symbols ascending at `long[start[l]..]`.
     first: [u64; MAX_LEN + 1],
@@ -65,7 +65,6 @@ pub(crate) struct Piz {
     long: Vec<u32>,
     /// The longest code length present.
     max_len: usize,
-    bitmap: Vec<u8>,
     /// Reverse look-up: wavelet-domain value → 16-bit sample (`reverseLutFromBitmap`).
     /// Entries past the block's values are 0, as in OpenEXR; `lut_len` is how many were set.
     lut: Box<[u16; U16_RANGE]>,
@@ -93,13 +92,12 @@ impl Piz {
     pub(crate) fn new() -> Self {
         Self {
             codes: Vec::new(),
-            dec: vec![0; DEC_SIZE],
+            dec: Box::new([0; DEC_SIZE]),
             first: [0; MAX_LEN + 1],
             count: [0; MAX_LEN + 1],
             start: [0; MAX_LEN + 1],
             long: Vec::new(),
             max_len: 0,
-            bitmap: vec![0; BITMAP_SIZE],
             lut: Box::new([0; U16_RANGE]),
             lut_len: 0,
             lut_f32: vec![0.0; U16_RANGE].into_boxed_slice().try_into().unwrap_or_else(|_| unreachable!()),
@@ -123,15 +121,8 @@ impl Piz {
         if min_nz >= BITMAP_SIZE || max_nz >= BITMAP_SIZE {
             return Err(PizError("PIZ bitmap range out of bounds"));
         }
-        let mut rest = rest;
-        self.bitmap.fill(0);
-        if min_nz <= max_nz {
-            let n = max_nz - min_nz + 1;
-            let (bits, r) = split(rest, n)?;
-            self.bitmap[min_nz..=max_nz].copy_from_slice(bits);
-            rest = r;
-        }
-        let max_value = self.reverse_lut(min_nz, max_nz);
+        let (bits, rest) = if min_nz <= max_nz { split(rest, max_nz - min_nz + 1)? } else { (&[][..], rest) };
+        let max_value = self.reverse_lut(min_nz, bits);
         let (len, rest) = split(rest, 4)?;
         let len = i32::from_le_bytes([len[0], len[1], len[2], len[3]]);
         let len = usize::try_from(len).map_err(|_| PizError("negative PIZ data length"))?;
@@ -179,20 +170,25 @@ impl Piz {
     }
 
     /// `reverseLutFromBitmap`: the sorted values present (0 always), returning the largest wavelet-domain value.
-    fn reverse_lut(&mut self, min_nz: usize, max_nz: usize) -> u16 {
+    fn reverse_lut(&mut self, min_nz: usize, bits: &[u8]) -> u16 {
         let mut k = 1;
         self.lut[0] = 0;
-        if min_nz <= max_nz {
-            for (b, &byte) in self.bitmap.iter().enumerate().take(max_nz + 1).skip(min_nz) {
-                let mut bits = if b == 0 { byte & !1 } else { byte };
-                while bits != 0 {
-                    // At most 2^16 - 1 values besides 0: k stays below U16_RANGE.
-                    if let Some(slot) = self.lut.get_mut(k) {
-                        *slot = (b * 8) as u16 | bits.trailing_zeros() as u16;
-                    }
-                    k += 1;
-                    bits &= bits - 1;
+        // Eight bitmap bytes at a time: bit j of the little-endian word is value 8·(its first byte) + j.
+        for (i, chunk) in bits.chunks(8).enumerate() {
+            let mut b8 = [0u8; 8];
+            b8[..chunk.len()].copy_from_slice(chunk);
+            let base = 8 * (min_nz + 8 * i);
+            let mut word = u64::from_le_bytes(b8);
+            if base == 0 {
+                word &= !1;
+            }
+            while word != 0 {
+                // At most 2^16 - 1 values besides 0: k stays below U16_RANGE.
+                if let Some(slot) = self.lut.get_mut(k) {
+                    *slot = (base + word.trailing_zeros() as usize) as u16;
                 }
+                k += 1;
+                word &= word - 1;
             }
         }
         if let Some(stale) = self.lut.get_mut(k..self.lut_len) {
@@ -230,37 +226,40 @@ impl Piz {
     /// Keeps the symbols with a non-zero length in [`Piz::codes`]; returns the bytes consumed.
     fn unpack_enc_table(&mut self, data: &[u8], im: usize, i_max: usize) -> Result<usize> {
         self.codes.clear();
-        let (mut c, mut lc, mut p) = (0u64, 0u32, 0usize);
-        let mut bits = |n: u32| -> Result<u64> {
-            while lc < n {
-                let byte = *data.get(p).ok_or(END_OF_TABLE)?;
-                p += 1;
-                c = (c << 8) | u64::from(byte);
-                lc += 8;
-            }
-            lc -= n;
-            Ok((c >> lc) & ((1 << n) - 1))
-        };
+        self.count = [0; MAX_LEN + 1];
+        let mut s = Bits { input: data, pos: 0, window: 0, bits: 0 };
+        let limit = 8 * data.len() as u64;
         let mut i = im;
         while i <= i_max {
-            let l = bits(6)?;
+            // A length and a run byte at most: 14 bits.
+            if s.bits < 14 {
+                s.refill();
+            }
+            let l = s.window >> 58;
+            s.consume(6);
             let zeros = if l == LONG_ZEROCODE_RUN {
-                (bits(8)? + SHORTEST_LONG_RUN) as usize
+                let run = s.window >> 56;
+                s.consume(8);
+                (run + SHORTEST_LONG_RUN) as usize
             } else if l >= SHORT_ZEROCODE_RUN {
                 (l - SHORT_ZEROCODE_RUN + 2) as usize
             } else {
                 if l > 0 {
                     self.codes.push(Code { sym: i as u32, len: l as u32 });
+                    self.count[l as usize] += 1;
                 }
-                i += 1;
-                continue;
+                1
             };
-            if i + zeros > i_max + 1 {
+            if s.used() > limit {
+                return Err(END_OF_TABLE);
+            }
+            if zeros > 1 && i + zeros > i_max + 1 {
                 return Err(TABLE_TOO_LONG);
             }
             i += zeros;
         }
-        Ok(p)
+        // The bytes the lengths occupy (OpenEXR reads them a byte at a time, as needed).
+        Ok(s.used().div_ceil(8) as usize)
     }
 
     /// `hufCanonicalCodeTable` and `hufBuildDecTable`: shorter codes are numerically higher, equal lengths count
@@ -268,15 +267,9 @@ impl Piz {
     /// kept per length. A table whose codes are not prefix-free (OpenEXR finds most such tables when slots
     /// collide) is refused, so that every accepted stream has one decoding.
     fn build_tables(&mut self) -> Result<()> {
-        self.count = [0; MAX_LEN + 1];
-        let mut min_len = MAX_LEN + 1;
-        self.max_len = 0;
-        for c in &self.codes {
-            let l = c.len as usize;
-            self.count[l] += 1;
-            min_len = min_len.min(l);
-            self.max_len = self.max_len.max(l);
-        }
+        // `count` was filled by `unpack_enc_table`.
+        let min_len = self.count.iter().position(|&n| n > 0).unwrap_or(MAX_LEN + 1);
+        self.max_len = self.count.iter().rposition(|&n| n > 0).unwrap_or(0);
         if self.max_len > MAX_DECODED_LEN {
             return Err(PizError("Huffman code longer than 56 bits"));
         }
@@ -329,6 +322,29 @@ impl Piz {
     fn decode(&self, input: &[u8], nbits: u64, rlc: u32, out: &mut [u16]) -> Result<()> {
         let mut s = Bits { input, pos: 0, window: 0, bits: 0 };
         let mut n = 0usize;
+        // While 8 more bytes can be read, every bit in the window comes before the last byte, so inside `nbits`:
+        // decode without counting, as long as a longest code and a run byte fit in the window.
+        let reserve = self.max_len as u32 + 8;
+        if reserve <= 56 {
+            while s.pos + 8 <= input.len() {
+                s.refill();
+                while s.bits >= reserve {
+                    let e = self.dec[(s.window >> (64 - DEC_BITS)) as usize];
+                    let (sym, len) = if e != 0 { (e & SYM_MASK, e >> LEN_SHIFT) } else { self.long_code(s.window)? };
+                    s.consume(len);
+                    if sym == rlc {
+                        let run = (s.window >> 56) as usize;
+                        s.consume(8);
+                        repeat(out, &mut n, run)?;
+                    } else {
+                        // sym < iM = rlc ≤ 2^16: a 16-bit value.
+                        *out.get_mut(n).ok_or(TOO_MUCH_DATA)? = sym as u16;
+                        n += 1;
+                    }
+                }
+            }
+        }
+        // The last bytes: each code checked against `nbits`.
         loop {
             let used = s.used();
             if used >= nbits {
@@ -350,12 +366,7 @@ impl Piz {
                 }
                 let run = (s.window >> 56) as usize;
                 s.consume(8);
-                if n + run > out.len() {
-                    return Err(TOO_MUCH_DATA);
-                }
-                let prev = *n.checked_sub(1).and_then(|i| out.get(i)).ok_or(NOT_ENOUGH_DATA)?;
-                out[n..n + run].fill(prev);
-                n += run;
+                repeat(out, &mut n, run)?;
             } else {
                 // sym < iM = rlc ≤ 2^16: a 16-bit value.
                 *out.get_mut(n).ok_or(TOO_MUCH_DATA)? = sym as u16;
@@ -389,6 +400,18 @@ impl Piz {
         }
         Err(INVALID_CODE)
     }
+}
+
+/// The run-length code: `run` more copies of the last value.
+#[inline]
+fn repeat(out: &mut [u16], n: &mut usize, run: usize) -> Result<()> {
+    if *n + run > out.len() {
+        return Err(TOO_MUCH_DATA);
+    }
+    let prev = *n.checked_sub(1).and_then(|i| out.get(i)).ok_or(NOT_ENOUGH_DATA)?;
+    out[*n..*n + run].fill(prev);
+    *n += run;
+    Ok(())
 }
 
 /// An MSB-first bit reader: `window` holds the next `bits` bits at its top (and possibly further stream bits
