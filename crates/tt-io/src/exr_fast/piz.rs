@@ -29,10 +29,10 @@ const SHORT_ZEROCODE_RUN: u64 = 59;
 const LONG_ZEROCODE_RUN: u64 = 63;
 const SHORTEST_LONG_RUN: u64 = 2 + LONG_ZEROCODE_RUN - SHORT_ZEROCODE_RUN;
 
-/// A first-level entry holds `len << LEN_SHIFT | symbol` (symbols need 17 bits, lengths 1..=12); 0 means "a longer
-/// code or none".
-const LEN_SHIFT: u32 = 24;
-const SYM_MASK: u32 = (1 << LEN_SHIFT) - 1;
+/// A first-level entry holds `symbol << SYM_SHIFT | len` (symbols need 17 bits, lengths 1..=12; the length in
+/// the low byte goes straight to the window's shift); 0 means "a longer code or none".
+const SYM_SHIFT: u32 = 8;
+const LEN_MASK: u32 = (1 << SYM_SHIFT) - 1;
 
 const NOT_ENOUGH_DATA: PizError = PizError("decoded data are shorter than expected");
 const TOO_MUCH_DATA: PizError = PizError("decoded data are longer than expected");
@@ -54,7 +54,7 @@ pub(crate) struct Piz {
     /// The symbols of the block's `[im, iM]` with a code, ascending: OpenEXR's 65 537-entry table without its
     /// zeros, so that a block's table costs the symbols it uses.
     codes: Vec<Code>,
-    /// First-level look-up by the next [`DEC_BITS`] bits: `len << LEN_SHIFT | symbol` for codes up to
+    /// First-level look-up by the next [`DEC_BITS`] bits: `symbol << SYM_SHIFT | len` for codes up to
     /// [`DEC_BITS`] long, 0 otherwise.
     dec: Box<[u32; DEC_SIZE]>,
     /// Canonical decoding of the longer codes: `first[l]` is the first (numerically lowest) code of length `l`,
@@ -306,7 +306,7 @@ impl Piz {
                 // In range: code < 2^l, checked above.
                 let from = (code << (DEC_BITS - len)) as usize;
                 if let Some(slots) = self.dec.get_mut(from..from + (1 << (DEC_BITS - len))) {
-                    slots.fill((len << LEN_SHIFT) | sym);
+                    slots.fill((sym << SYM_SHIFT) | len);
                 }
             } else if let Some(slot) = self.long.get_mut(fill[l] as usize) {
                 *slot = sym;
@@ -330,7 +330,7 @@ impl Piz {
                 s.refill();
                 while s.bits >= reserve {
                     let e = self.dec[(s.window >> (64 - DEC_BITS)) as usize];
-                    let (sym, len) = if e != 0 { (e & SYM_MASK, e >> LEN_SHIFT) } else { self.long_code(s.window)? };
+                    let (sym, len) = if e != 0 { (e >> SYM_SHIFT, e & LEN_MASK) } else { self.long_code(s.window)? };
                     s.consume(len);
                     if sym == rlc {
                         let run = (s.window >> 56) as usize;
@@ -352,7 +352,7 @@ impl Piz {
             }
             s.refill();
             let e = self.dec[(s.window >> (64 - DEC_BITS)) as usize];
-            let (sym, len) = if e != 0 { (e & SYM_MASK, e >> LEN_SHIFT) } else { self.long_code(s.window)? };
+            let (sym, len) = if e != 0 { (e >> SYM_SHIFT, e & LEN_MASK) } else { self.long_code(s.window)? };
             if used + u64::from(len) > nbits {
                 return Err(INVALID_CODE);
             }
