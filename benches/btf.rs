@@ -1,6 +1,6 @@
 //! The streamed `.btf` fit against the in-memory fit of the same data decoded, in the same run (issue 17).
 //!
-//! A 21-view × 37-light DFMF file of 128² RGB texels (C = 16 per channel, half floats), written by the tests'
+//! A 37-view × 21-light DFMF file of 128² RGB texels (C = 16 per channel, half floats), written by the tests'
 //! independent writer. `in_memory_decoded`: the file decoded whole into the data tensor (timed), the fit, and
 //! `save_model`. `streamed`: the fit reading the file block by block (decoding each block in every pass), the
 //! basis written into the model file as it is computed ([`ModelWriter`]). Both fit at 11 × 27 with HOOI fixed to
@@ -24,7 +24,7 @@ use tt_io::btf::BtfFile;
 use tt_io::model_file::{save_model, BasisPrecision, ModelHead, ModelMeta, ModelWriter};
 
 fn dfmf() -> Vec<u8> {
-    random_dfmf([21, 37, 128, 128, 16], 5, 0.1, 1.2 / 37.0)
+    random_dfmf([37, 21, 128, 128, 16], 5, 0.1, 1.2 / 37.0)
 }
 
 struct Sink<'a>(&'a mut ModelWriter);
