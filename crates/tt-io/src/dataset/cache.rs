@@ -240,6 +240,14 @@ impl TexelBlocks for TexelCache {
                     let (s0, len, soff) = self.slab(k);
                     let slab = &buf[((soff - off) / 4) as usize..][..f_n * len];
                     let (lo, hi) = (s0.max(t0), (s0 + len).min(t1));
+                    if len == DEFAULT_BLOCK && (lo, hi) == (s0, s0 + len) {
+                        // A whole slab of the usual size: fixed-length rows, copied without a call per row.
+                        for (f, row) in slab.chunks_exact(DEFAULT_BLOCK).enumerate() {
+                            let at = f * n + lo - t0;
+                            out[at..at + DEFAULT_BLOCK].copy_from_slice(row);
+                        }
+                        continue;
+                    }
                     for f in 0..f_n {
                         out[f * n + lo - t0..f * n + hi - t0]
                             .copy_from_slice(&slab[f * len + lo - s0..f * len + hi - s0]);
