@@ -5,25 +5,12 @@
 mod btf_writer;
 mod common;
 
-use btf_writer::{quant, write_dfmf, Factor, Spec};
+use btf_writer::random_dfmf;
 use common::tt;
 
+/// A 4-view × 5-light DFMF file of 6 × 5 RGB texels, C = 3, half floats.
 fn small_dfmf() -> Vec<u8> {
-    let (nv, nl, w, h, c) = (4usize, 5usize, 6u32, 5u32, 3usize);
-    let mut st = 3u64;
-    let mut rnd = || {
-        st = st.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-        ((st >> 11) as f64 / (1u64 << 53) as f64) - 0.5
-    };
-    let factors = (0..3)
-        .map(|_| Factor {
-            s: (0..c).map(|k| quant(2.0 / (k + 1) as f64, 2)).collect(),
-            u: (0..nv * nl * c).map(|_| quant(rnd(), 2)).collect(),
-            sxv: (0..(w * h) as usize * c).map(|_| quant(rnd(), 2)).collect(),
-        })
-        .collect();
-    let dirs = |n: usize, a: f32| (0..n).map(|k| (0.2 + 0.25 * k as f32, a + k as f32)).collect();
-    write_dfmf(&Spec::dfmf(dirs(nv, 0.3), dirs(nl, -1.0), w, h, factors))
+    random_dfmf([4, 5, 6, 5, 3], 3, 1.0, 0.25)
 }
 
 #[test]
