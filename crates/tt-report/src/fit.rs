@@ -566,16 +566,7 @@ pub fn compress_model(job: &CompressJob, progress: &dyn Progress) -> Result<Mode
     let out = compress(m, &ranks, &job.hooi, &|s| progress.message(&stage_message(s)));
     let mut out = ended(progress, out)?;
     let decompose = t.elapsed().as_secs_f64();
-    if job.f16 {
-        out.basis = out.basis.to_f16();
-    }
-    let mut meta = lm.meta.clone();
-    meta.tool_version = TOOL_VERSION.to_string();
-    meta.extra.retain(|(k, _)| k != "compressed_from");
-    meta.extra.push(("compressed_from".into(), job.model.display().to_string()));
-    let saved = save_model(&out, &job.output, &meta);
-    progress.end();
-    saved?;
+    save_compressed(&mut out, &lm.meta, job, &[], progress)?;
     let report = match &job.report {
         Some(dir) => {
             Some(fig8::write_report(m, &out, dir, &job.hooi, job.heldout.as_deref(), job.heldout_interp, progress)?)
@@ -586,6 +577,31 @@ pub fn compress_model(job: &CompressJob, progress: &dyn Progress) -> Result<Mode
     let mut s = ModelSummary::of(&out, &job.output, start.elapsed().as_secs_f64(), stages);
     s.report = report;
     Ok(s)
+}
+
+/// The last step of a compression: the basis stored in half precision when `job.f16` asks, and the model saved to
+/// `job.output` with the input's provenance, `compressed_from` and `extra` (replacing earlier values of their keys);
+/// the progress display ends either way.
+pub(crate) fn save_compressed(
+    out: &mut TensorTexture,
+    input: &ModelMeta,
+    job: &CompressJob,
+    extra: &[(&str, &str)],
+    progress: &dyn Progress,
+) -> Result<()> {
+    if job.f16 {
+        out.basis = out.basis.to_f16();
+    }
+    let mut meta = input.clone();
+    meta.tool_version = TOOL_VERSION.to_string();
+    let source = job.model.display().to_string();
+    let added: Vec<(&str, &str)> =
+        [("compressed_from", source.as_str())].into_iter().chain(extra.iter().copied()).collect();
+    meta.extra.retain(|(k, _)| !added.iter().any(|(a, _)| a == k));
+    meta.extra.extend(added.iter().map(|&(k, v)| (k.to_string(), v.to_string())));
+    let saved = save_model(out, &job.output, &meta);
+    progress.end();
+    Ok(saved?)
 }
 
 /// One mode of a described model.

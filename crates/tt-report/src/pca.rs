@@ -8,13 +8,15 @@ use tt_core::mode::joint_name;
 use tt_core::pca::{fit_pca, pca_model};
 use tt_core::MergedMode;
 use tt_io::dataset::{self, Dataset, LoadOptions};
-use tt_io::model_file::{load_model, save_model};
+use tt_io::model_file::load_model;
 
 use crate::error::{ReportError, Result};
-use crate::fit::{ended, finish_folder_fit, stage_message, CompressJob, FitJob, ModelSummary, StageSeconds};
+use crate::fit::{
+    ended, finish_folder_fit, save_compressed, stage_message, CompressJob, FitJob, ModelSummary, StageSeconds,
+};
 use crate::metrics::images;
 use crate::progress::Progress;
-use crate::{ILLUM, TOOL_VERSION, VIEW};
+use crate::{ILLUM, VIEW};
 
 /// The joint mode of a BTF's PCA model, `illum*view`.
 pub fn joint_mode() -> String {
@@ -81,17 +83,7 @@ pub fn compress_model_pca(job: &CompressJob, k: Option<usize>, progress: &dyn Pr
     let out = pca_model(m, k, &job.hooi, &|s| progress.message(&stage_message(s)));
     let mut out = ended(progress, out)?;
     let decompose = t.elapsed().as_secs_f64();
-    if job.f16 {
-        out.basis = out.basis.to_f16();
-    }
-    let mut meta = lm.meta.clone();
-    meta.tool_version = TOOL_VERSION.to_string();
-    meta.extra.retain(|(k, _)| k != "compressed_from" && k != "method");
-    meta.extra.push(("compressed_from".into(), job.model.display().to_string()));
-    meta.extra.push(("method".into(), "pca".into()));
-    let saved = save_model(&out, &job.output, &meta);
-    progress.end();
-    saved?;
+    save_compressed(&mut out, &lm.meta, job, &[("method", "pca")], progress)?;
     let stages = StageSeconds { decompose, ..Default::default() };
     Ok(ModelSummary::of(&out, &job.output, start.elapsed().as_secs_f64(), stages))
 }
