@@ -4,11 +4,10 @@
 
 use std::num::NonZeroUsize;
 use std::path::Path;
-use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Instant;
 
 use tt_core::fit::FitOptions;
-use tt_core::source::{BlockSource, TexelBlocks};
+use tt_core::source::BlockSource;
 use tt_core::Source;
 use tt_io::btf::BtfFile;
 use tt_io::model_file::load_model;
@@ -16,31 +15,10 @@ use tt_render::{Interp, Renderer};
 
 use crate::error::{ReportError, Result};
 use crate::eval::{EvalSummary, Tally};
-use crate::fit::{data_ranks, fit_to_file, FitJob, ModelSummary, StageSeconds};
+use crate::fit::{data_ranks, fit_to_file, FitJob, ModelSummary, StageSeconds, Timed};
 use crate::metrics::to_stored;
 use crate::progress::Progress;
 use crate::{ILLUM, VIEW};
-
-/// The file's blocks, with the thread-seconds spent decoding them.
-struct Timed<'a> {
-    file: &'a BtfFile,
-    nanos: AtomicU64,
-}
-
-impl TexelBlocks for Timed<'_> {
-    fn texels(&self) -> usize {
-        self.file.texels()
-    }
-    fn factor_dims(&self) -> &[usize] {
-        self.file.factor_dims()
-    }
-    fn read_block(&self, t0: usize, t1: usize, out: &mut [f32]) -> tt_core::Result<()> {
-        let start = Instant::now();
-        let r = self.file.read_block(t0, t1, out);
-        self.nanos.fetch_add(start.elapsed().as_nanos() as u64, Ordering::Relaxed);
-        r
-    }
-}
 
 /// Fits a TensorTexture to the samples of a `.btf` file (`job.dir` is the file), streamed block by block, and
 /// saves it. `job.linearize` is refused: a `.btf` file holds linear float values.
@@ -56,7 +34,7 @@ pub fn fit_btf(job: &FitJob, progress: &dyn Progress) -> Result<ModelSummary> {
     // A .btf file's data tensor has the factor modes (illum, view), as an image folder's.
     let names = [ILLUM, VIEW];
     let ranks = data_ranks(&names, &[info.lights.len(), info.views.len()], &job.ranks)?;
-    let timed = Timed { file: &file, nanos: AtomicU64::new(0) };
+    let timed = Timed::new(&file);
     let blocks = BlockSource::new(&timed);
     let opts = FitOptions { ranks, max_iter: job.hooi.max_iter, tol: job.hooi.tol };
     progress.begin("Gram matrices and N-mode SVD (streamed)", None);
@@ -68,7 +46,7 @@ pub fn fit_btf(job: &FitJob, progress: &dyn Progress) -> Result<ModelSummary> {
         decompose: fit.decompose,
         basis: Some(fit.basis),
         grams: fit.grams,
-        decode_threads: Some(timed.nanos.load(Ordering::Relaxed) as f64 / 1e9),
+        decode_threads: Some(timed.thread_seconds()),
     };
     let mut s = ModelSummary::of(&fit.model, &job.output, start.elapsed().as_secs_f64(), stages);
     s.data_path = Some(format!(

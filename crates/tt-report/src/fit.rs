@@ -456,9 +456,21 @@ fn fit_in_memory(job: &FitJob, ranks: Ranks, start: Instant, progress: &dyn Prog
 }
 
 /// A block producer with the thread-seconds spent in its reads.
-struct Timed<'a> {
+pub(crate) struct Timed<'a> {
     blocks: &'a dyn TexelBlocks,
     nanos: AtomicU64,
+}
+
+impl<'a> Timed<'a> {
+    /// Wraps `blocks`, with no time spent yet.
+    pub(crate) fn new(blocks: &'a dyn TexelBlocks) -> Self {
+        Self { blocks, nanos: AtomicU64::new(0) }
+    }
+
+    /// Thread-seconds spent in `read_block` so far.
+    pub(crate) fn thread_seconds(&self) -> f64 {
+        self.nanos.load(Ordering::Relaxed) as f64 / 1e9
+    }
 }
 
 impl TexelBlocks for Timed<'_> {
@@ -499,7 +511,7 @@ fn fit_cached(
     let cd = built?;
     let cache_path = cd.cache.path().to_path_buf();
     let load_s = start.elapsed().as_secs_f64();
-    let timed = Timed { blocks: &cd.cache, nanos: AtomicU64::new(0) };
+    let timed = Timed::new(&cd.cache);
     let blocks = BlockSource::new(&timed);
     let opts = FitOptions { ranks, max_iter: job.hooi.max_iter, tol: job.hooi.tol };
     progress.begin("Gram matrices and N-mode SVD (streamed from the on-disk cache)", None);
@@ -514,7 +526,7 @@ fn fit_cached(
     let fit =
         fit_to_file(Source::Blocks(&blocks), &Dataset::MODES, &opts, *format, directions, job, start, extra, progress);
     let fit = fit?;
-    let decode_threads = timed.nanos.load(Ordering::Relaxed) as f64 / 1e9;
+    let decode_threads = timed.thread_seconds();
     let ignored = *ignored;
     drop(blocks);
     drop(cd);
