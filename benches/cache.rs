@@ -8,9 +8,13 @@
 //! before the timed fits, in `CARGO_TARGET_TMPDIR` (the build's disk); its pages stay in the page cache, so the
 //! ratio measures the block reads (pread and the copy into factor-major blocks), not the disk.
 //!
-//! Groups: `cache/in_memory` (the reference), `cache/streamed_b16` (the default block of 16 texels),
-//! `cache/streamed_b256`. `cargo bench --bench cache`; take the ratio of the medians in
-//! `target/criterion/cache/<bench>/new/estimates.json`.
+//! The tensor is quantized to 8-bit codes, as the images of an 8-bit folder are: the in-memory fit takes their
+//! values (`code / 255`), and the cache holds the codes, as `tt fit` writes it for an 8-bit folder
+//! (`tt_io::dataset::cache`: one byte per value, converted when a block is read).
+//!
+//! Groups: `cache/in_memory` (the reference), `cache/streamed_u8` (the cache of 8-bit codes, 16-texel blocks),
+//! `cache/streamed_f32` (an f32 cache of the same values, as float (OpenEXR) folders get). `cargo bench --bench
+//! cache`; take the ratio of the medians in `target/criterion/cache/<bench>/new/estimates.json`.
 mod support;
 
 use std::time::Duration;
@@ -25,6 +29,10 @@ use tt_io::dataset::cache::TexelCache;
 fn bench_cache(c: &mut Criterion) {
     let texels: usize = std::env::var("TT_CACHE_BENCH_TEXELS").ok().and_then(|s| s.parse().ok()).unwrap_or(24576);
     let d = support::low_rank_tensor(texels, 81, 81);
+    let max = d.as_slice().iter().fold(0f32, |m, &x| m.max(x.abs())).max(f32::MIN_POSITIVE);
+    let codes: Vec<u8> = d.as_slice().iter().map(|&x| (x.max(0.0) / max * 255.0).round() as u8).collect();
+    let values: Vec<f32> = codes.iter().map(|&c| (f64::from(c) / 255.0) as f32).collect();
+    let d = tt_core::DataTensor::from_vec(values, texels, &[81, 81]).expect("valid shape");
     let opts = FitOptions { ranks: Ranks::from([(ILLUM, 27), (VIEW, 61)]), max_iter: 3, tol: 0.0 };
     let dir = std::path::PathBuf::from(env!("CARGO_TARGET_TMPDIR"));
     let mut g = c.benchmark_group("cache");
@@ -33,10 +41,11 @@ fn bench_cache(c: &mut Criterion) {
     g.bench_function("in_memory", |b| {
         b.iter_batched(|| (), |()| fit(&d, &[ILLUM, VIEW], &opts).expect("fit"), BatchSize::PerIteration)
     });
-    for block in [16usize, 256] {
-        let cache = TexelCache::from_tensor(&dir, &d, block).expect("cache");
-        let src = BlockSource::new(&cache);
-        g.bench_function(format!("streamed_b{block}"), |b| {
+    let u8_cache = TexelCache::from_codes(&dir, &codes, texels, [81, 81], 16, false).expect("cache");
+    let f32_cache = TexelCache::from_tensor(&dir, &d, 16).expect("cache");
+    for (name, cache) in [("streamed_u8", &u8_cache), ("streamed_f32", &f32_cache)] {
+        let src = BlockSource::new(cache);
+        g.bench_function(name, |b| {
             b.iter_batched(
                 || (),
                 |()| fit_source(Source::Blocks(&src), &[ILLUM, VIEW], &opts, &|_| {}).expect("fit"),

@@ -16,6 +16,8 @@
 //! perf_probe contract T RI RV  eq. 8 GB/s / parallel read-sum GB/s, f16 speed-up over f32
 //! perf_probe kernel            SYRK kernel on cache-resident data (Gram of 81 × 2·2048)
 //! perf_probe gemm1t            the faer 1-thread 1024³ GEMM reference alone (GFLOP/s), to bracket a `tt fit` run
+//! perf_probe load DIR...       `tt_io::dataset::load` of each folder, $TT_REPS (default 5) rounds alternating
+//!                               between them: the median wall time of each, and its ratio to the first folder's
 //! perf_probe touch MB PAUSE_MS  backing fresh MB-sized mappings (2 threads): huge or 4 KiB pages, written or
 //!                               populated, each after a pause of PAUSE_MS (the basis's fresh-memory cost)
 //! ```
@@ -65,7 +67,7 @@ fn gram_rate_tuned(d: &tt_core::DataTensor, reps: usize) -> f64 {
     let var = |name: &str| std::env::var(name).ok().and_then(|s| s.parse::<usize>().ok());
     let mut tuning = Tuning::default();
     tuning.gram_piece = var("TT_GRAM_PIECE");
-    tuning.gram_chunk = var("TT_GRAM_CHUNK").unwrap_or(tuning.gram_chunk);
+    tuning.gram_chunk = var("TT_GRAM_CHUNK").or(tuning.gram_chunk);
     gram_flops(d) / best_of(reps, || drop(grams_tuned(Source::Data(d), &tuning))) / 1e9
 }
 
@@ -116,6 +118,27 @@ fn main() {
                 r / g1,
                 r1 / g1
             );
+        }
+        Some("load") => {
+            let dirs: Vec<String> = std::env::args().skip(2).collect();
+            let mut times = vec![Vec::new(); dirs.len()];
+            for _ in 0..reps(5) {
+                for (d, t) in dirs.iter().zip(&mut times) {
+                    let st = Instant::now();
+                    let ds = tt_io::dataset::load(std::path::Path::new(d), &Default::default()).expect("loads");
+                    t.push(st.elapsed().as_secs_f64());
+                    drop(ds);
+                }
+            }
+            let median = |t: &mut Vec<f64>| {
+                t.sort_by(f64::total_cmp);
+                t[t.len() / 2]
+            };
+            let base = median(&mut times[0]);
+            for (d, t) in dirs.iter().zip(&mut times) {
+                let m = median(t);
+                println!("load {d}: median {m:.3} s, {:.2}× the first", m / base);
+            }
         }
         Some("gemm1t") => println!("faer 1-thread GEMM reference: {:.2} GFLOP/s", support::gemm_1t_rate(1024, 5)),
         Some("kernel") => {

@@ -123,11 +123,12 @@ fn a_folder_over_the_budget_and_the_free_space_is_refused_before_decoding() {
     damage(&set);
     tt_io::budget::set_process_budget(tt_io::budget::parse_size(BUDGET).unwrap());
     let job = FitJob { ranks: vec![("illum".into(), 4), ("view".into(), 6)], ..FitJob::new(&set, t.path().join("m")) };
-    let free = 10 << 20;
+    // The cache holds the PNGs' 8-bit codes: 8.5 MiB, a quarter of the f32 tensor.
+    let free = 5 << 20;
     let e = fit_folder_with(&job, t.path(), Some(free), &tt_report::NoProgress).unwrap_err();
     assert!(matches!(e, ReportError::FitBudget(tt_io::budget::FitBudgetError::Space { .. })), "{e}");
     let msg = e.to_string();
-    for part in ["34.2 MiB", "10.0 MiB free", "60.0 MiB", "--memory", "--cache-dir"] {
+    for part in ["8.5 MiB", "5.0 MiB free", "60.0 MiB", "--memory", "--cache-dir"] {
         assert!(msg.contains(part), "{part:?} not in {msg}");
     }
     assert!(files_in(t.path()).iter().all(|f| !f.starts_with(".tt-cache")));

@@ -2,9 +2,10 @@
 //!
 //! The N-mode SVD needs only the left singular vectors of each unfolding D_(n) ∈ ℝ^{I_n × (T·∏_{m≠n} I_m)}, and
 //! footnote 3 gets them from the small I_n × I_n matrix D_(n) D_(n)ᵀ = U S² Uᵀ. The huge texel mode is never
-//! decomposed. The Gram is streamed over fixed texel chunks in parallel (rayon); each chunk is a sum of f32 GEMMs
-//! whose results are accumulated in f64, and the chunk partials are summed in chunk order, so the result is
-//! accurate to f64 accumulation and identical bit for bit whatever the thread count.
+//! decomposed. The Gram is streamed over fixed texel chunks in parallel (rayon), taken in fixed groups of
+//! consecutive chunks; each chunk is a sum of f32 GEMMs whose results are accumulated in its group's f64 partial,
+//! and the group partials are summed in order, so the result is accurate to f64 accumulation and identical bit for
+//! bit whatever the thread count.
 
 use faer::Mat;
 use nalgebra::DMatrix;
@@ -15,6 +16,19 @@ use crate::error::{Result, TtError};
 use crate::kernels::Isa;
 use crate::source::Source;
 use crate::tuning::Tuning;
+
+/// Texels per group of chunks whose Grams accumulate into one f64 partial: the partials held until the end stay
+/// few however small the chunks are (for a UBO2014 file, 151² values per mode each).
+const GROUP_TEXELS: usize = 4096;
+
+/// Floats of per-texel scratch per thread in a chunk of a streamed source ([`Source::Blocks`]): the producer
+/// writes each block just before the pass reads it, and at 4 MiB per thread both stay in the last-level cache
+/// instead of going through memory twice. (In-memory passes take 16 MiB: their data is read from memory anyway.)
+const STREAMED_SCRATCH_FLOATS: usize = 1 << 20;
+
+/// Texels per chunk of a Gram pass over the data tensor with no projection (no per-texel scratch: pieces are
+/// packed as they are read).
+const IN_MEMORY_GRAM_CHUNK: usize = 4096;
 
 /// A mode matrix to project a mode with before taking Grams: `Ûᵀ` as f32, `R × I`.
 pub(crate) struct Projection {
@@ -175,39 +189,45 @@ pub(crate) fn stream_grams(
     if pack_parts {
         spt -= dims.iter().product::<usize>();
     }
-    let chunk = match tuning.hooi_chunk {
-        Some(c) if !proj.is_empty() => c.max(16),
-        _ if spt == 0 => tuning.gram_chunk.max(1),
+    let chunk = match (tuning.hooi_chunk, tuning.gram_chunk) {
+        (Some(c), _) if !proj.is_empty() => c.max(16),
+        (_, Some(c)) if proj.is_empty() => c.max(1),
+        _ if spt == 0 => IN_MEMORY_GRAM_CHUNK,
+        _ if matches!(src, Source::Blocks(_)) => block::chunk_size(spt, STREAMED_SCRATCH_FLOATS),
         _ => block::chunk_size(spt, 4 << 20),
     };
-    let parts: Vec<Vec<Vec<f64>>> = block::chunks(src.texels(), chunk)
-        .into_par_iter()
+    let chunks = block::chunks(src.texels(), chunk);
+    let parts: Vec<Vec<Vec<f64>>> = chunks
+        .par_chunks((GROUP_TEXELS / chunk).max(1))
         // Per-thread buffers, reused across chunks, so that the packed piece is not allocated and zero-filled per
         // chunk.
         .map_init(
             || (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new()),
-            |(bufs, scratch, packed, part_buf, proj_buf), (t0, t1)| {
-                src.with_block(t0, t1, |b| {
-                    let projected = project(b, proj, bufs, pack_parts.then_some(proj_buf));
-                    let b = projected.map_or(b, |p| p.as_ref());
-                    let mut accs: Vec<Vec<f64>> = modes.iter().map(|&n| vec![0f64; pdims[n] * pdims[n]]).collect();
-                    // Texel pieces small enough to stay in L2 while every mode's Gram reads them (the data is read
-                    // from memory once, not once per mode).
-                    let rows: usize = pdims.iter().product();
-                    let piece = gram_piece(rows, tuning);
-                    // Pieces are copied into a contiguous buffer when they fit in L2: the data tensor's row stride (T
-                    // floats) is often a multiple of the L2 way size, so the rows of a strided piece would all compete
-                    // for the same cache sets. Larger blocks are packed one unfolding part at a time instead.
-                    let whole = rows * piece * 4 <= PACK_BYTES;
-                    for k0 in (0..b.cols).step_by(piece) {
-                        let sub = BlockRef { data: &b.data[k0..], cols: piece.min(b.cols - k0), ..b };
-                        let sub = if whole { block::pack(&sub, packed) } else { sub };
-                        for (acc, &n) in accs.iter_mut().zip(modes) {
-                            block::gram_acc(&sub, n, acc, scratch, part_buf, !whole);
+            |(bufs, scratch, packed, part_buf, proj_buf), group| {
+                let mut accs: Vec<Vec<f64>> = modes.iter().map(|&n| vec![0f64; pdims[n] * pdims[n]]).collect();
+                for &(t0, t1) in group {
+                    src.with_block(t0, t1, |b| {
+                        let projected = project(b, proj, bufs, pack_parts.then_some(&mut *proj_buf));
+                        let b = projected.map_or(b, |p| p.as_ref());
+                        // Texel pieces small enough to stay in L2 while every mode's Gram reads them (the data is
+                        // read from memory once, not once per mode).
+                        let rows: usize = pdims.iter().product();
+                        let piece = gram_piece(rows, tuning);
+                        // Pieces are copied into a contiguous buffer when they fit in L2: the data tensor's row
+                        // stride (T floats) is often a multiple of the L2 way size, so the rows of a strided piece
+                        // would all compete for the same cache sets. Larger blocks are packed one unfolding part at
+                        // a time instead.
+                        let whole = rows * piece * 4 <= PACK_BYTES;
+                        for k0 in (0..b.cols).step_by(piece) {
+                            let sub = BlockRef { data: &b.data[k0..], cols: piece.min(b.cols - k0), ..b };
+                            let sub = if whole { block::pack(&sub, packed) } else { sub };
+                            for (acc, &n) in accs.iter_mut().zip(modes) {
+                                block::gram_acc(&sub, n, acc, scratch, part_buf, !whole);
+                            }
                         }
-                    }
-                    accs
-                })
+                    });
+                }
+                accs
             },
         )
         .collect();

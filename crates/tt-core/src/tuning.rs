@@ -5,8 +5,8 @@
 #[doc(hidden)]
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct Tuning {
-    /// Texels per chunk of a Gram pass over a source with no per-texel scratch (the data tensor, no projection).
-    pub gram_chunk: usize,
+    /// Texels per chunk of a Gram pass with no projection, instead of the size derived from the scratch budget.
+    pub gram_chunk: Option<usize>,
     /// Texels per fused Gram piece (at least 16), instead of the size derived from the cache budget.
     pub gram_piece: Option<usize>,
     /// Whether the projected Grams of HOOI pack the data tensor's chunk one unfolding part at a time as the first
@@ -28,7 +28,7 @@ pub struct Tuning {
 impl Default for Tuning {
     fn default() -> Self {
         Self {
-            gram_chunk: 4096,
+            gram_chunk: None,
             gram_piece: None,
             hooi_pack_parts: true,
             hooi_chunk: None,

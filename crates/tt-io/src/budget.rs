@@ -314,7 +314,7 @@ pub enum FitPath {
 pub struct CachePlan {
     /// The folder of the cache file.
     pub dir: PathBuf,
-    /// The cache file's bytes (the data tensor's).
+    /// The cache file's bytes ([`dataset::cache::cache_bytes`]).
     pub bytes: u64,
     /// Bytes of decoded images held at once while the cache is written.
     pub gather: u64,
@@ -359,7 +359,9 @@ pub fn choose_fit_path(
     let image = texels.saturating_mul(4);
     // The cache write: half the budget of gathered images (at least one), one decoder buffer and one converted
     // image per thread beside them.
-    let gather = (budget.bytes() / 2).clamp(image, need.tensor.max(image));
+    // The cache holds 8/16-bit images' sample codes, not f32 values (dataset::cache).
+    let cache = dataset::cache::cache_bytes(&need.info, need.images);
+    let gather = (budget.bytes() / 2).clamp(image, cache.max(image));
     let write = gather.saturating_add(threads.saturating_mul(2).saturating_mul(image));
     // The fit: one piece of the basis, and per thread a Gram chunk of all images with the cache's read buffer
     // beside it, plus the projected passes' scratch (at most 16 MiB per thread in tt-core, and no more than the
@@ -385,18 +387,18 @@ pub fn choose_fit_path(
         }
         .into());
     }
-    if let Some(free) = free.filter(|&f| f < need.tensor) {
+    if let Some(free) = free.filter(|&f| f < cache) {
         return Err(FitBudgetError::Space {
             what: need.what(),
             in_memory: need.peak,
             budget: budget.bytes(),
             origin: budget.origin(),
-            cache: need.tensor,
+            cache,
             dir: cache_dir.to_path_buf(),
             free,
         });
     }
-    Ok(FitPath::Cache(CachePlan { dir: cache_dir.to_path_buf(), bytes: need.tensor, gather, peak, basis, piece }))
+    Ok(FitPath::Cache(CachePlan { dir: cache_dir.to_path_buf(), bytes: cache, gather, peak, basis, piece }))
 }
 
 /// The bytes an unprivileged process may still write on the disk of `dir` (`statvfs`: available blocks × fragment

@@ -5,10 +5,15 @@
 //! from the images would decode every image once per block. [`build`] decodes the folder once instead, in groups
 //! of as many images as [`CacheOptions::gather_bytes`] allows (decoded in parallel, as [`super::load`] does), and
 //! writes each group's part of every texel block's slab. The file is then a sequence of slabs, block `b` (texels
-//! `b·B .. min((b+1)·B, T)`, `B` = [`CacheOptions::block`]) at byte `b·B·F·4`, holding `D[t, f]` at
-//! `(f·B_b + t − b·B)·4` (F images, `B_b` the block's texels; f32 in the machine's byte order: the file lives
-//! only as long as the process). A group of consecutive images `f0 .. f0+n` is one contiguous run of every slab,
-//! so the build does one positioned write per (group, block).
+//! `b·B .. min((b+1)·B, T)`, `B` = [`CacheOptions::block`]) at byte `b·B·F·s`, holding `D[t, f]` at
+//! `(f·B_b + t − b·B)·s` (F images, `B_b` the block's texels; in the machine's byte order: the file lives only as
+//! long as the process). A group of consecutive images `f0 .. f0+n` is one contiguous run of every slab, so the
+//! build does one positioned write per (group, block).
+//!
+//! A value takes `s` bytes: 8- and 16-bit images keep their sample codes (`s` = 1 or 2), converted to f32 through
+//! the same table as the in-memory decode when a block is read, so the cached values are the in-memory tensor's
+//! exactly, and the file and every pass's reads are a quarter (a half) of the f32 tensor; float images are stored
+//! as f32 (`s` = 4).
 //!
 //! [`TexelCache`] reads blocks back with positioned reads (`pread`), not a memory map: file-backed mapped pages
 //! count in the process's resident set, page-cache pages behind `pread` do not, so the cache never raises the
@@ -26,7 +31,7 @@ use rayon::prelude::*;
 use tt_core::source::TexelBlocks;
 use tt_core::{Direction, ImageFormat, TtError};
 
-use super::{decode, image_format, plan, read_image_into, DatasetError, Plan};
+use super::{decode, image_format, plan, read_image_into, DatasetError, ImageInfo, Plan};
 use crate::colour::ColourSpace;
 
 /// The name part of a cache file: `.tt-cache.tmp-<pid>-<counter>` in the cache folder (the pattern of
@@ -38,7 +43,7 @@ pub const CACHE_NAME: &str = "tt-cache";
 pub const DEFAULT_BLOCK: usize = 16;
 
 /// Bytes read per `pread` when a block read spans many slabs (the per-thread read buffer).
-pub const READ_CHUNK_BYTES: usize = 4 << 20;
+pub const READ_CHUNK_BYTES: usize = 256 << 10;
 
 static CACHE_COUNTER: AtomicU64 = AtomicU64::new(0);
 
@@ -98,6 +103,46 @@ pub struct CachedDataset {
     pub colour_space: ColourSpace,
 }
 
+/// How the cache stores a value (see the module docs).
+#[derive(Clone, Copy)]
+enum Stored {
+    /// The value as f32.
+    F32,
+    /// An 8-bit sample code; its value is `table[code]`.
+    Code8(&'static [f32; 256]),
+    /// A 16-bit sample code (native-endian); its value is `table[code]` (65536 entries).
+    Code16(&'static [f32]),
+}
+
+impl Stored {
+    /// How images of `info` are stored, `linearize` as for [`read_image_into`].
+    fn of(info: &ImageInfo, linearize: bool) -> Self {
+        match decode::code_bytes(info.encoding) {
+            Some(1) => {
+                let table = decode::code_values(1, linearize).try_into();
+                table.map_or(Stored::F32, Stored::Code8)
+            }
+            Some(_) => Stored::Code16(decode::code_values(2, linearize)),
+            None => Stored::F32,
+        }
+    }
+
+    /// Bytes per value.
+    fn bytes(self) -> usize {
+        match self {
+            Stored::F32 => 4,
+            Stored::Code8(_) => 1,
+            Stored::Code16(_) => 2,
+        }
+    }
+}
+
+/// Bytes of the cache file of `images` images of `info`: 1, 2 or 4 per value (see the module docs).
+pub fn cache_bytes(info: &ImageInfo, images: usize) -> u64 {
+    let s = decode::code_bytes(info.encoding).unwrap_or(4) as u64;
+    (info.texels() as u64).saturating_mul(images as u64).saturating_mul(s)
+}
+
 /// The data tensor D of a folder in a texel-blocked file (see the module docs), read block by block.
 pub struct TexelCache {
     file: File,
@@ -105,13 +150,14 @@ pub struct TexelCache {
     texels: usize,
     dims: [usize; 2],
     block: usize,
+    stored: Stored,
     /// Whether the file still has a name to remove on drop (it was not unlinked at creation).
     named: bool,
 }
 
 impl TexelCache {
     /// Creates an empty cache of `texels × dims` values in `dir` (unlinked at once where the OS allows).
-    fn create(dir: &Path, texels: usize, dims: [usize; 2], block: usize) -> Result<Self, CacheError> {
+    fn create(dir: &Path, texels: usize, dims: [usize; 2], block: usize, stored: Stored) -> Result<Self, CacheError> {
         crate::write::remove_stale_temporaries(dir, std::ffi::OsStr::new(CACHE_NAME));
         let n = CACHE_COUNTER.fetch_add(1, Ordering::Relaxed);
         let path = dir.join(format!(".{CACHE_NAME}.tmp-{}-{n}", std::process::id()));
@@ -122,12 +168,11 @@ impl TexelCache {
             .open(&path)
             .map_err(io(&path, "creating the file"))?;
         // From here on a failure drops `cache`, which removes the file if it still has a name.
-        let mut cache = Self { file, path, texels, dims, block: block.max(1), named: true };
+        let mut cache = Self { file, path, texels, dims, block: block.max(1), stored, named: true };
         if cfg!(unix) && std::fs::remove_file(&cache.path).is_ok() {
             cache.named = false;
         }
-        let bytes = (texels as u64).saturating_mul(cache.images() as u64).saturating_mul(4);
-        cache.file.set_len(bytes).map_err(io(&cache.path, "sizing the file"))?;
+        cache.file.set_len(cache.bytes()).map_err(io(&cache.path, "sizing the file"))?;
         Ok(cache)
     }
 
@@ -142,8 +187,30 @@ impl TexelCache {
                 return Err(CacheError::Io { path: dir.to_path_buf(), what: "caching a tensor", source });
             }
         };
-        let cache = Self::create(dir, d.texels(), dims, block)?;
-        cache.write_group(0, dims[0] * dims[1], d.as_slice())?;
+        let cache = Self::create(dir, d.texels(), dims, block, Stored::F32)?;
+        cache.write_group(0, dims[0] * dims[1], bytemuck::cast_slice(d.as_slice()))?;
+        Ok(cache)
+    }
+
+    /// A cache of 8-bit sample codes (`codes`, image-major: `dims[0]·dims[1]` images of `texels` codes) whose
+    /// values are `i / 255` (sRGB-decoded when `linear`), as [`build`] makes of an 8-bit folder; for benches and
+    /// tests.
+    #[doc(hidden)]
+    pub fn from_codes(
+        dir: &Path,
+        codes: &[u8],
+        texels: usize,
+        dims: [usize; 2],
+        block: usize,
+        linear: bool,
+    ) -> Result<Self, CacheError> {
+        let info = ImageInfo { width: texels, height: 1, channels: 1, encoding: tt_core::ValueEncoding::Unorm8 };
+        let cache = Self::create(dir, texels, dims, block, Stored::of(&info, linear))?;
+        if codes.len() != cache.bytes() as usize {
+            let source = std::io::Error::other(format!("{} codes, not {}", codes.len(), cache.bytes()));
+            return Err(CacheError::Io { path: dir.to_path_buf(), what: "caching codes", source });
+        }
+        cache.write_group(0, dims[0] * dims[1], codes)?;
         Ok(cache)
     }
 
@@ -152,9 +219,9 @@ impl TexelCache {
         &self.path
     }
 
-    /// The file's size in bytes (texels × images × 4).
+    /// The file's size in bytes (texels × images × bytes per value).
     pub fn bytes(&self) -> u64 {
-        (self.texels as u64) * (self.images() as u64) * 4
+        (self.texels as u64) * (self.images() as u64) * (self.stored.bytes() as u64)
     }
 
     /// Texels per block.
@@ -170,21 +237,23 @@ impl TexelCache {
     fn slab(&self, b: usize) -> (usize, usize, u64) {
         let t0 = b * self.block;
         let len = self.block.min(self.texels - t0);
-        (t0, len, (t0 as u64) * (self.images() as u64) * 4)
+        (t0, len, (t0 as u64) * (self.images() as u64) * (self.stored.bytes() as u64))
     }
 
-    /// Writes images `f0 .. f0 + n` (`group`, image-major, `n × T` values) into every slab.
-    fn write_group(&self, f0: usize, n: usize, group: &[f32]) -> Result<(), CacheError> {
-        let t = self.texels;
-        let blocks = t.div_ceil(self.block);
-        (0..blocks).into_par_iter().try_for_each_init(Vec::<f32>::new, |run, b| {
+    /// Writes images `f0 .. f0 + n` (`group`: their stored bytes, image-major, `n × T` values) into every slab.
+    fn write_group(&self, f0: usize, n: usize, group: &[u8]) -> Result<(), CacheError> {
+        let s = self.stored.bytes();
+        let t = self.texels * s;
+        let blocks = self.texels.div_ceil(self.block);
+        (0..blocks).into_par_iter().try_for_each_init(Vec::<u8>::new, |run, b| {
             let (b0, len, off) = self.slab(b);
+            let (b0, len) = (b0 * s, len * s);
             run.clear();
             for j in 0..n {
                 run.extend_from_slice(&group[j * t + b0..j * t + b0 + len]);
             }
-            let at = off + (f0 as u64) * (len as u64) * 4;
-            write_at(&self.file, bytemuck::cast_slice(run), at).map_err(io(&self.path, "writing a block"))
+            let at = off + (f0 as u64) * (len as u64);
+            write_at(&self.file, run, at).map_err(io(&self.path, "writing a block"))
         })
     }
 }
@@ -222,41 +291,83 @@ impl TexelBlocks for TexelCache {
         if n == 0 {
             return Ok(());
         }
-        // Runs of whole slabs, each read with one pread, then copied row by row into `out`.
+        // Runs of whole slabs, each read with one pread, then converted row by row into `out`.
+        let s = self.stored.bytes();
         let (b_first, b_end) = (t0 / self.block, t1.div_ceil(self.block));
-        let per_run = (READ_CHUNK_BYTES / (4 * f_n * self.block)).max(1);
+        let per_run = (READ_CHUNK_BYTES / (s * f_n * self.block)).max(1);
         READ_BUF.with_borrow_mut(|buf| {
             let mut b = b_first;
             while b < b_end {
                 let e = (b + per_run).min(b_end);
                 let (r0, _, off) = self.slab(b);
                 let r1 = (e * self.block).min(self.texels);
-                buf.resize(f_n * (r1 - r0), 0.0);
-                read_at(&self.file, bytemuck::cast_slice_mut(buf), off).map_err(|e| TtError::Read {
+                let len = f_n * (r1 - r0) * s;
+                // An f32 buffer, so that f32 slabs read into it are aligned.
+                buf.resize(len.div_ceil(4), 0.0);
+                let bytes = &mut bytemuck::cast_slice_mut::<f32, u8>(buf)[..len];
+                read_at(&self.file, bytes, off).map_err(|e| TtError::Read {
                     what: format!("the on-disk cache {}", self.path.display()),
                     detail: e.to_string(),
                 })?;
-                for k in b..e {
-                    let (s0, len, soff) = self.slab(k);
-                    let slab = &buf[((soff - off) / 4) as usize..][..f_n * len];
-                    let (lo, hi) = (s0.max(t0), (s0 + len).min(t1));
-                    if len == DEFAULT_BLOCK && (lo, hi) == (s0, s0 + len) {
-                        // A whole slab of the usual size: fixed-length rows, copied without a call per row.
-                        for (f, row) in slab.chunks_exact(DEFAULT_BLOCK).enumerate() {
-                            let at = f * n + lo - t0;
-                            out[at..at + DEFAULT_BLOCK].copy_from_slice(row);
-                        }
-                        continue;
-                    }
-                    for f in 0..f_n {
-                        out[f * n + lo - t0..f * n + hi - t0]
-                            .copy_from_slice(&slab[f * len + lo - s0..f * len + hi - s0]);
-                    }
+                // Image row by image row across the run's slabs: each row of `out` is written contiguously (slab by
+                // slab, each slab's row far apart in `out`, would touch one page of `out` per image and slab).
+                let parts: Vec<SlabPart> = (b..e)
+                    .map(|k| {
+                        let (s0, len, soff) = self.slab(k);
+                        let (lo, hi) = (s0.max(t0), (s0 + len).min(t1));
+                        SlabPart { src: ((soff - off) as usize) / s, len, lo: lo - s0, hi: hi - s0, at: lo - t0 }
+                    })
+                    .collect();
+                match self.stored {
+                    Stored::F32 => convert_rows::<4>(bytes, &parts, f_n, n, out, f32::from_ne_bytes),
+                    Stored::Code8(table) => convert_rows::<1>(bytes, &parts, f_n, n, out, |[c]| table[usize::from(c)]),
+                    Stored::Code16(table) => convert_rows::<2>(bytes, &parts, f_n, n, out, |c| {
+                        table.get(usize::from(u16::from_ne_bytes(c))).copied().unwrap_or(0.0)
+                    }),
                 }
                 b = e;
             }
             Ok(())
         })
+    }
+}
+
+/// Where one slab read into the run buffer goes in the block being read: its values start at value `src` of the
+/// buffer, image-major rows of `len` texels, of which texels `lo .. hi` go to texel `at` of every row of `out`.
+struct SlabPart {
+    src: usize,
+    len: usize,
+    lo: usize,
+    hi: usize,
+    at: usize,
+}
+
+/// Converts the run buffer's `S`-byte values (`bytes`, the slabs of `parts`) into `out` (`f_n` rows of `n`
+/// texels) with `value`, one row of `out` at a time.
+#[inline(always)]
+fn convert_rows<const S: usize>(
+    bytes: &[u8],
+    parts: &[SlabPart],
+    f_n: usize,
+    n: usize,
+    out: &mut [f32],
+    value: impl Fn([u8; S]) -> f32,
+) {
+    let convert = |src: &[u8], dst: &mut [f32]| {
+        for (d, c) in dst.iter_mut().zip(src.chunks_exact(S)) {
+            *d = value(c.try_into().unwrap_or([0; S]));
+        }
+    };
+    for (f, row) in out.chunks_exact_mut(n).enumerate().take(f_n) {
+        for p in parts {
+            let src = &bytes[(p.src + f * p.len) * S..];
+            if (p.len, p.lo, p.hi) == (DEFAULT_BLOCK, 0, DEFAULT_BLOCK) {
+                // A whole slab of the usual size: a fixed-length row.
+                convert(&src[..DEFAULT_BLOCK * S], &mut row[p.at..p.at + DEFAULT_BLOCK]);
+            } else {
+                convert(&src[p.lo * S..p.hi * S], &mut row[p.at..p.at + p.hi - p.lo]);
+            }
+        }
     }
 }
 
@@ -306,24 +417,38 @@ fn write_at(file: &File, mut buf: &[u8], mut at: u64) -> std::io::Result<()> {
 pub fn build(dir: &Path, opts: &CacheOptions) -> Result<CachedDataset, CacheError> {
     let Plan { grid, info, texels, ignored } = plan(dir, opts.linearize)?;
     let dims = [grid.lights.len(), grid.views.len()];
-    let cache = TexelCache::create(opts.dir, texels, dims, opts.block)?;
+    let stored = Stored::of(&info, opts.linearize);
+    let cache = TexelCache::create(opts.dir, texels, dims, opts.block, stored)?;
     let total = grid.files.len();
-    let per_image = (texels as u64).saturating_mul(4).max(1);
-    let group = (opts.gather_bytes / per_image).clamp(1, total.max(1) as u64) as usize;
-    let mut buf = vec![0f32; group * texels];
+    let per_image = texels.saturating_mul(stored.bytes()).max(1);
+    let group = (opts.gather_bytes / per_image as u64).clamp(1, total.max(1) as u64) as usize;
+    // An f32 buffer viewed as bytes, so that each image's f32 part is aligned.
+    let mut buf = vec![0f32; (group * per_image).div_ceil(4)];
+    let bytes = &mut bytemuck::cast_slice_mut::<f32, u8>(&mut buf)[..group * per_image];
     let done = AtomicUsize::new(0);
     for f0 in (0..total).step_by(group) {
         let n = group.min(total - f0);
         let files = &grid.files[f0..f0 + n];
-        buf[..n * texels].par_chunks_mut(texels).zip(files.par_iter()).try_for_each(|(chunk, file)| {
-            read_image_into(file, &info, opts.linearize, chunk)?;
+        bytes[..n * per_image].par_chunks_mut(per_image).zip(files.par_iter()).try_for_each(|(chunk, file)| {
+            match stored {
+                Stored::F32 => {
+                    let got = chunk.len() / 4;
+                    let values = bytemuck::try_cast_slice_mut(chunk).map_err(|_| DatasetError::BufferSize {
+                        file: file.clone(),
+                        needed: texels,
+                        got,
+                    })?;
+                    read_image_into(file, &info, opts.linearize, values)?;
+                }
+                Stored::Code8(_) | Stored::Code16(_) => decode::read_codes_into(file, &info, chunk)?,
+            }
             let d = done.fetch_add(1, Ordering::Relaxed) + 1;
             if let Some(cb) = opts.progress {
                 cb(d, total);
             }
             Ok::<(), DatasetError>(())
         })?;
-        cache.write_group(f0, n, &buf[..n * texels])?;
+        cache.write_group(f0, n, &bytes[..n * per_image])?;
     }
     let colour_space = decode::colour_space(grid.files.first(), &info, opts.linearize);
     Ok(CachedDataset {
@@ -343,12 +468,12 @@ mod tests {
 
     /// A cache holding D[t, f] = 1000·f + t, written in groups of `group` images.
     fn filled(dir: &Path, texels: usize, dims: [usize; 2], block: usize, group: usize) -> TexelCache {
-        let cache = TexelCache::create(dir, texels, dims, block).unwrap();
+        let cache = TexelCache::create(dir, texels, dims, block, Stored::F32).unwrap();
         let f_n = dims[0] * dims[1];
         for f0 in (0..f_n).step_by(group) {
             let n = group.min(f_n - f0);
             let vals: Vec<f32> = (0..n * texels).map(|i| (1000 * (f0 + i / texels) + i % texels) as f32).collect();
-            cache.write_group(f0, n, &vals).unwrap();
+            cache.write_group(f0, n, bytemuck::cast_slice(&vals)).unwrap();
         }
         cache
     }
@@ -369,6 +494,56 @@ mod tests {
             }
         }
         assert!(cache.read_block(50, 54, &mut [0f32; 48]).is_err());
+    }
+
+    /// A folder of 2 lights × 3 views of 7 × 5 PNGs: RGBA 8-bit, or RGB 16-bit (`wide`), with varied codes.
+    fn png_folder(dir: &Path, wide: bool) -> PathBuf {
+        let set = dir.join(if wide { "png16" } else { "png8" });
+        std::fs::create_dir(&set).unwrap();
+        for (il, tl) in [0, 45].into_iter().enumerate() {
+            for (iv, pv) in [0, 90, 180].into_iter().enumerate() {
+                let name = set.join(format!("tl{tl:03} pl000 tv030 pv{pv:03}.png"));
+                let code = |x: u32, y: u32, c: u32| (x * 37 + y * 101 + c * 59 + il as u32 * 13 + iv as u32 * 29) * 997;
+                if wide {
+                    let img = image::ImageBuffer::<image::Rgb<u16>, _>::from_fn(7, 5, |x, y| {
+                        image::Rgb(std::array::from_fn(|c| (code(x, y, c as u32) % 65536) as u16))
+                    });
+                    img.save(&name).unwrap();
+                } else {
+                    let img = image::RgbaImage::from_fn(7, 5, |x, y| {
+                        image::Rgba(std::array::from_fn(|c| (code(x, y, c as u32) % 256) as u8))
+                    });
+                    img.save(&name).unwrap();
+                }
+            }
+        }
+        set
+    }
+
+    #[test]
+    fn a_built_cache_holds_the_codes_and_reads_back_the_loaded_tensor_exactly() {
+        let t = tempfile::tempdir().unwrap();
+        for (wide, bytes) in [(false, 1u64), (true, 2)] {
+            let set = png_folder(t.path(), wide);
+            for linearize in [false, true] {
+                let ds = super::super::load(&set, &super::super::LoadOptions { linearize, progress: None }).unwrap();
+                // Groups of 4 of the 6 images: the last group is short.
+                let opts =
+                    CacheOptions { dir: t.path(), block: 16, gather_bytes: 4 * 105 * bytes, linearize, progress: None };
+                let cd = build(&set, &opts).unwrap();
+                let texels = ds.tensor.texels();
+                assert_eq!((texels, cd.cache.bytes()), (105, 105 * 6 * bytes), "wide {wide}");
+                let mut out = vec![f32::NAN; 6 * texels];
+                cd.cache.read_block(0, texels, &mut out).unwrap();
+                let d = ds.tensor.as_slice();
+                for f in 0..6 {
+                    for tx in 0..texels {
+                        let (a, b) = (d[f * texels + tx], out[f * texels + tx]);
+                        assert_eq!(a.to_bits(), b.to_bits(), "wide {wide}, linear {linearize}, image {f}, texel {tx}");
+                    }
+                }
+            }
+        }
     }
 
     #[test]

@@ -174,19 +174,18 @@ pub fn probe_image(path: &Path) -> Result<ImageInfo, DatasetError> {
     Ok(info)
 }
 
-/// The value of each 8-bit code: `i / 255`, sRGB-decoded when `linear`.
-fn lut8(linear: bool) -> &'static [f32; 256] {
-    static PLAIN: OnceLock<[f32; 256]> = OnceLock::new();
-    if linear {
-        return srgb::decode_table_u8();
+/// The f32 value of each sample code of `bytes` bytes (1: 8-bit, 2: 16-bit): `i / 255` or `i / 65535`,
+/// sRGB-decoded when `linear`. The in-memory decode and the on-disk cache ([`super::cache`], which keeps the codes)
+/// both convert through these tables, so both give the same values.
+pub(crate) fn code_values(bytes: usize, linear: bool) -> &'static [f32] {
+    static PLAIN8: OnceLock<[f32; 256]> = OnceLock::new();
+    static PLAIN16: OnceLock<Vec<f32>> = OnceLock::new();
+    match (bytes, linear) {
+        (1, true) => srgb::decode_table_u8(),
+        (1, false) => PLAIN8.get_or_init(|| std::array::from_fn(|i| (i as f64 / 255.0) as f32)),
+        (_, true) => srgb::decode_table_u16(),
+        (_, false) => PLAIN16.get_or_init(|| (0..=u16::MAX).map(|v| f32::from(v) / 65535.0).collect()),
     }
-    PLAIN.get_or_init(|| {
-        let mut t = [0.0f32; 256];
-        for (i, v) in t.iter_mut().enumerate() {
-            *v = (i as f64 / 255.0) as f32;
-        }
-        t
-    })
 }
 
 enum Out<'a> {
@@ -235,6 +234,32 @@ fn decode(
         }
         return decode_exr(path, expect, out);
     }
+    let (info, src, bytes, buf) = decode_raster(path, expect)?;
+    let dst = out.get(path, info.texels())?;
+    let (kept, table) = (info.channels, code_values(bytes, linearize));
+    if bytes == 1 {
+        for (px, o) in buf.chunks_exact(src).zip(dst.chunks_exact_mut(kept)) {
+            for (d, &s) in o.iter_mut().zip(px) {
+                *d = table[usize::from(s)];
+            }
+        }
+    } else {
+        for (px, o) in buf.chunks_exact(src * 2).zip(dst.chunks_exact_mut(kept)) {
+            for (d, s) in o.iter_mut().zip(px.chunks_exact(2)) {
+                let v = match *s {
+                    [a, b] => u16::from_ne_bytes([a, b]),
+                    _ => 0,
+                };
+                *d = table.get(usize::from(v)).copied().unwrap_or(0.0);
+            }
+        }
+    }
+    Ok(info)
+}
+
+/// Decodes a PNG/JPEG file's samples as stored: (info, source channels, bytes per sample, the samples,
+/// native-endian for 16-bit), after the header's size is checked against the budget.
+fn decode_raster(path: &Path, expect: Option<&ImageInfo>) -> Result<(ImageInfo, usize, usize, Vec<u8>), DatasetError> {
     let dec = raster_decoder(path)?;
     let (info, src, bytes) = raster_info(path, &dec)?;
     check_expect(path, &info, expect)?;
@@ -249,31 +274,32 @@ fn decode(
         .check((needed as u64).saturating_add(values), || format!("decoding {path:?} ({info})"))?;
     let mut buf = vec![0u8; needed];
     dec.read_image(&mut buf).map_err(|e| corrupt(path)(e.to_string()))?;
-    let dst = out.get(path, info.texels())?;
-    let kept = info.channels;
-    if bytes == 1 {
-        let lut = lut8(linearize);
-        for (px, o) in buf.chunks_exact(src).zip(dst.chunks_exact_mut(kept)) {
-            for (d, &s) in o.iter_mut().zip(px) {
-                *d = lut[usize::from(s)];
-            }
-        }
-    } else {
-        let lut = linearize.then(srgb::decode_table_u16);
-        for (px, o) in buf.chunks_exact(src * 2).zip(dst.chunks_exact_mut(kept)) {
-            for (d, s) in o.iter_mut().zip(px.chunks_exact(2)) {
-                let v = match *s {
-                    [a, b] => u16::from_ne_bytes([a, b]),
-                    _ => 0,
-                };
-                *d = match lut {
-                    Some(l) => l.get(usize::from(v)).copied().unwrap_or(0.0),
-                    None => f32::from(v) / 65535.0,
-                };
-            }
-        }
+    Ok((info, src, bytes, buf))
+}
+
+/// Decodes an 8/16-bit PNG or JPEG into `out` as its sample codes (alpha dropped; `expect.texels()` codes of
+/// [`code_bytes`] bytes each, 16-bit ones native-endian), for [`super::cache`]: [`code_values`] gives their values.
+pub(crate) fn read_codes_into(path: &Path, expect: &ImageInfo, out: &mut [u8]) -> Result<(), DatasetError> {
+    let bytes = code_bytes(expect.encoding).unwrap_or(4);
+    let needed = expect.texels().saturating_mul(bytes);
+    if out.len() != needed {
+        return Err(DatasetError::BufferSize { file: path.to_path_buf(), needed, got: out.len() });
     }
-    Ok(info)
+    let (info, src, _, buf) = decode_raster(path, Some(expect))?;
+    let kept = info.channels * bytes;
+    for (px, o) in buf.chunks_exact(src * bytes).zip(out.chunks_exact_mut(kept)) {
+        o.copy_from_slice(&px[..kept]);
+    }
+    Ok(())
+}
+
+/// Bytes per sample code of an encoding that has codes (8/16-bit); `None` for float samples.
+pub(crate) fn code_bytes(encoding: ValueEncoding) -> Option<usize> {
+    match encoding {
+        ValueEncoding::Unorm8 => Some(1),
+        ValueEncoding::Unorm16 => Some(2),
+        _ => None,
+    }
 }
 
 fn decode_exr(path: &Path, expect: Option<&ImageInfo>, mut out: Out<'_>) -> Result<ImageInfo, DatasetError> {
