@@ -17,7 +17,8 @@
 //! perf_probe kernel            SYRK kernel on cache-resident data (Gram of 81 × 2·2048)
 //! perf_probe gemm1t            the faer 1-thread 1024³ GEMM reference alone (GFLOP/s), to bracket a `tt fit` run
 //! perf_probe load DIR...       `tt_io::dataset::load` of each folder, $TT_REPS (default 5) rounds alternating
-//!                               between them: the median wall time of each, and its ratio to the first folder's
+//!                               between them: the median and fastest wall times of each, and their ratios to the
+//!                               first folder's
 //! perf_probe touch MB PAUSE_MS  backing fresh MB-sized mappings (2 threads): huge or 4 KiB pages, written or
 //!                               populated, each after a pause of PAUSE_MS (the basis's fresh-memory cost)
 //! ```
@@ -135,9 +136,15 @@ fn main() {
                 t[t.len() / 2]
             };
             let base = median(&mut times[0]);
+            let base_min = times[0][0];
             for (d, t) in dirs.iter().zip(&mut times) {
                 let m = median(t);
-                println!("load {d}: median {m:.3} s, {:.2}× the first", m / base);
+                println!(
+                    "load {d}: median {m:.3} s, {:.2}× the first; fastest {:.3} s, {:.2}×",
+                    m / base,
+                    t[0],
+                    t[0] / base_min
+                );
             }
         }
         Some("gemm1t") => println!("faer 1-thread GEMM reference: {:.2} GFLOP/s", support::gemm_1t_rate(1024, 5)),
