@@ -21,10 +21,12 @@ use crate::tuning::Tuning;
 /// few however small the chunks are (for a UBO2014 file, 151² values per mode each).
 const GROUP_TEXELS: usize = 4096;
 
-/// Floats of per-texel scratch per thread in a chunk of a streamed source ([`Source::Blocks`]): the producer
-/// writes each block just before the pass reads it, and at 4 MiB per thread both stay in the last-level cache
-/// instead of going through memory twice. (In-memory passes take 16 MiB: their data is read from memory anyway.)
-const STREAMED_SCRATCH_FLOATS: usize = 1 << 20;
+/// The fewest groups a pass is split into when it has that many chunks (see [`GROUP_TEXELS`]).
+const MIN_GROUPS: usize = 16;
+
+/// Floats of scratch per thread in a chunk of a projected pass, and of a streamed source's Gram pass, unless the
+/// producer asks for another size ([`crate::source::TexelBlocks::chunk_floats`]).
+const CHUNK_SCRATCH_FLOATS: usize = 4 << 20;
 
 /// Texels per chunk of a Gram pass over the data tensor with no projection (no per-texel scratch: pieces are
 /// packed as they are read).
@@ -193,12 +195,20 @@ pub(crate) fn stream_grams(
         (Some(c), _) if !proj.is_empty() => c.max(16),
         (_, Some(c)) if proj.is_empty() => c.max(1),
         _ if spt == 0 => IN_MEMORY_GRAM_CHUNK,
-        _ if matches!(src, Source::Blocks(_)) => block::chunk_size(spt, STREAMED_SCRATCH_FLOATS),
-        _ => block::chunk_size(spt, 4 << 20),
+        _ => {
+            let floats = match src {
+                Source::Blocks(b) => b.chunk_floats(),
+                Source::Data(_) | Source::Basis(_) => None,
+            };
+            block::chunk_size(spt, floats.unwrap_or(CHUNK_SCRATCH_FLOATS))
+        }
     };
     let chunks = block::chunks(src.texels(), chunk);
+    // At most GROUP_TEXELS per group, and at least MIN_GROUPS groups where there are chunks enough, so that small
+    // tensors still spread over the threads (a rule of the shapes alone, so the sums do not depend on the threads).
+    let per_group = (GROUP_TEXELS / chunk).min(chunks.len() / MIN_GROUPS).max(1);
     let parts: Vec<Vec<Vec<f64>>> = chunks
-        .par_chunks((GROUP_TEXELS / chunk).max(1))
+        .par_chunks(per_group)
         // Per-thread buffers, reused across chunks, so that the packed piece is not allocated and zero-filled per
         // chunk.
         .map_init(
@@ -419,6 +429,64 @@ mod tests {
                 let got = projected_gram_tuned(Source::Data(&d), n, &others, &tuning).unwrap();
                 let rel = (&got - &want).norm() / want.norm();
                 assert!(rel < 1e-6, "mode {n}, pack {pack}, chunk {chunk:?}: relative error {rel}");
+            }
+        }
+    }
+
+    /// The data tensor as a block producer asking for `floats` of scratch per chunk.
+    struct Copied<'a>(&'a crate::tensor::DataTensor, usize);
+
+    impl crate::source::TexelBlocks for Copied<'_> {
+        fn texels(&self) -> usize {
+            self.0.texels()
+        }
+        fn factor_dims(&self) -> &[usize] {
+            self.0.factor_dims()
+        }
+        fn chunk_floats(&self) -> Option<usize> {
+            Some(self.1)
+        }
+        fn read_block(&self, t0: usize, t1: usize, out: &mut [f32]) -> Result<()> {
+            for (f, row) in out.chunks_exact_mut(t1 - t0).enumerate() {
+                row.copy_from_slice(&self.0.image(f)[t0..t1]);
+            }
+            Ok(())
+        }
+    }
+
+    #[test]
+    fn grams_sum_every_chunk_of_every_group() {
+        // 1995 texels under 3 × 4 images in chunks of 16: 125 chunks (the last of 11 texels) in groups of 7 (the
+        // last of 6), streamed and in memory, against the dense Gram of each mode summed in f64.
+        let (t, dims) = (1995usize, [3usize, 4]);
+        let d = crate::tensor::DataTensor::from_fn(t, &dims, |tt, i| {
+            (((tt * 131 + i[0] * 37 + i[1] * 11) * 7919 % 997) as f32 - 498.0) / 250.0
+        })
+        .unwrap();
+        let want = |n: usize| {
+            let mut g = DMatrix::<f64>::zeros(dims[n], dims[n]);
+            for f in 0..12 {
+                for h in 0..12 {
+                    let (a, b) = if n == 0 { (f / 4, h / 4) } else { (f % 4, h % 4) };
+                    let same_other = if n == 0 { f % 4 == h % 4 } else { f / 4 == h / 4 };
+                    if same_other {
+                        g[(a, b)] +=
+                            d.image(f).iter().zip(d.image(h)).map(|(&x, &y)| f64::from(x) * f64::from(y)).sum::<f64>();
+                    }
+                }
+            }
+            g
+        };
+        let blocks = Copied(&d, 12 * 16);
+        let src = crate::source::BlockSource::new(&blocks);
+        let tuned = Tuning { gram_chunk: Some(16), ..Tuning::default() };
+        for (name, got) in
+            [("streamed", grams(Source::Blocks(&src))), ("in memory", grams_tuned(Source::Data(&d), &tuned))]
+        {
+            for (n, g) in got.iter().enumerate() {
+                let w = want(n);
+                let rel = (g - &w).norm() / w.norm();
+                assert!(rel < 1e-6, "{name}, mode {n}: relative error {rel}");
             }
         }
     }

@@ -25,6 +25,14 @@ pub trait TexelBlocks: Sync {
     fn factor_dims(&self) -> &[usize];
     /// Fills `out` with texels `t0..t1` under every factor index (see the trait docs).
     fn read_block(&self, t0: usize, t1: usize, out: &mut [f32]) -> Result<()>;
+
+    /// The floats of scratch per thread (the block and its projections) that a Gram pass's chunks should be sized
+    /// to, where the producer has a preference; `None` takes the in-memory passes' budget. A producer that copies
+    /// stored values prefers small blocks, which stay in the cache between its write and the pass's read; one
+    /// whose every block costs a fixed read (a `.btf` file's whole U matrix) prefers large ones.
+    fn chunk_floats(&self) -> Option<usize> {
+        None
+    }
 }
 
 /// A [`TexelBlocks`] producer as a [`Source`]: it keeps the first error of any block read.
@@ -43,6 +51,11 @@ impl<'a> BlockSource<'a> {
     /// Wraps a block producer.
     pub fn new(blocks: &'a dyn TexelBlocks) -> Self {
         Self { blocks, failed: AtomicBool::new(false), error: Mutex::new(None) }
+    }
+
+    /// [`TexelBlocks::chunk_floats`] of the producer.
+    pub fn chunk_floats(&self) -> Option<usize> {
+        self.blocks.chunk_floats()
     }
 
     /// The first error of a block read so far, if any.

@@ -480,6 +480,9 @@ impl TexelBlocks for Timed<'_> {
     fn factor_dims(&self) -> &[usize] {
         self.blocks.factor_dims()
     }
+    fn chunk_floats(&self) -> Option<usize> {
+        self.blocks.chunk_floats()
+    }
     fn read_block(&self, t0: usize, t1: usize, out: &mut [f32]) -> tt_core::Result<()> {
         let start = Instant::now();
         let r = self.blocks.read_block(t0, t1, out);

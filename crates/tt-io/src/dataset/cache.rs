@@ -42,6 +42,11 @@ pub const CACHE_NAME: &str = "tt-cache";
 /// every block read covers whole slabs and nothing is read twice.
 pub const DEFAULT_BLOCK: usize = 16;
 
+/// Floats of scratch per thread that the fit's Gram passes size their chunks to when reading the cache
+/// ([`TexelBlocks::chunk_floats`]): each block is converted just before the pass reads it, and at 4 MiB per thread
+/// both stay in the last-level cache instead of going through memory twice.
+pub const CHUNK_FLOATS: usize = 1 << 20;
+
 /// Bytes read per `pread` when a block read spans many slabs (the per-thread read buffer).
 pub const READ_CHUNK_BYTES: usize = 256 << 10;
 
@@ -278,6 +283,10 @@ impl TexelBlocks for TexelCache {
 
     fn factor_dims(&self) -> &[usize] {
         &self.dims
+    }
+
+    fn chunk_floats(&self) -> Option<usize> {
+        Some(CHUNK_FLOATS)
     }
 
     fn read_block(&self, t0: usize, t1: usize, out: &mut [f32]) -> tt_core::Result<()> {
