@@ -18,7 +18,7 @@ const ENC_SIZE: usize = (1 << 16) + 1;
 /// Bits resolved by the first-level look-up: codes up to this long are one table read; longer ones are found by
 /// comparing the bit window with each length's first canonical code (OpenEXR 3's `FastHufDecoder` idea), so a
 /// block's set-up costs its codes plus 2^12 slots, not OpenEXR's 2^14.
-const DEC_BITS: u32 = 12;
+const DEC_BITS: u32 = 13;
 const DEC_SIZE: usize = 1 << DEC_BITS;
 /// Longest code length the 6-bit table can state.
 const MAX_LEN: usize = 58;
@@ -323,14 +323,26 @@ impl Piz {
         let mut s = Bits { input, pos: 0, window: 0, bits: 0 };
         let mut n = 0usize;
         // While 8 more bytes can be read, every bit in the window comes before the last byte, so inside `nbits`:
-        // decode without counting, as long as a longest code and a run byte fit in the window.
-        let reserve = self.max_len as u32 + 8;
-        if reserve <= 56 {
-            while s.pos + 8 <= input.len() {
+        // decode without counting, as long as a first-level code and a run byte fit in the window (a longer code
+        // tops the window up first).
+        let reserve = DEC_BITS + 8;
+        if self.max_len <= MAX_DECODED_LEN - 8 {
+            'fast: while s.pos + 8 <= input.len() {
                 s.refill();
                 while s.bits >= reserve {
                     let e = self.dec[(s.window >> (64 - DEC_BITS)) as usize];
-                    let (sym, len) = if e != 0 { (e >> SYM_SHIFT, e & LEN_MASK) } else { self.long_code(s.window)? };
+                    let (sym, len) = if e != 0 {
+                        (e >> SYM_SHIFT, e & LEN_MASK)
+                    } else {
+                        if s.bits < self.max_len as u32 + 8 {
+                            // Topped up only from whole bytes inside the input; else the checked loop goes on.
+                            if s.pos + 8 > input.len() {
+                                break 'fast;
+                            }
+                            s.refill();
+                        }
+                        self.long_code(s.window)?
+                    };
                     s.consume(len);
                     if sym == rlc {
                         let run = (s.window >> 56) as usize;
