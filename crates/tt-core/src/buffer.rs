@@ -54,6 +54,27 @@ impl LargeF32 {
     }
 }
 
+/// Asks for transparent huge pages over the whole 2 MB pages inside `v` (Linux, buffers of at least 4 MB; a no-op
+/// elsewhere or when refused). A fresh zeroed `Vec` that large is an untouched anonymous mapping, so its first
+/// writes then fault in and zero 2 MB at a time instead of 4 KiB: the data tensor of a folder is written once,
+/// image by image, by the decoding threads.
+pub(crate) fn advise_huge_pages(v: &mut [f32]) {
+    #[cfg(target_os = "linux")]
+    {
+        let start = v.as_mut_ptr() as usize;
+        let end = start + std::mem::size_of_val(v);
+        let (a, b) = (start.next_multiple_of(HUGE), end / HUGE * HUGE);
+        if end - start >= 2 * HUGE && b > a {
+            // SAFETY: `a .. b` lies inside `v`'s allocation, borrowed mutably here; MADV_HUGEPAGE changes how its
+            // pages are backed, never their contents.
+            let _ =
+                unsafe { rustix::mm::madvise(a as *mut std::ffi::c_void, b - a, rustix::mm::Advice::LinuxHugepage) };
+        }
+    }
+    #[cfg(not(target_os = "linux"))]
+    let _ = v;
+}
+
 /// One transparent huge page (x86-64, and aarch64 with 4 KiB base pages).
 const HUGE: usize = 1 << 21;
 

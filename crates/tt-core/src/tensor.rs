@@ -77,7 +77,9 @@ impl DataTensor {
     /// A zero tensor with `texels` texels and the given factor-mode sizes.
     pub fn zeros(texels: usize, factor_dims: &[usize]) -> Result<Self> {
         let images = check_dims(texels, factor_dims, "factor_dims")?;
-        Ok(Self { data: vec![0.0; images * texels], texels, factor_dims: factor_dims.to_vec() })
+        let mut data = vec![0.0; images * texels];
+        crate::buffer::advise_huge_pages(&mut data);
+        Ok(Self { data, texels, factor_dims: factor_dims.to_vec() })
     }
 
     /// Wraps values already in the crate's layout (see the module docs).
