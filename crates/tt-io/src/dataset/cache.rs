@@ -43,9 +43,9 @@ pub const CACHE_NAME: &str = "tt-cache";
 pub const DEFAULT_BLOCK: usize = 16;
 
 /// Floats of scratch per thread that the fit's Gram passes size their chunks to when reading the cache
-/// ([`TexelBlocks::chunk_floats`]): each block is converted just before the pass reads it, and at 4 MiB per thread
+/// ([`TexelBlocks::chunk_floats`]): each block is converted just before the pass reads it, and at 8 MiB per thread
 /// both stay in the last-level cache instead of going through memory twice.
-pub const CHUNK_FLOATS: usize = 1 << 20;
+pub const CHUNK_FLOATS: usize = 2 << 20;
 
 /// Bytes read per `pread` when a block read spans many slabs (the per-thread read buffer).
 pub const READ_CHUNK_BYTES: usize = 256 << 10;
