@@ -122,6 +122,10 @@ fn main() {
         }
         Some("load") => {
             let dirs: Vec<String> = std::env::args().skip(2).collect();
+            if dirs.is_empty() {
+                eprintln!("usage: perf_probe load DIR...");
+                std::process::exit(2);
+            }
             let mut times = vec![Vec::new(); dirs.len()];
             for _ in 0..reps(5) {
                 for (d, t) in dirs.iter().zip(&mut times) {

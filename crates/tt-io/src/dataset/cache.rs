@@ -144,7 +144,7 @@ impl Stored {
 
 /// Bytes of the cache file of `images` images of `info`: 1, 2 or 4 per value (see the module docs).
 pub fn cache_bytes(info: &ImageInfo, images: usize) -> u64 {
-    let s = decode::code_bytes(info.encoding).unwrap_or(4) as u64;
+    let s = Stored::of(info, false).bytes() as u64;
     (info.texels() as u64).saturating_mul(images as u64).saturating_mul(s)
 }
 

@@ -17,7 +17,7 @@ const BITMAP_SIZE: usize = U16_RANGE >> 3;
 const ENC_SIZE: usize = (1 << 16) + 1;
 /// Bits resolved by the first-level look-up: codes up to this long are one table read; longer ones are found by
 /// comparing the bit window with each length's first canonical code (OpenEXR 3's `FastHufDecoder` idea), so a
-/// block's set-up costs its codes plus 2^12 slots, not OpenEXR's 2^14.
+/// block's set-up costs its codes plus 2^13 slots (32 kB, in L1), not OpenEXR's 2^14.
 const DEC_BITS: u32 = 13;
 const DEC_SIZE: usize = 1 << DEC_BITS;
 /// Longest code length the 6-bit table can state.
