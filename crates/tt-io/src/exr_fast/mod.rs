@@ -17,7 +17,8 @@ use exr::prelude::f16;
 use rayon::prelude::*;
 
 thread_local! {
-    static PIZ: RefCell<piz::Piz> = RefCell::new(piz::Piz::new());
+    /// Two decoders per thread: blocks are decoded in pairs ([`piz::Piz::decompress_pair`]).
+    static PIZ: RefCell<[piz::Piz; 2]> = RefCell::new([piz::Piz::new(), piz::Piz::new()]);
 }
 
 /// Whether [`read_scan_lines`] reads this file: one scan-line, non-deep part, every channel at full resolution.
@@ -87,14 +88,66 @@ pub(crate) fn read_scan_lines<R: std::io::Read + std::io::Seek>(
     if next_y != height {
         return Err(format!("scan-line blocks end at line {next_y} of {height}"));
     }
-    let counts: Vec<Result<usize, String>> = work
-        .into_par_iter()
-        .map(|(bounds, bytes, out)| {
-            decode_block(header, bounds, bytes, &slots, nc, out)
-                .map_err(|e| format!("block at line {}: {e}", bounds.position.y()))
-        })
-        .collect();
-    counts.into_iter().sum()
+    // Blocks two at a time, so that PIZ blocks are decoded in pairs.
+    let mut pairs = Vec::with_capacity(work.len().div_ceil(2));
+    let mut blocks = work.into_iter();
+    while let Some(first) = blocks.next() {
+        pairs.push((first, blocks.next()));
+    }
+    let counts: Vec<[Result<usize, String>; 2]> =
+        pairs.into_par_iter().map(|(a, b)| decode_two(header, a, b, &slots, nc)).collect();
+    counts.into_iter().flatten().sum()
+}
+
+/// A block to decode: where it lies, its bytes, its rows of the output.
+type Work<'o> = (IntegerBounds, Vec<u8>, &'o mut [f32]);
+
+/// Decodes two blocks (the second may be absent: `Ok(0)`), PIZ blocks interleaved, each error naming its block.
+fn decode_two(
+    header: &Header,
+    a: Work<'_>,
+    b: Option<Work<'_>>,
+    slots: &[Option<usize>],
+    nc: usize,
+) -> [Result<usize, String>; 2] {
+    let at = |bounds: IntegerBounds| move |e: String| format!("block at line {}: {e}", bounds.position.y());
+    let types: Vec<SampleType> = header.channels.list.iter().map(|c| c.sample_type).collect();
+    let piz = |bounds: &IntegerBounds, bytes: &[u8]| {
+        header.compression == exr::compression::Compression::PIZ
+            && bytes.len() != bounds.size.width() * bounds.size.height() * header.channels.bytes_per_pixel
+    };
+    match b {
+        Some((bb, bytes_b, out_b)) if piz(&a.0, &a.1) && piz(&bb, &bytes_b) => {
+            let (ba, bytes_a, out_a) = a;
+            let sizes: Vec<usize> = types.iter().map(|t| t.bytes_per_sample() / 2).collect();
+            let block = |bounds: &IntegerBounds, data| piz::Block {
+                data,
+                sizes: &sizes,
+                nx: bounds.size.width(),
+                ny: bounds.size.height(),
+            };
+            PIZ.with(|p| {
+                let mut p = p.borrow_mut();
+                let [pa, pb] = &mut *p;
+                let (ra, rb) = piz::Piz::decompress_pair(pa, pb, &block(&ba, &bytes_a), &block(&bb, &bytes_b));
+                let scatter = |r: piz::Result<piz::Planes<'_>>, bounds: IntegerBounds, out: &mut [f32]| {
+                    r.map(|planes| {
+                        scatter_planes(&planes, &types, slots, bounds.size.width(), bounds.size.height(), nc, out)
+                    })
+                    .map_err(|e| at(bounds)(format!("compressed PIZ data ({})", e.0)))
+                };
+                [scatter(ra, ba, out_a), scatter(rb, bb, out_b)]
+            })
+        }
+        b => {
+            let (ba, bytes_a, out_a) = a;
+            let ra = decode_block(header, ba, bytes_a, slots, nc, out_a).map_err(at(ba));
+            let rb = b.map_or(Ok(0), |(bb, bytes_b, out_b)| {
+                decode_block(header, bb, bytes_b, slots, nc, out_b).map_err(at(bb))
+            });
+            [ra, rb]
+        }
+    }
 }
 
 /// Decodes one block into its rows `out`.
@@ -117,7 +170,7 @@ fn decode_block(
         let sizes: Vec<usize> = types.iter().map(|t| t.bytes_per_sample() / 2).collect();
         return PIZ.with(|p| {
             let mut p = p.borrow_mut();
-            let planes = p.decompress(&bytes, &sizes, w, h).map_err(|e| format!("compressed PIZ data ({})", e.0))?;
+            let planes = p[0].decompress(&bytes, &sizes, w, h).map_err(|e| format!("compressed PIZ data ({})", e.0))?;
             Ok(scatter_planes(&planes, &types, slots, w, h, nc, out))
         });
     }

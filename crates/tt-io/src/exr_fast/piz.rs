@@ -8,7 +8,7 @@
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub(crate) struct PizError(pub &'static str);
 
-type Result<T> = std::result::Result<T, PizError>;
+pub(crate) type Result<T> = std::result::Result<T, PizError>;
 
 const U16_RANGE: usize = 1 << 16;
 const BITMAP_SIZE: usize = U16_RANGE >> 3;
@@ -41,19 +41,17 @@ const INVALID_TABLE_ENTRY: PizError = PizError("invalid Huffman code table entry
 const TABLE_TOO_LONG: PizError = PizError("Huffman code table is longer than expected");
 const END_OF_TABLE: PizError = PizError("unexpected end of Huffman code table data");
 
-/// A symbol with a code and its code length (an entry of `hcode` in ImfHuf.cpp, kept only for symbols that have
-/// one).
-#[derive(Clone, Copy)]
-struct Code {
-    sym: u32,
-    len: u32,
-}
+/// [`Piz::codes`] entries are `symbol << CODE_SHIFT | length`.
+const CODE_SHIFT: u32 = 6;
+const LEN_BITS: u32 = (1 << CODE_SHIFT) - 1;
 
 /// The reusable state of the decoder (about 400 kB once grown).
 pub(crate) struct Piz {
-    /// The symbols of the block's `[im, iM]` with a code, ascending: OpenEXR's 65 537-entry table without its
-    /// zeros, so that a block's table costs the symbols it uses.
-    codes: Vec<Code>,
+    /// The symbols of the block's `[im, iM]` with a code, ascending, as `symbol << CODE_SHIFT | length`: OpenEXR's
+    /// 65 537-entry table without its zeros, so that a block's table costs the symbols it uses. The first
+    /// `n_codes` are the block's; the buffer is kept at [`ENC_SIZE`] entries, one per possible symbol.
+    codes: Vec<u32>,
+    n_codes: usize,
     /// First-level look-up by the next [`DEC_BITS`] bits: `symbol << SYM_SHIFT | len` for codes up to
     /// [`DEC_BITS`] long, 0 otherwise.
     dec: Box<[u32; DEC_SIZE]>,
@@ -92,6 +90,7 @@ impl Piz {
     pub(crate) fn new() -> Self {
         Self {
             codes: Vec::new(),
+            n_codes: 0,
             dec: Box::new([0; DEC_SIZE]),
             first: [0; MAX_LEN + 1],
             count: [0; MAX_LEN + 1],
@@ -113,9 +112,57 @@ impl Piz {
     /// each word still to be mapped through the returned reverse look-up table (so that the caller maps and
     /// converts in one pass).
     pub(crate) fn decompress(&mut self, data: &[u8], sizes: &[usize], nx: usize, ny: usize) -> Result<Planes<'_>> {
-        let words_per_pixel: usize = sizes.iter().sum();
-        let total = nx.checked_mul(ny).and_then(|n| n.checked_mul(words_per_pixel)).ok_or(TOO_MUCH_DATA)?;
-        let (min_nz, rest) = read_u16(data)?;
+        let block = Block { data, sizes, nx, ny };
+        let coded = self.prepare(&block)?;
+        self.decode_prepared(&block, &coded)
+    }
+
+    /// Two blocks at once, their Huffman decodes interleaved in one loop: each code's look-up waits on the
+    /// previous code's length, so a single stream leaves the core mostly idle, and a second, independent stream
+    /// fills it. The same results as a [`Piz::decompress`] of each.
+    pub(crate) fn decompress_pair<'p>(
+        a: &'p mut Piz,
+        b: &'p mut Piz,
+        block_a: &Block<'_>,
+        block_b: &Block<'_>,
+    ) -> (Result<Planes<'p>>, Result<Planes<'p>>) {
+        match (a.prepare(block_a), b.prepare(block_b)) {
+            (Ok(ca), Ok(cb)) => {
+                let (mut oa, mut ob) = (a.take_out(ca.total), b.take_out(cb.total));
+                let (ra, rb) = decode_pair((a, &ca, &mut oa), (b, &cb, &mut ob));
+                a.out = oa;
+                b.out = ob;
+                (ra.map(move |()| a.finish(block_a, ca.max_value)), rb.map(move |()| b.finish(block_b, cb.max_value)))
+            }
+            (ca, cb) => (
+                ca.and_then(move |c| a.decode_prepared(block_a, &c)),
+                cb.and_then(move |c| b.decode_prepared(block_b, &c)),
+            ),
+        }
+    }
+
+    /// The Huffman decode, wavelet and HALF table of a [`Piz::prepare`]d block.
+    fn decode_prepared(&mut self, block: &Block<'_>, coded: &Coded<'_>) -> Result<Planes<'_>> {
+        let mut out = self.take_out(coded.total);
+        let decoded = Stream::new(coded).finish(self, &mut out);
+        self.out = out;
+        decoded?;
+        Ok(self.finish(block, coded.max_value))
+    }
+
+    /// The output buffer, `total` zeros (returned to `self.out` after decoding).
+    fn take_out(&mut self, total: usize) -> Vec<u16> {
+        let mut out = std::mem::take(&mut self.out);
+        out.clear();
+        out.resize(total, 0);
+        out
+    }
+
+    /// A block's bitmap, reverse look-up table, Huffman header and code tables: everything before its bits.
+    fn prepare<'d>(&mut self, block: &Block<'d>) -> Result<Coded<'d>> {
+        let words_per_pixel: usize = block.sizes.iter().sum();
+        let total = block.nx.checked_mul(block.ny).and_then(|n| n.checked_mul(words_per_pixel)).ok_or(TOO_MUCH_DATA)?;
+        let (min_nz, rest) = read_u16(block.data)?;
         let (max_nz, rest) = read_u16(rest)?;
         let (min_nz, max_nz) = (usize::from(min_nz), usize::from(max_nz));
         if min_nz >= BITMAP_SIZE || max_nz >= BITMAP_SIZE {
@@ -127,20 +174,18 @@ impl Piz {
         let len = i32::from_le_bytes([len[0], len[1], len[2], len[3]]);
         let len = usize::try_from(len).map_err(|_| PizError("negative PIZ data length"))?;
         let huff = rest.get(..len).ok_or(PizError("PIZ data length exceeds the block"))?;
+        let (input, nbits, rlc) = self.huf_tables(huff, total)?;
+        Ok(Coded { input, nbits, rlc, total, max_value })
+    }
 
-        let mut out = std::mem::take(&mut self.out);
-        out.clear();
-        out.resize(total, 0);
-        let decoded = self.huf_uncompress(huff, &mut out);
-        if let Err(e) = decoded {
-            self.out = out;
-            return Err(e);
-        }
+    /// The inverse wavelet of each decoded plane, and the HALF table if a channel is HALF.
+    fn finish(&mut self, block: &Block<'_>, max_value: u16) -> Planes<'_> {
+        let (nx, ny) = (block.nx, block.ny);
         // ImfPizCompressor.cpp: each channel (and each 16-bit half of a 32-bit channel) is a wavelet-coded plane.
         let mut start = 0;
-        for &size in sizes {
+        for &size in block.sizes {
             let n = nx * ny * size;
-            if let Some(plane) = out.get_mut(start..start + n) {
+            if let Some(plane) = self.out.get_mut(start..start + n) {
                 for j in 0..size {
                     if let Some(p) = plane.get_mut(j..) {
                         wav2_decode(p, nx, size, ny, nx * size, max_value);
@@ -149,11 +194,10 @@ impl Piz {
             }
             start += n;
         }
-        self.out = out;
-        if sizes.contains(&1) {
+        if block.sizes.contains(&1) {
             self.half_lut();
         }
-        Ok(Planes { words: &self.out, lut: &self.lut, lut_f32: &self.lut_f32, all_finite: self.lut_f32_finite })
+        Planes { words: &self.out, lut: &self.lut, lut_f32: &self.lut_f32, all_finite: self.lut_f32_finite }
     }
 
     /// Fills `lut_f32` from `lut` (HALF bits to `f32`), zeros past the block's values as in `lut`.
@@ -198,10 +242,11 @@ impl Piz {
         (k - 1) as u16
     }
 
-    /// `hufUncompress`: the 20-byte header (im, iM, table length, bit count, 0), the packed code lengths, the bits.
-    fn huf_uncompress(&mut self, data: &[u8], out: &mut [u16]) -> Result<()> {
+    /// `hufUncompress` up to its decoding: the 20-byte header (im, iM, table length, bit count, 0), the packed
+    /// code lengths, the tables. Returns the coded bits, their number and the run-length symbol.
+    fn huf_tables<'d>(&mut self, data: &'d [u8], total: usize) -> Result<(&'d [u8], u64, u32)> {
         if data.len() < 20 {
-            return Err(if out.is_empty() { PizError("missing Huffman header") } else { NOT_ENOUGH_DATA });
+            return Err(if total == 0 { PizError("missing Huffman header") } else { NOT_ENOUGH_DATA });
         }
         let word = |i: usize| u32::from_le_bytes([data[i], data[i + 1], data[i + 2], data[i + 3]]) as usize;
         let (im, i_max, nbits) = (word(0), word(4), word(12));
@@ -219,14 +264,20 @@ impl Piz {
             return Err(PizError("invalid number of bits"));
         }
         self.build_tables()?;
-        self.decode(&rest[..nbytes], nbits as u64, i_max as u32, out)
+        Ok((&rest[..nbytes], nbits as u64, i_max as u32))
     }
 
     /// `hufUnpackEncTable`: 6-bit code lengths, 59..=62 a short run of zero lengths, 63 + 8 bits a long one.
-    /// Keeps the symbols with a non-zero length in [`Piz::codes`]; returns the bytes consumed.
+    /// Keeps the symbols with a non-zero length in [`Piz::codes`]; returns the bytes consumed. Branch-free per
+    /// entry: lengths and runs alternate unpredictably.
     fn unpack_enc_table(&mut self, data: &[u8], im: usize, i_max: usize) -> Result<usize> {
-        self.codes.clear();
-        self.count = [0; MAX_LEN + 1];
+        if self.codes.len() < ENC_SIZE {
+            self.codes.resize(ENC_SIZE, 0);
+        }
+        // Two tallies, entry by entry in turn, so that equal lengths in a row do not wait on one counter.
+        let mut counts = [[0u32; 64]; 2];
+        let mut turn = 0;
+        let mut n = 0usize;
         let mut s = Bits { input: data, pos: 0, window: 0, bits: 0 };
         let limit = 8 * data.len() as u64;
         let mut i = im;
@@ -235,28 +286,36 @@ impl Piz {
             if s.bits < 14 {
                 s.refill();
             }
-            let l = s.window >> 58;
-            s.consume(6);
-            let zeros = if l == LONG_ZEROCODE_RUN {
-                let run = s.window >> 56;
-                s.consume(8);
-                (run + SHORTEST_LONG_RUN) as usize
-            } else if l >= SHORT_ZEROCODE_RUN {
-                (l - SHORT_ZEROCODE_RUN + 2) as usize
+            let l = (s.window >> 58) as usize;
+            let long = l == LONG_ZEROCODE_RUN as usize;
+            let run = ((s.window >> 50) & 0xff) as usize + SHORTEST_LONG_RUN as usize;
+            let zeros = if long {
+                run
+            } else if l >= SHORT_ZEROCODE_RUN as usize {
+                l + 2 - 59
             } else {
-                if l > 0 {
-                    self.codes.push(Code { sym: i as u32, len: l as u32 });
-                    self.count[l as usize] += 1;
-                }
                 1
             };
-            if s.used() > limit {
-                return Err(END_OF_TABLE);
+            s.consume(6 + 8 * u32::from(long));
+            // Written always, kept (n counts it) for a length 1..=58; i < ENC_SIZE.
+            if let Some(slot) = self.codes.get_mut(n) {
+                *slot = (i as u32) << CODE_SHIFT | l as u32;
             }
+            n += usize::from(l.wrapping_sub(1) < MAX_LEN);
+            counts[turn][l] += 1;
+            turn ^= 1;
             if zeros > 1 && i + zeros > i_max + 1 {
-                return Err(TABLE_TOO_LONG);
+                // Past the data every entry reads as a zero length, so an overrun shows here or below.
+                return Err(if s.used() > limit { END_OF_TABLE } else { TABLE_TOO_LONG });
             }
             i += zeros;
+        }
+        if s.used() > limit {
+            return Err(END_OF_TABLE);
+        }
+        self.n_codes = n;
+        for (c, (a, b)) in self.count.iter_mut().zip(counts[0].iter().zip(&counts[1])).skip(1) {
+            *c = a + b;
         }
         // The bytes the lengths occupy (OpenEXR reads them a byte at a time, as needed).
         Ok(s.used().div_ceil(8) as usize)
@@ -295,100 +354,51 @@ impl Piz {
         }
         self.long.clear();
         self.long.resize(at as usize, 0);
-        self.dec.fill(0);
-        let mut next = self.first;
-        let mut fill = self.start;
-        for &Code { sym, len } in &self.codes {
-            let l = len as usize;
-            let code = next[l];
-            next[l] += 1;
-            if len <= DEC_BITS {
-                // In range: code < 2^l, checked above.
-                let from = (code << (DEC_BITS - len)) as usize;
-                if let Some(slots) = self.dec.get_mut(from..from + (1 << (DEC_BITS - len))) {
-                    slots.fill((sym << SYM_SHIFT) | len);
-                }
-            } else if let Some(slot) = self.long.get_mut(fill[l] as usize) {
-                *slot = sym;
-                fill[l] += 1;
+        // The codes up to DEC_BITS long cover the slots [first[DEC_BITS], end) without gaps (checked above);
+        // below lie the longer codes' prefixes, above (in an incomplete code) no code: both read as 0.
+        let low = self.first[DEC_BITS as usize] as usize;
+        let end = match min_len {
+            l if l <= DEC_BITS as usize => {
+                ((self.first[l] + u64::from(self.count[l])) << (DEC_BITS as usize - l)) as usize
             }
+            _ => low,
+        };
+        if let Some(below) = self.dec.get_mut(..low) {
+            below.fill(0);
+        }
+        if let Some(above) = self.dec.get_mut(end.max(low)..) {
+            above.fill(0);
+        }
+        // Codes are numbered per length in symbol order. Each half of the list is numbered on its own (the back
+        // half's lengths start after the front half's codes of that length), and the two are placed
+        // alternately, so that a run of equal lengths is two chains of `next[l] += 1`, not one.
+        let codes = self.codes.get(..self.n_codes).unwrap_or_default();
+        let (front, back) = codes.split_at(codes.len() / 2);
+        let mut tally = [[0u32; 64]; 2];
+        for pair in front.chunks(2) {
+            for (t, &c) in tally.iter_mut().zip(pair) {
+                t[(c & LEN_BITS) as usize] += 1;
+            }
+        }
+        let mut front_at = Cursor { next: self.first, fill: self.start };
+        let mut back_at = front_at;
+        for (l, (a, b)) in tally[0].iter().zip(&tally[1]).enumerate().take(MAX_LEN + 1) {
+            back_at.next[l] += u64::from(a + b);
+            back_at.fill[l] += a + b;
+        }
+        let (dec, long) = (&mut *self.dec, &mut self.long);
+        for (i, &b) in back.iter().enumerate() {
+            if let Some(&f) = front.get(i) {
+                front_at.place(f, dec, long);
+            }
+            back_at.place(b, dec, long);
         }
         Ok(())
     }
 
-    /// `hufDecode`: codes MSB first; the symbol `rlc` (= iM) repeats the previous value by the next 8 bits. The
-    /// first `nbits` bits of `input` must be whole codes (OpenEXR decodes the same codes; a code reaching into
-    /// the padding is an error).
-    fn decode(&self, input: &[u8], nbits: u64, rlc: u32, out: &mut [u16]) -> Result<()> {
-        let mut s = Bits { input, pos: 0, window: 0, bits: 0 };
-        let mut n = 0usize;
-        // While 8 more bytes can be read, every bit in the window comes before the last byte, so inside `nbits`:
-        // decode without counting, as long as a first-level code and a run byte fit in the window (a longer code
-        // tops the window up first).
-        let reserve = DEC_BITS + 8;
-        if self.max_len <= MAX_DECODED_LEN - 8 {
-            'fast: while s.pos + 8 <= input.len() {
-                s.refill();
-                while s.bits >= reserve {
-                    let e = self.dec[(s.window >> (64 - DEC_BITS)) as usize];
-                    let (sym, len) = if e != 0 {
-                        (e >> SYM_SHIFT, e & LEN_MASK)
-                    } else {
-                        if s.bits < self.max_len as u32 + 8 {
-                            // Topped up only from whole bytes inside the input; else the checked loop goes on.
-                            if s.pos + 8 > input.len() {
-                                break 'fast;
-                            }
-                            s.refill();
-                        }
-                        self.long_code(s.window)?
-                    };
-                    s.consume(len);
-                    if sym == rlc {
-                        let run = (s.window >> 56) as usize;
-                        s.consume(8);
-                        repeat(out, &mut n, run)?;
-                    } else {
-                        // sym < iM = rlc ≤ 2^16: a 16-bit value.
-                        *out.get_mut(n).ok_or(TOO_MUCH_DATA)? = sym as u16;
-                        n += 1;
-                    }
-                }
-            }
-        }
-        // The last bytes: each code checked against `nbits`.
-        loop {
-            let used = s.used();
-            if used >= nbits {
-                break;
-            }
-            s.refill();
-            let e = self.dec[(s.window >> (64 - DEC_BITS)) as usize];
-            let (sym, len) = if e != 0 { (e >> SYM_SHIFT, e & LEN_MASK) } else { self.long_code(s.window)? };
-            if used + u64::from(len) > nbits {
-                return Err(INVALID_CODE);
-            }
-            s.consume(len);
-            if sym == rlc {
-                if used + u64::from(len) + 8 > nbits {
-                    return Err(NOT_ENOUGH_DATA);
-                }
-                if s.bits < 8 {
-                    s.refill();
-                }
-                let run = (s.window >> 56) as usize;
-                s.consume(8);
-                repeat(out, &mut n, run)?;
-            } else {
-                // sym < iM = rlc ≤ 2^16: a 16-bit value.
-                *out.get_mut(n).ok_or(TOO_MUCH_DATA)? = sym as u16;
-                n += 1;
-            }
-        }
-        if n != out.len() {
-            return Err(NOT_ENOUGH_DATA);
-        }
-        Ok(())
+    /// Whether the fast loops may run: a long code and a run byte fit in the window after a refill.
+    fn fast(&self) -> bool {
+        self.max_len <= MAX_DECODED_LEN - 8
     }
 
     /// A code longer than [`DEC_BITS`] at the top of `window` (at least [`MAX_DECODED_LEN`] bits valid): its
@@ -412,6 +422,195 @@ impl Piz {
         }
         Err(INVALID_CODE)
     }
+}
+
+/// Where [`Piz::build_tables`] numbers the next code of each length, and puts the next long code's symbol.
+#[derive(Clone, Copy)]
+struct Cursor {
+    next: [u64; MAX_LEN + 1],
+    fill: [u32; MAX_LEN + 1],
+}
+
+impl Cursor {
+    /// Gives the code `symbol << CODE_SHIFT | length` the next code of its length: its first-level slots, or its
+    /// place in the long list.
+    #[inline(always)]
+    fn place(&mut self, code: u32, dec: &mut [u32; DEC_SIZE], long: &mut [u32]) {
+        let (sym, len) = (code >> CODE_SHIFT, code & LEN_BITS);
+        let l = len as usize;
+        let Some(next) = self.next.get_mut(l) else { return };
+        let c = *next;
+        *next += 1;
+        if len <= DEC_BITS {
+            // In range: c < 2^l, checked by build_tables.
+            let from = (c << (DEC_BITS - len)) as usize;
+            if let Some(slots) = dec.get_mut(from..from + (1 << (DEC_BITS - len))) {
+                slots.fill((sym << SYM_SHIFT) | len);
+            }
+        } else if let Some(slot) = long.get_mut(self.fill[l] as usize) {
+            *slot = sym;
+            self.fill[l] += 1;
+        }
+    }
+}
+
+/// One block's input to [`Piz::decompress`]: its bytes, 16-bit words per sample of each channel, its size.
+pub(crate) struct Block<'d> {
+    pub(crate) data: &'d [u8],
+    pub(crate) sizes: &'d [usize],
+    pub(crate) nx: usize,
+    pub(crate) ny: usize,
+}
+
+/// A prepared block's Huffman-coded bits and what decoding them needs.
+struct Coded<'d> {
+    input: &'d [u8],
+    nbits: u64,
+    /// The run-length symbol, iM.
+    rlc: u32,
+    /// 16-bit words to decode.
+    total: usize,
+    /// The largest wavelet-domain value (the wavelet's 14- or 16-bit step).
+    max_value: u16,
+}
+
+/// Bits a first-level code and a run byte take: the fast loops decode while the window holds this many.
+const RESERVE: u32 = DEC_BITS + 8;
+
+/// `hufDecode` of one block: codes MSB first; the symbol `rlc` (= iM) repeats the previous value by the next 8
+/// bits. The first `nbits` bits of `input` must be whole codes (OpenEXR decodes the same codes; a code reaching
+/// into the padding is an error). `n` words are decoded so far.
+struct Stream<'a> {
+    s: Bits<'a>,
+    n: usize,
+    nbits: u64,
+    rlc: u32,
+}
+
+impl<'a> Stream<'a> {
+    fn new(c: &Coded<'a>) -> Self {
+        Self { s: Bits { input: c.input, pos: 0, window: 0, bits: 0 }, n: 0, nbits: c.nbits, rlc: c.rlc }
+    }
+
+    /// Whether 8 more bytes can be read: while they can, every bit in the window comes before the input's last
+    /// byte, so inside `nbits`, and codes need no counting.
+    #[inline(always)]
+    fn can_refill(&self) -> bool {
+        self.s.pos + 8 <= self.s.input.len()
+    }
+
+    /// One code of the fast loops (the window holds at least [`RESERVE`] bits of a [`Piz::fast`] table).
+    /// `Ok(false)`: a long code needs more bits than whole input bytes give, for the checked loop to finish.
+    #[inline(always)]
+    fn step(&mut self, t: &Piz, out: &mut [u16]) -> Result<bool> {
+        let s = &mut self.s;
+        let e = t.dec[(s.window >> (64 - DEC_BITS)) as usize];
+        let (sym, len) = if e != 0 {
+            (e >> SYM_SHIFT, e & LEN_MASK)
+        } else {
+            if s.bits < t.max_len as u32 + 8 {
+                // Topped up only from whole bytes inside the input.
+                if !self.can_refill() {
+                    return Ok(false);
+                }
+                self.s.refill();
+            }
+            t.long_code(self.s.window)?
+        };
+        let s = &mut self.s;
+        s.consume(len);
+        if sym == self.rlc {
+            let run = (s.window >> 56) as usize;
+            s.consume(8);
+            repeat(out, &mut self.n, run)?;
+        } else {
+            // sym < iM = rlc ≤ 2^16: a 16-bit value.
+            *out.get_mut(self.n).ok_or(TOO_MUCH_DATA)? = sym as u16;
+            self.n += 1;
+        }
+        Ok(true)
+    }
+
+    /// Decodes the rest of the block into `out`: the fast loop, then the last bytes with each code checked
+    /// against `nbits`.
+    fn finish(mut self, t: &Piz, out: &mut [u16]) -> Result<()> {
+        if t.fast() {
+            'fast: while self.can_refill() {
+                self.s.refill();
+                while self.s.bits >= RESERVE {
+                    if !self.step(t, out)? {
+                        break 'fast;
+                    }
+                }
+            }
+        }
+        let s = &mut self.s;
+        loop {
+            let used = s.used();
+            if used >= self.nbits {
+                break;
+            }
+            s.refill();
+            let e = t.dec[(s.window >> (64 - DEC_BITS)) as usize];
+            let (sym, len) = if e != 0 { (e >> SYM_SHIFT, e & LEN_MASK) } else { t.long_code(s.window)? };
+            if used + u64::from(len) > self.nbits {
+                return Err(INVALID_CODE);
+            }
+            s.consume(len);
+            if sym == self.rlc {
+                if used + u64::from(len) + 8 > self.nbits {
+                    return Err(NOT_ENOUGH_DATA);
+                }
+                if s.bits < 8 {
+                    s.refill();
+                }
+                let run = (s.window >> 56) as usize;
+                s.consume(8);
+                repeat(out, &mut self.n, run)?;
+            } else {
+                // sym < iM = rlc ≤ 2^16: a 16-bit value.
+                *out.get_mut(self.n).ok_or(TOO_MUCH_DATA)? = sym as u16;
+                self.n += 1;
+            }
+        }
+        if self.n != out.len() {
+            return Err(NOT_ENOUGH_DATA);
+        }
+        Ok(())
+    }
+}
+
+/// Two streams decoded in one loop, a code of each per step, until either leaves the fast loop; each then
+/// finishes alone. An error in one stream ends only that stream.
+fn decode_pair(a: (&Piz, &Coded<'_>, &mut [u16]), b: (&Piz, &Coded<'_>, &mut [u16])) -> (Result<()>, Result<()>) {
+    let ((ta, ca, oa), (tb, cb, ob)) = (a, b);
+    let (mut sa, mut sb) = (Stream::new(ca), Stream::new(cb));
+    let (mut ra, mut rb) = (Ok(()), Ok(()));
+    if ta.fast() && tb.fast() {
+        'pair: while sa.can_refill() && sb.can_refill() {
+            sa.s.refill();
+            sb.s.refill();
+            while sa.s.bits >= RESERVE && sb.s.bits >= RESERVE {
+                match sa.step(ta, oa) {
+                    Ok(true) => {}
+                    Ok(false) => break 'pair,
+                    Err(e) => {
+                        ra = Err(e);
+                        break 'pair;
+                    }
+                }
+                match sb.step(tb, ob) {
+                    Ok(true) => {}
+                    Ok(false) => break 'pair,
+                    Err(e) => {
+                        rb = Err(e);
+                        break 'pair;
+                    }
+                }
+            }
+        }
+    }
+    (ra.and_then(|()| sa.finish(ta, oa)), rb.and_then(|()| sb.finish(tb, ob)))
 }
 
 /// The run-length code: `run` more copies of the last value.
@@ -484,9 +683,10 @@ fn split(data: &[u8], n: usize) -> Result<(&[u8], &[u8])> {
 /// `wdec14`: inverse of the 14-bit wavelet step, `(l, h)` → `(a, b)` with `l = (a + b) >> 1`, `h = a − b`.
 #[inline]
 fn wdec14(l: u16, h: u16) -> (u16, u16) {
-    let hi = i32::from(h as i16);
-    let ai = i32::from(l as i16) + (hi & 1) + (hi >> 1);
-    (ai as i16 as u16, (ai - hi) as i16 as u16)
+    // OpenEXR computes in int and keeps the low 16 bits: the same as wrapping 16-bit arithmetic.
+    let (l, h) = (l as i16, h as i16);
+    let a = l.wrapping_add((h & 1) + (h >> 1));
+    (a as u16, a.wrapping_sub(h) as u16)
 }
 
 /// `wdec16`: inverse of the 16-bit (modulo 2¹⁶) wavelet step.
@@ -525,6 +725,10 @@ fn wav2_decode_with(buf: &mut [u16], nx: usize, ox: usize, ny: usize, oy: usize,
         return;
     }
     while p >= 1 {
+        if p == 1 && ox == 1 {
+            finest_level(buf, nx, ny, oy, &dec);
+            break;
+        }
         let (ox1, oy1, ox2, oy2) = (ox * p, oy * p, ox * p2, oy * p2);
         let ey = oy * (ny - p2);
         let mut py = 0;
@@ -557,5 +761,51 @@ fn wav2_decode_with(buf: &mut [u16], nx: usize, ox: usize, ny: usize, oy: usize,
         }
         p2 = p;
         p >>= 1;
+    }
+}
+
+/// `wav2Decode`'s last, finest level (p = 1) on a plane of single words (ox = 1): each quad is two adjacent words
+/// of two adjacent lines, stepped first down each column, then along each line. Both steps are done a whole line
+/// at a time, the second on the line's word pairs as 32-bit lanes, so that the compiler vectorizes them; this
+/// level is three quarters of the work. `buf` holds the plane (checked by the caller).
+#[inline(always)]
+fn finest_level(buf: &mut [u16], nx: usize, ny: usize, oy: usize, dec: &impl Fn(u16, u16) -> (u16, u16)) {
+    for y in (0..ny - 1).step_by(2) {
+        let (top, bottom) = buf[y * oy..].split_at_mut(oy);
+        let (top, bottom) = (&mut top[..nx], &mut bottom[..nx]);
+        down_columns(top, bottom, dec);
+        // The last word of an odd line has no pair.
+        along_line(&mut top[..nx & !1], dec);
+        along_line(&mut bottom[..nx & !1], dec);
+    }
+    if ny & 1 != 0 {
+        along_line(&mut buf[(ny - 1) * oy..][..nx & !1], dec);
+    }
+}
+
+/// The step on each column's two words `top[k]`, `bottom[k]` (a function of its own, so that the compiler knows
+/// the two lines apart).
+#[inline(never)]
+fn down_columns(top: &mut [u16], bottom: &mut [u16], dec: &impl Fn(u16, u16) -> (u16, u16)) {
+    for (t, b) in top.iter_mut().zip(bottom.iter_mut()) {
+        (*t, *b) = dec(*t, *b);
+    }
+}
+
+/// The step on each word pair of `line` (of even length).
+#[inline(never)]
+fn along_line(line: &mut [u16], dec: &impl Fn(u16, u16) -> (u16, u16)) {
+    let pair = |w: u32| {
+        let (a, b) = dec(w as u16, (w >> 16) as u16);
+        u32::from(a) | u32::from(b) << 16
+    };
+    match bytemuck::try_cast_slice_mut::<u16, u32>(line) {
+        // Little-endian lanes: a pair's first word is the low half.
+        Ok(lanes) if cfg!(target_endian = "little") => lanes.iter_mut().for_each(|w| *w = pair(*w)),
+        _ => {
+            for t in line.chunks_exact_mut(2) {
+                (t[0], t[1]) = dec(t[0], t[1]);
+            }
+        }
     }
 }
