@@ -25,7 +25,7 @@ impl Rng {
 
 /// How the sample values look: `Smooth` is an HDR image (gradients, a highlight, noise, negative values), `Wild`
 /// random finite bit patterns (many distinct values: the 16-bit wavelet and long Huffman codes), `Skewed` values
-/// whose frequencies fall off geometrically (Huffman codes from 1 bit to well past the 12-bit first-level table),
+/// whose frequencies fall off geometrically (Huffman codes from 1 bit to well past the decoder's 14-bit first-level table),
 /// `RunsAtEnd` noise in the first half of every 32-line PIZ block and a constant in the second (runs of equal
 /// values, the run-length code, at the end of each block's data), `Constant` one value everywhere.
 #[derive(Clone, Copy, Debug)]

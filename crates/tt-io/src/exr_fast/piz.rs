@@ -15,10 +15,10 @@ const BITMAP_SIZE: usize = U16_RANGE >> 3;
 
 /// Literal bits (`HUF_ENCBITS`) and the symbols, one more than the 16-bit values: the run-length code.
 const ENC_SIZE: usize = (1 << 16) + 1;
-/// Bits resolved by the first-level look-up: codes up to this long are one table read; longer ones are found by
-/// comparing the bit window with each length's first canonical code (OpenEXR 3's `FastHufDecoder` idea), so a
-/// block's set-up costs its codes plus 2^13 slots (32 kB, in L1), not OpenEXR's 2^14.
-const DEC_BITS: u32 = 13;
+/// Bits resolved by the first-level look-up, OpenEXR's 14: codes up to this long are one table read; longer ones
+/// are found by comparing the bit window with each length's first canonical code (OpenEXR 3's `FastHufDecoder`
+/// idea), so the table needs no second level. Half-float images' codes are rarely longer.
+const DEC_BITS: u32 = 14;
 const DEC_SIZE: usize = 1 << DEC_BITS;
 /// Longest code length the 6-bit table can state.
 const MAX_LEN: usize = 58;
@@ -29,7 +29,7 @@ const SHORT_ZEROCODE_RUN: u64 = 59;
 const LONG_ZEROCODE_RUN: u64 = 63;
 const SHORTEST_LONG_RUN: u64 = 2 + LONG_ZEROCODE_RUN - SHORT_ZEROCODE_RUN;
 
-/// A first-level entry holds `symbol << SYM_SHIFT | len` (symbols need 17 bits, lengths 1..=12; the length in
+/// A first-level entry holds `symbol << SYM_SHIFT | len` (symbols need 17 bits, lengths 1..=14; the length in
 /// the low byte goes straight to the window's shift); 0 means "a longer code or none".
 const SYM_SHIFT: u32 = 8;
 const LEN_MASK: u32 = (1 << SYM_SHIFT) - 1;
@@ -55,12 +55,12 @@ pub(crate) struct Piz {
     /// First-level look-up by the next [`DEC_BITS`] bits: `symbol << SYM_SHIFT | len` for codes up to
     /// [`DEC_BITS`] long, 0 otherwise.
     dec: Box<[u32; DEC_SIZE]>,
-    /// Canonical decoding of the longer codes: `first[l]` is the first (numerically lowest) code of length `l`,
-    /// `count[l]` how many there are, their symbols ascending at `long[start[l]..]`.
+    /// The canonical code: `first[l]` is the first (numerically lowest) code of length `l`, `count[l]` how many
+    /// there are, their symbols ascending at `by_length[start[l]..]`.
     first: [u64; MAX_LEN + 1],
     count: [u32; MAX_LEN + 1],
     start: [u32; MAX_LEN + 1],
-    long: Vec<u32>,
+    by_length: Vec<u32>,
     /// The longest code length present.
     max_len: usize,
     /// Reverse look-up: wavelet-domain value → 16-bit sample (`reverseLutFromBitmap`).
@@ -95,7 +95,7 @@ impl Piz {
             first: [0; MAX_LEN + 1],
             count: [0; MAX_LEN + 1],
             start: [0; MAX_LEN + 1],
-            long: Vec::new(),
+            by_length: Vec::new(),
             max_len: 0,
             lut: Box::new([0; U16_RANGE]),
             lut_len: 0,
@@ -347,13 +347,37 @@ impl Piz {
             self.first[l] = c;
             c = end >> 1;
         }
+        // Every symbol grouped by code length, ascending within a length (so that length l's k-th symbol has the
+        // code first[l] + k): length l's at by_length[start[l]..]. Each half of the code list is sorted on its
+        // own (the back half's lengths start after the front half's symbols of that length), the two placed
+        // alternately, so that a run of equal lengths is two chains of `fill[l] += 1`, not one.
         let mut at = 0u32;
-        for l in DEC_BITS as usize + 1..=MAX_LEN {
-            self.start[l] = at;
-            at += self.count[l];
+        for (start, &n) in self.start.iter_mut().zip(&self.count) {
+            *start = at;
+            at += n;
         }
-        self.long.clear();
-        self.long.resize(at as usize, 0);
+        self.by_length.clear();
+        self.by_length.resize(at as usize, 0);
+        let codes = self.codes.get(..self.n_codes).unwrap_or_default();
+        let (front, back) = codes.split_at(codes.len() / 2);
+        let mut tally = [[0u32; 64]; 2];
+        for pair in front.chunks(2) {
+            for (t, &c) in tally.iter_mut().zip(pair) {
+                t[(c & LEN_BITS) as usize] += 1;
+            }
+        }
+        let mut front_at = self.start;
+        let mut back_at = self.start;
+        for (b, (x, y)) in back_at.iter_mut().zip(tally[0].iter().zip(&tally[1])) {
+            *b += x + y;
+        }
+        let by_length = &mut self.by_length;
+        for (i, &b) in back.iter().enumerate() {
+            if let Some(&f) = front.get(i) {
+                put(&mut front_at, f, by_length);
+            }
+            put(&mut back_at, b, by_length);
+        }
         // The codes up to DEC_BITS long cover the slots [first[DEC_BITS], end) without gaps (checked above);
         // below lie the longer codes' prefixes, above (in an incomplete code) no code: both read as 0.
         let low = self.first[DEC_BITS as usize] as usize;
@@ -369,29 +393,21 @@ impl Piz {
         if let Some(above) = self.dec.get_mut(end.max(low)..) {
             above.fill(0);
         }
-        // Codes are numbered per length in symbol order. Each half of the list is numbered on its own (the back
-        // half's lengths start after the front half's codes of that length), and the two are placed
-        // alternately, so that a run of equal lengths is two chains of `next[l] += 1`, not one.
-        let codes = self.codes.get(..self.n_codes).unwrap_or_default();
-        let (front, back) = codes.split_at(codes.len() / 2);
-        let mut tally = [[0u32; 64]; 2];
-        for pair in front.chunks(2) {
-            for (t, &c) in tally.iter_mut().zip(pair) {
-                t[(c & LEN_BITS) as usize] += 1;
+        // Then length by length: each code of length l fills the 2^(DEC_BITS − l) slots it prefixes, a count
+        // the same for the whole length (so the fill loop's branches are predicted).
+        for l in min_len..=self.max_len.min(DEC_BITS as usize) {
+            let n = 1usize << (DEC_BITS as usize - l);
+            let from = (self.first[l] as usize) << (DEC_BITS as usize - l);
+            let (start, count) = (self.start[l] as usize, self.count[l] as usize);
+            // In range: first[l] + count[l] ≤ 2^l, checked above.
+            let (Some(syms), Some(slots)) =
+                (self.by_length.get(start..start + count), self.dec.get_mut(from..from + count * n))
+            else {
+                continue;
+            };
+            for (slot, &sym) in slots.chunks_exact_mut(n).zip(syms) {
+                slot.fill((sym << SYM_SHIFT) | l as u32);
             }
-        }
-        let mut front_at = Cursor { next: self.first, fill: self.start };
-        let mut back_at = front_at;
-        for (l, (a, b)) in tally[0].iter().zip(&tally[1]).enumerate().take(MAX_LEN + 1) {
-            back_at.next[l] += u64::from(a + b);
-            back_at.fill[l] += a + b;
-        }
-        let (dec, long) = (&mut *self.dec, &mut self.long);
-        for (i, &b) in back.iter().enumerate() {
-            if let Some(&f) = front.get(i) {
-                front_at.place(f, dec, long);
-            }
-            back_at.place(b, dec, long);
         }
         Ok(())
     }
@@ -416,7 +432,7 @@ impl Piz {
                 if k >= u64::from(self.count[l]) {
                     break;
                 }
-                let sym = self.long.get(self.start[l] as usize + k as usize).ok_or(INVALID_CODE)?;
+                let sym = self.by_length.get(self.start[l] as usize + k as usize).ok_or(INVALID_CODE)?;
                 return Ok((*sym, l as u32));
             }
         }
@@ -424,33 +440,14 @@ impl Piz {
     }
 }
 
-/// Where [`Piz::build_tables`] numbers the next code of each length, and puts the next long code's symbol.
-#[derive(Clone, Copy)]
-struct Cursor {
-    next: [u64; MAX_LEN + 1],
-    fill: [u32; MAX_LEN + 1],
-}
-
-impl Cursor {
-    /// Gives the code `symbol << CODE_SHIFT | length` the next code of its length: its first-level slots, or its
-    /// place in the long list.
-    #[inline(always)]
-    fn place(&mut self, code: u32, dec: &mut [u32; DEC_SIZE], long: &mut [u32]) {
-        let (sym, len) = (code >> CODE_SHIFT, code & LEN_BITS);
-        let l = len as usize;
-        let Some(next) = self.next.get_mut(l) else { return };
-        let c = *next;
-        *next += 1;
-        if len <= DEC_BITS {
-            // In range: c < 2^l, checked by build_tables.
-            let from = (c << (DEC_BITS - len)) as usize;
-            if let Some(slots) = dec.get_mut(from..from + (1 << (DEC_BITS - len))) {
-                slots.fill((sym << SYM_SHIFT) | len);
-            }
-        } else if let Some(slot) = long.get_mut(self.fill[l] as usize) {
-            *slot = sym;
-            self.fill[l] += 1;
+/// Puts the symbol of `code` (`symbol << CODE_SHIFT | length`) at its length's next place in `by_length`.
+#[inline(always)]
+fn put(fill: &mut [u32; MAX_LEN + 1], code: u32, by_length: &mut [u32]) {
+    if let Some(at) = fill.get_mut((code & LEN_BITS) as usize) {
+        if let Some(slot) = by_length.get_mut(*at as usize) {
+            *slot = code >> CODE_SHIFT;
         }
+        *at += 1;
     }
 }
 
