@@ -29,10 +29,13 @@ const SHORT_ZEROCODE_RUN: u64 = 59;
 const LONG_ZEROCODE_RUN: u64 = 63;
 const SHORTEST_LONG_RUN: u64 = 2 + LONG_ZEROCODE_RUN - SHORT_ZEROCODE_RUN;
 
-/// A first-level entry holds `symbol << SYM_SHIFT | len` (symbols need 17 bits, lengths 1..=14; the length in
-/// the low byte goes straight to the window's shift); 0 means "a longer code or none".
+/// A first-level entry holds `symbol << SYM_SHIFT | flag | len` (symbols need 17 bits, lengths 1..=14 in the low
+/// 6 bits, which a shift of the window uses as its count). [`SPECIAL`] marks the run-length symbol's entries and,
+/// with a length of 0, the slots of longer codes (or of none), so that one test finds every entry that is not a
+/// literal value.
 const SYM_SHIFT: u32 = 8;
-const LEN_MASK: u32 = (1 << SYM_SHIFT) - 1;
+const LEN_MASK: u32 = 0x3f;
+const SPECIAL: u32 = 0x80;
 
 const NOT_ENOUGH_DATA: PizError = PizError("decoded data are shorter than expected");
 const TOO_MUCH_DATA: PizError = PizError("decoded data are longer than expected");
@@ -61,6 +64,8 @@ pub(crate) struct Piz {
     count: [u32; MAX_LEN + 1],
     start: [u32; MAX_LEN + 1],
     by_length: Vec<u32>,
+    /// The block's run-length symbol, iM.
+    rlc: u32,
     /// The longest code length present.
     max_len: usize,
     /// Reverse look-up: wavelet-domain value → 16-bit sample (`reverseLutFromBitmap`).
@@ -96,6 +101,7 @@ impl Piz {
             count: [0; MAX_LEN + 1],
             start: [0; MAX_LEN + 1],
             by_length: Vec::new(),
+            rlc: 0,
             max_len: 0,
             lut: Box::new([0; U16_RANGE]),
             lut_len: 0,
@@ -263,6 +269,7 @@ impl Piz {
         if nbits > 8 * rest.len() {
             return Err(PizError("invalid number of bits"));
         }
+        self.rlc = i_max as u32;
         self.build_tables()?;
         Ok((&rest[..nbytes], nbits as u64, i_max as u32))
     }
@@ -379,7 +386,7 @@ impl Piz {
             put(&mut back_at, b, by_length);
         }
         // The codes up to DEC_BITS long cover the slots [first[DEC_BITS], end) without gaps (checked above);
-        // below lie the longer codes' prefixes, above (in an incomplete code) no code: both read as 0.
+        // below lie the longer codes' prefixes, above (in an incomplete code) no code: both are SPECIAL, length 0.
         let low = self.first[DEC_BITS as usize] as usize;
         let end = match min_len {
             l if l <= DEC_BITS as usize => {
@@ -388,10 +395,10 @@ impl Piz {
             _ => low,
         };
         if let Some(below) = self.dec.get_mut(..low) {
-            below.fill(0);
+            below.fill(SPECIAL);
         }
         if let Some(above) = self.dec.get_mut(end.max(low)..) {
-            above.fill(0);
+            above.fill(SPECIAL);
         }
         // Then length by length: each code of length l fills the 2^(DEC_BITS − l) slots it prefixes, a count
         // the same for the whole length (so the fill loop's branches are predicted).
@@ -406,7 +413,7 @@ impl Piz {
                 continue;
             };
             for (slot, &sym) in slots.chunks_exact_mut(n).zip(syms) {
-                slot.fill((sym << SYM_SHIFT) | l as u32);
+                slot.fill((sym << SYM_SHIFT) | l as u32 | if sym == self.rlc { SPECIAL } else { 0 });
             }
         }
         Ok(())
@@ -420,7 +427,7 @@ impl Piz {
     /// A code longer than [`DEC_BITS`] at the top of `window` (at least [`MAX_DECODED_LEN`] bits valid): its
     /// length is the shortest `l` whose first code is at most the window's first `l` bits (longer codes are
     /// numerically lower; lengths without codes are skipped), its symbol the one that many codes into that length's list.
-    #[inline(never)]
+    #[inline(always)]
     fn long_code(&self, window: u64) -> Result<(u32, u32)> {
         for l in DEC_BITS as usize + 1..=self.max_len {
             if self.count[l] == 0 {
@@ -500,32 +507,47 @@ impl<'a> Stream<'a> {
     /// `Ok(false)`: a long code needs more bits than whole input bytes give, for the checked loop to finish.
     #[inline(always)]
     fn step(&mut self, t: &Piz, out: &mut [u16]) -> Result<bool> {
-        let s = &mut self.s;
-        let e = t.dec[(s.window >> (64 - DEC_BITS)) as usize];
-        let (sym, len) = if e != 0 {
-            (e >> SYM_SHIFT, e & LEN_MASK)
+        let e = t.dec[(self.s.window >> (64 - DEC_BITS)) as usize];
+        if e & SPECIAL == 0 {
+            self.literal(e, out)?;
+            return Ok(true);
+        }
+        if e & LEN_MASK != 0 {
+            // The run-length symbol's first-level code.
+            self.s.consume(e & LEN_MASK);
         } else {
-            if s.bits < t.max_len as u32 + 8 {
+            if self.s.bits < t.max_len as u32 + 8 {
                 // Topped up only from whole bytes inside the input.
                 if !self.can_refill() {
                     return Ok(false);
                 }
                 self.s.refill();
             }
-            t.long_code(self.s.window)?
-        };
-        let s = &mut self.s;
-        s.consume(len);
-        if sym == self.rlc {
-            let run = (s.window >> 56) as usize;
-            s.consume(8);
-            repeat(out, &mut self.n, run)?;
-        } else {
-            // sym < iM = rlc ≤ 2^16: a 16-bit value.
-            *out.get_mut(self.n).ok_or(TOO_MUCH_DATA)? = sym as u16;
-            self.n += 1;
+            let (sym, len) = t.long_code(self.s.window)?;
+            self.s.consume(len);
+            if sym != self.rlc {
+                // sym < iM = rlc ≤ 2^16: a 16-bit value.
+                *out.get_mut(self.n).ok_or(TOO_MUCH_DATA)? = sym as u16;
+                self.n += 1;
+                return Ok(true);
+            }
         }
+        let run = (self.s.window >> 56) as usize;
+        self.s.consume(8);
+        repeat(out, &mut self.n, run)?;
         Ok(true)
+    }
+
+    /// A literal's first-level entry `e` (not [`SPECIAL`]): its value out, its code consumed.
+    #[inline(always)]
+    fn literal(&mut self, e: u32, out: &mut [u16]) -> Result<()> {
+        // A shift uses its count's low 6 bits: the entry's length.
+        self.s.window = self.s.window.wrapping_shl(e);
+        self.s.bits -= e & LEN_MASK;
+        // sym < iM = rlc ≤ 2^16: a 16-bit value.
+        *out.get_mut(self.n).ok_or(TOO_MUCH_DATA)? = (e >> SYM_SHIFT) as u16;
+        self.n += 1;
+        Ok(())
     }
 
     /// Decodes the rest of the block into `out`: the fast loop, then the last bytes with each code checked
@@ -549,7 +571,7 @@ impl<'a> Stream<'a> {
             }
             s.refill();
             let e = t.dec[(s.window >> (64 - DEC_BITS)) as usize];
-            let (sym, len) = if e != 0 { (e >> SYM_SHIFT, e & LEN_MASK) } else { t.long_code(s.window)? };
+            let (sym, len) = if e & LEN_MASK != 0 { (e >> SYM_SHIFT, e & LEN_MASK) } else { t.long_code(s.window)? };
             if used + u64::from(len) > self.nbits {
                 return Err(INVALID_CODE);
             }
@@ -579,31 +601,44 @@ impl<'a> Stream<'a> {
 
 /// Two streams decoded in one loop, a code of each per step, until either leaves the fast loop; each then
 /// finishes alone. An error in one stream ends only that stream.
+#[inline(never)]
 fn decode_pair(a: (&Piz, &Coded<'_>, &mut [u16]), b: (&Piz, &Coded<'_>, &mut [u16])) -> (Result<()>, Result<()>) {
     let ((ta, ca, oa), (tb, cb, ob)) = (a, b);
     let (mut sa, mut sb) = (Stream::new(ca), Stream::new(cb));
     let (mut ra, mut rb) = (Ok(()), Ok(()));
     if ta.fast() && tb.fast() {
-        'pair: while sa.can_refill() && sb.can_refill() {
-            sa.s.refill();
-            sb.s.refill();
-            while sa.s.bits >= RESERVE && sb.s.bits >= RESERVE {
-                match sa.step(ta, oa) {
-                    Ok(true) => {}
-                    Ok(false) => break 'pair,
-                    Err(e) => {
-                        ra = Err(e);
-                        break 'pair;
-                    }
+        'pair: loop {
+            if sa.s.bits < RESERVE {
+                if !sa.can_refill() {
+                    break;
                 }
-                match sb.step(tb, ob) {
-                    Ok(true) => {}
-                    Ok(false) => break 'pair,
-                    Err(e) => {
-                        rb = Err(e);
-                        break 'pair;
-                    }
+                sa.s.refill_whole();
+            }
+            if sb.s.bits < RESERVE {
+                if !sb.can_refill() {
+                    break;
                 }
+                sb.s.refill_whole();
+            }
+            let ea = ta.dec[(sa.s.window >> (64 - DEC_BITS)) as usize];
+            let eb = tb.dec[(sb.s.window >> (64 - DEC_BITS)) as usize];
+            // Mostly two literals; anything else takes the general step.
+            let steps = if (ea | eb) & SPECIAL == 0 {
+                (sa.literal(ea, oa).map(|()| true), sb.literal(eb, ob).map(|()| true))
+            } else {
+                (sa.step(ta, oa), sb.step(tb, ob))
+            };
+            match steps {
+                (Ok(true), Ok(true)) => {}
+                (Err(e), _) => {
+                    ra = Err(e);
+                    break 'pair;
+                }
+                (_, Err(e)) => {
+                    rb = Err(e);
+                    break 'pair;
+                }
+                _ => break 'pair,
             }
         }
     }
@@ -655,6 +690,18 @@ impl Bits<'_> {
                 self.pos += 1;
                 self.bits += 8;
             }
+        }
+    }
+
+    /// [`Bits::refill`] where 8 bytes remain (else nothing).
+    #[inline(always)]
+    fn refill_whole(&mut self) {
+        if let Some(b) = self.input.get(self.pos..self.pos + 8) {
+            let v = u64::from_be_bytes([b[0], b[1], b[2], b[3], b[4], b[5], b[6], b[7]]);
+            self.window |= v >> self.bits;
+            let k = (63 - self.bits) >> 3;
+            self.pos += k as usize;
+            self.bits += 8 * k;
         }
     }
 
