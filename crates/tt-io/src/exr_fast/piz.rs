@@ -281,9 +281,6 @@ impl Piz {
         if self.codes.len() < ENC_SIZE {
             self.codes.resize(ENC_SIZE, 0);
         }
-        // Two tallies, entry by entry in turn, so that equal lengths in a row do not wait on one counter.
-        let mut counts = [[0u32; 64]; 2];
-        let mut turn = 0;
         let mut n = 0usize;
         let mut s = Bits { input: data, pos: 0, window: 0, bits: 0 };
         let limit = 8 * data.len() as u64;
@@ -293,24 +290,23 @@ impl Piz {
             if s.bits < 14 {
                 s.refill();
             }
-            let l = (s.window >> 58) as usize;
+            let w = s.window;
+            let l = (w >> 58) as usize;
             let long = l == LONG_ZEROCODE_RUN as usize;
-            let run = ((s.window >> 50) & 0xff) as usize + SHORTEST_LONG_RUN as usize;
             let zeros = if long {
-                run
+                ((w >> 50) & 0xff) as usize + SHORTEST_LONG_RUN as usize
             } else if l >= SHORT_ZEROCODE_RUN as usize {
                 l + 2 - 59
             } else {
                 1
             };
-            s.consume(6 + 8 * u32::from(long));
+            // Six bits, or fourteen for a long run: both shifts are ready when the choice is.
+            (s.window, s.bits) = if long { (w << 14, s.bits - 14) } else { (w << 6, s.bits - 6) };
             // Written always, kept (n counts it) for a length 1..=58; i < ENC_SIZE.
             if let Some(slot) = self.codes.get_mut(n) {
                 *slot = (i as u32) << CODE_SHIFT | l as u32;
             }
             n += usize::from(l.wrapping_sub(1) < MAX_LEN);
-            counts[turn][l] += 1;
-            turn ^= 1;
             if zeros > 1 && i + zeros > i_max + 1 {
                 // Past the data every entry reads as a zero length, so an overrun shows here or below.
                 return Err(if s.used() > limit { END_OF_TABLE } else { TABLE_TOO_LONG });
@@ -321,9 +317,6 @@ impl Piz {
             return Err(END_OF_TABLE);
         }
         self.n_codes = n;
-        for (c, (a, b)) in self.count.iter_mut().zip(counts[0].iter().zip(&counts[1])).skip(1) {
-            *c = a + b;
-        }
         // The bytes the lengths occupy (OpenEXR reads them a byte at a time, as needed).
         Ok(s.used().div_ceil(8) as usize)
     }
@@ -333,7 +326,20 @@ impl Piz {
     /// kept per length. A table whose codes are not prefix-free (OpenEXR finds most such tables when slots
     /// collide) is refused, so that every accepted stream has one decoding.
     fn build_tables(&mut self) -> Result<()> {
-        // `count` was filled by `unpack_enc_table`.
+        // The codes of each length, in two tallies: the list's front and back halves, counted in turn (so that
+        // equal lengths in a row are two chains of `+= 1`, not one); the back half is numbered after the front.
+        let codes = self.codes.get(..self.n_codes).unwrap_or_default();
+        let (front, back) = codes.split_at(codes.len() / 2);
+        let mut tally = [[0u32; 64]; 2];
+        for (i, &b) in back.iter().enumerate() {
+            if let Some(&f) = front.get(i) {
+                tally[0][(f & LEN_BITS) as usize] += 1;
+            }
+            tally[1][(b & LEN_BITS) as usize] += 1;
+        }
+        for (c, (x, y)) in self.count.iter_mut().zip(tally[0].iter().zip(&tally[1])).skip(1) {
+            *c = x + y;
+        }
         let min_len = self.count.iter().position(|&n| n > 0).unwrap_or(MAX_LEN + 1);
         self.max_len = self.count.iter().rposition(|&n| n > 0).unwrap_or(0);
         if self.max_len > MAX_DECODED_LEN {
@@ -365,20 +371,12 @@ impl Piz {
         }
         self.by_length.clear();
         self.by_length.resize(at as usize, 0);
-        let codes = self.codes.get(..self.n_codes).unwrap_or_default();
-        let (front, back) = codes.split_at(codes.len() / 2);
-        let mut tally = [[0u32; 64]; 2];
-        for pair in front.chunks(2) {
-            for (t, &c) in tally.iter_mut().zip(pair) {
-                t[(c & LEN_BITS) as usize] += 1;
-            }
-        }
         let mut front_at = self.start;
         let mut back_at = self.start;
-        for (b, (x, y)) in back_at.iter_mut().zip(tally[0].iter().zip(&tally[1])) {
-            *b += x + y;
+        for (b, &x) in back_at.iter_mut().zip(&tally[0]) {
+            *b += x;
         }
-        let by_length = &mut self.by_length;
+        let by_length = &mut self.by_length[..];
         for (i, &b) in back.iter().enumerate() {
             if let Some(&f) = front.get(i) {
                 put(&mut front_at, f, by_length);
@@ -401,7 +399,7 @@ impl Piz {
             above.fill(SPECIAL);
         }
         // Then length by length: each code of length l fills the 2^(DEC_BITS − l) slots it prefixes, a count
-        // the same for the whole length (so the fill loop's branches are predicted).
+        // the same for the whole length (the short counts as fixed-size stores).
         for l in min_len..=self.max_len.min(DEC_BITS as usize) {
             let n = 1usize << (DEC_BITS as usize - l);
             let from = (self.first[l] as usize) << (DEC_BITS as usize - l);
@@ -412,8 +410,19 @@ impl Piz {
             else {
                 continue;
             };
-            for (slot, &sym) in slots.chunks_exact_mut(n).zip(syms) {
-                slot.fill((sym << SYM_SHIFT) | l as u32 | if sym == self.rlc { SPECIAL } else { 0 });
+            let rlc = self.rlc;
+            let entry = |sym: u32| (sym << SYM_SHIFT) | l as u32 | if sym == rlc { SPECIAL } else { 0 };
+            match n {
+                1 => fill_fixed::<1>(slots, syms, entry),
+                2 => fill_fixed::<2>(slots, syms, entry),
+                4 => fill_fixed::<4>(slots, syms, entry),
+                8 => fill_fixed::<8>(slots, syms, entry),
+                16 => fill_fixed::<16>(slots, syms, entry),
+                _ => {
+                    for (slot, &sym) in slots.chunks_exact_mut(n).zip(syms) {
+                        slot.fill(entry(sym));
+                    }
+                }
             }
         }
         Ok(())
@@ -447,14 +456,25 @@ impl Piz {
     }
 }
 
+/// Fills each `N` slots with the entry of the next symbol.
+#[inline(always)]
+fn fill_fixed<const N: usize>(slots: &mut [u32], syms: &[u32], entry: impl Fn(u32) -> u32) {
+    let (slots, _) = slots.as_chunks_mut::<N>();
+    for (slot, &sym) in slots.iter_mut().zip(syms) {
+        *slot = [entry(sym); N];
+    }
+}
+
 /// Puts the symbol of `code` (`symbol << CODE_SHIFT | length`) at its length's next place in `by_length`.
 #[inline(always)]
 fn put(fill: &mut [u32; MAX_LEN + 1], code: u32, by_length: &mut [u32]) {
-    if let Some(at) = fill.get_mut((code & LEN_BITS) as usize) {
-        if let Some(slot) = by_length.get_mut(*at as usize) {
+    if let Some(next) = fill.get_mut((code & LEN_BITS) as usize) {
+        // The cursor moves before the store, so that the compiler need not read it again after.
+        let at = *next as usize;
+        *next += 1;
+        if let Some(slot) = by_length.get_mut(at) {
             *slot = code >> CODE_SHIFT;
         }
-        *at += 1;
     }
 }
 
