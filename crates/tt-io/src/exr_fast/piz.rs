@@ -459,9 +459,10 @@ impl Piz {
 /// Fills each `N` slots with the entry of the next symbol.
 #[inline(always)]
 fn fill_fixed<const N: usize>(slots: &mut [u32], syms: &[u32], entry: impl Fn(u32) -> u32) {
-    let (slots, _) = slots.as_chunks_mut::<N>();
-    for (slot, &sym) in slots.iter_mut().zip(syms) {
-        *slot = [entry(sym); N];
+    for (slot, &sym) in slots.chunks_exact_mut(N).zip(syms) {
+        if let Ok(slot) = <&mut [u32; N]>::try_from(slot) {
+            *slot = [entry(sym); N];
+        }
     }
 }
 
