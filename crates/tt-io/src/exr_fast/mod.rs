@@ -1,8 +1,8 @@
 //! A direct read of single-part scan-line OpenEXR files into our interleaved `f32` values: the exr crate's block
-//! API reads the header and the chunks, PIZ blocks go through our own decoder ([`piz`], its tables reused per
-//! thread), other compressions through the exr crate's block decompression, and the samples are converted straight
-//! into the output, blocks in parallel. Other files (tiled, deep, multi-part, subsampled) take the exr crate's
-//! image read.
+//! API reads the header and the chunks, PIZ blocks go through our own decoder ([`piz`], two blocks at a time, its
+//! tables reused per thread), other compressions through the exr crate's block decompression, and the samples are
+//! converted straight into the output, blocks in parallel. Other files (tiled, deep, multi-part, subsampled) take
+//! the exr crate's image read.
 
 mod piz;
 
