@@ -547,9 +547,7 @@ impl<'a> Stream<'a> {
             let (sym, len) = t.long_code(self.s.window)?;
             self.s.consume(len);
             if sym != self.rlc {
-                // sym < iM = rlc ≤ 2^16: a 16-bit value.
-                *out.get_mut(self.n).ok_or(TOO_MUCH_DATA)? = sym as u16;
-                self.n += 1;
+                self.push(sym, out)?;
                 return Ok(true);
             }
         }
@@ -565,8 +563,14 @@ impl<'a> Stream<'a> {
         // A shift uses its count's low 6 bits: the entry's length.
         self.s.window = self.s.window.wrapping_shl(e);
         self.s.bits -= e & LEN_MASK;
+        self.push(e >> SYM_SHIFT, out)
+    }
+
+    /// A decoded value out.
+    #[inline(always)]
+    fn push(&mut self, sym: u32, out: &mut [u16]) -> Result<()> {
         // sym < iM = rlc ≤ 2^16: a 16-bit value.
-        *out.get_mut(self.n).ok_or(TOO_MUCH_DATA)? = (e >> SYM_SHIFT) as u16;
+        *out.get_mut(self.n).ok_or(TOO_MUCH_DATA)? = sym as u16;
         self.n += 1;
         Ok(())
     }
@@ -584,33 +588,31 @@ impl<'a> Stream<'a> {
                 }
             }
         }
-        let s = &mut self.s;
         loop {
-            let used = s.used();
+            let used = self.s.used();
             if used >= self.nbits {
                 break;
             }
-            s.refill();
-            let e = t.dec[(s.window >> (64 - DEC_BITS)) as usize];
-            let (sym, len) = if e & LEN_MASK != 0 { (e >> SYM_SHIFT, e & LEN_MASK) } else { t.long_code(s.window)? };
+            self.s.refill();
+            let e = t.dec[(self.s.window >> (64 - DEC_BITS)) as usize];
+            let (sym, len) =
+                if e & LEN_MASK != 0 { (e >> SYM_SHIFT, e & LEN_MASK) } else { t.long_code(self.s.window)? };
             if used + u64::from(len) > self.nbits {
                 return Err(INVALID_CODE);
             }
-            s.consume(len);
+            self.s.consume(len);
             if sym == self.rlc {
                 if used + u64::from(len) + 8 > self.nbits {
                     return Err(NOT_ENOUGH_DATA);
                 }
-                if s.bits < 8 {
-                    s.refill();
+                if self.s.bits < 8 {
+                    self.s.refill();
                 }
-                let run = (s.window >> 56) as usize;
-                s.consume(8);
+                let run = (self.s.window >> 56) as usize;
+                self.s.consume(8);
                 repeat(out, &mut self.n, run)?;
             } else {
-                // sym < iM = rlc ≤ 2^16: a 16-bit value.
-                *out.get_mut(self.n).ok_or(TOO_MUCH_DATA)? = sym as u16;
-                self.n += 1;
+                self.push(sym, out)?;
             }
         }
         if self.n != out.len() {
@@ -697,13 +699,8 @@ impl Bits<'_> {
     /// Tops the window up to at least 56 bits: whole bytes, 8 at a time where 8 remain.
     #[inline]
     fn refill(&mut self) {
-        if let Some(b) = self.input.get(self.pos..self.pos + 8) {
-            let v = u64::from_be_bytes([b[0], b[1], b[2], b[3], b[4], b[5], b[6], b[7]]);
-            // Bits below the counted ones are the stream's next bits: or-ing them in again is harmless.
-            self.window |= v >> self.bits;
-            let k = (63 - self.bits) >> 3;
-            self.pos += k as usize;
-            self.bits += 8 * k;
+        if self.pos + 8 <= self.input.len() {
+            self.refill_whole();
         } else {
             while self.bits <= 56 {
                 let b = self.input.get(self.pos).copied().unwrap_or(0);
@@ -714,11 +711,12 @@ impl Bits<'_> {
         }
     }
 
-    /// [`Bits::refill`] where 8 bytes remain (else nothing).
+    /// [`Bits::refill`] where 8 bytes remain: 8 read at once (else nothing).
     #[inline(always)]
     fn refill_whole(&mut self) {
         if let Some(b) = self.input.get(self.pos..self.pos + 8) {
             let v = u64::from_be_bytes([b[0], b[1], b[2], b[3], b[4], b[5], b[6], b[7]]);
+            // Bits below the counted ones are the stream's next bits: or-ing them in again is harmless.
             self.window |= v >> self.bits;
             let k = (63 - self.bits) >> 3;
             self.pos += k as usize;
