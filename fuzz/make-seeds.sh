@@ -12,6 +12,9 @@ c=$here/corpus
 "$tt" synth coins "$tmp/png16" --res 4 --directions "$tmp/dirs.txt" --format png16 --naming utia -q
 "$tt" synth coins "$tmp/jpg" --res 8 --directions "$tmp/dirs.txt" --format jpg --naming utia -q
 "$tt" synth coins "$tmp/exr" --res 4 --directions "$tmp/dirs.txt" --format exr --naming utia -q
+# PIZ seeds: 24 lines are one block; 40 lines are two, which the decoder takes as a pair.
+"$tt" synth coins "$tmp/exr24" --res 24 --directions "$tmp/dirs.txt" --format exr --naming utia -q
+"$tt" synth coins "$tmp/exr40" --res 40 --directions "$tmp/dirs.txt" --format exr --naming utia -q
 "$tt" fit "$tmp/png" -o "$c/model_file/full.safetensors" -q
 "$tt" fit "$tmp/png" -o "$c/model_file/f16-rank2.safetensors" --illum-rank 2 --view-rank 2 --f16 -q
 # The manifest harness provides empty files i0.png … i15.png: rename the rows' files to those.
@@ -22,6 +25,8 @@ cp "$(pick "$tmp/png" '*.png')" "$c/image/rgb8.png"
 cp "$(pick "$tmp/png16" '*.png')" "$c/image/rgb16.png"
 cp "$(pick "$tmp/jpg" '*.jpg')" "$c/image/rgb.jpg"
 cp "$(pick "$tmp/exr" '*.exr')" "$c/image/rgb.exr"
+cp "$(pick "$tmp/exr24" '*.exr')" "$c/image/piz-half-24.exr"
+cp "$(pick "$tmp/exr40" '*.exr')" "$c/image/piz-half-40.exr"
 find "$tmp/png" -name "*.png" -printf "%f\n" | sort | sed -n "1,4s/\.png$//p" > "$tmp/stems"
 i=0
 while read -r stem; do printf '%s' "$stem" > "$c/names/utia-$i"; i=$((i + 1)); done < "$tmp/stems"
