@@ -1,7 +1,8 @@
 //! The direct OpenEXR read (`read_image`: the exr crate's block API, our PIZ decoder) against the exr crate's
 //! whole-image read, the independent reference, on files the exr crate's writer makes: every compression our users'
 //! files have, both line orders, sizes that are not multiples of a block, HALF and FLOAT channels, Y, RGB, RGBA and
-//! XYZ; and corrupt or truncated PIZ files, which must give a typed error naming the file and never a panic.
+//! XYZ; NaN and infinite samples, counted in every compression; and corrupt or truncated PIZ files, which must give
+//! a typed error naming the file and never a panic.
 
 use std::path::Path;
 
@@ -168,6 +169,52 @@ fn direct_read_equals_the_exr_crate_read() {
                     write(&path, names, half, size, compression, order, Values::Smooth, n);
                     assert_same_bits(&path, &format!("{compression:?} {names:?} {half:?} {size:?} {order:?}"));
                 }
+            }
+        }
+    }
+}
+
+/// NaN and infinite samples in kept channels, in the first and the second block of a file, are counted and refused
+/// (`DatasetError::NonFinite`) in every compression and sample type; one in a dropped channel (alpha) is not counted.
+#[test]
+fn non_finite_samples_are_counted_in_every_compression() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (w, h) = (16usize, 40usize);
+    // (channel, x, y, value): R in the first 32-line block, G and B in the second, A dropped.
+    let bad = [(0usize, 0usize, 3usize, f32::NAN), (1, 5, 35, f32::INFINITY), (2, 15, 39, f32::NEG_INFINITY)];
+    for compression in COMPRESSIONS {
+        for half in [true, false] {
+            let path = tmp.path().join(format!("nan-{compression:?}-{half}.exr"));
+            let list: Vec<AnyChannel<FlatSamples>> = ["R", "G", "B", "A"]
+                .iter()
+                .enumerate()
+                .map(|(c, &name)| {
+                    let mut v: Vec<f32> = (0..w * h).map(|p| 0.25 + (p % 7) as f32 * 0.5 + c as f32).collect();
+                    for &(bc, x, y, value) in &bad {
+                        if bc == c {
+                            v[y * w + x] = value;
+                        }
+                    }
+                    if name == "A" {
+                        v[7] = f32::NAN;
+                    }
+                    let samples = if half {
+                        FlatSamples::F16(v.iter().map(|&x| f16::from_f32(x)).collect())
+                    } else {
+                        FlatSamples::F32(v)
+                    };
+                    AnyChannel::new(name, samples)
+                })
+                .collect();
+            let enc = Encoding { compression, blocks: Blocks::ScanLines, line_order: LineOrder::Increasing };
+            let layer = Layer::new((w, h), LayerAttributes::default(), enc, AnyChannels::sort(list.into()));
+            Image::from_layer(layer).write().to_file(&path).unwrap();
+            match read_image(&path, false) {
+                Err(DatasetError::NonFinite { file, count }) => {
+                    assert_eq!(count, bad.len(), "{compression:?}, half {half}");
+                    assert_eq!(file, path);
+                }
+                other => panic!("{compression:?}, half {half}: expected a non-finite error, got {other:?}"),
             }
         }
     }

@@ -216,7 +216,9 @@ impl Piz {
             stale.fill(0.0);
         }
         self.lut_f32_len = k;
-        self.lut_f32_finite = set.iter().all(|v| v.is_finite());
+        // A HALF value is infinite or NaN when its exponent bits are all set; folded without an early exit, so
+        // that the test is vectorized.
+        self.lut_f32_finite = !self.lut[..k].iter().fold(false, |any, &h| any | (h & 0x7c00 == 0x7c00));
     }
 
     /// `reverseLutFromBitmap`: the sorted values present (0 always), returning the largest wavelet-domain value.
