@@ -58,6 +58,9 @@ pub(crate) struct Piz {
     /// First-level look-up by the next [`DEC_BITS`] bits: `symbol << SYM_SHIFT | len` for codes up to
     /// [`DEC_BITS`] long, 0 otherwise.
     dec: Box<[u32; DEC_SIZE]>,
+    /// Each `dec` entry's low byte (length and flag): the pair loop's chain from one code to the next reads this
+    /// 16 kB table, which stays in L1, and the symbol from `dec` beside it.
+    dec_len: Box<[u8; DEC_SIZE]>,
     /// The canonical code: `first[l]` is the first (numerically lowest) code of length `l`, `count[l]` how many
     /// there are, their symbols ascending at `by_length[start[l]..]`.
     first: [u64; MAX_LEN + 1],
@@ -97,6 +100,7 @@ impl Piz {
             codes: Vec::new(),
             n_codes: 0,
             dec: Box::new([0; DEC_SIZE]),
+            dec_len: Box::new([0; DEC_SIZE]),
             first: [0; MAX_LEN + 1],
             count: [0; MAX_LEN + 1],
             start: [0; MAX_LEN + 1],
@@ -427,6 +431,10 @@ impl Piz {
                 }
             }
         }
+        // The low bytes apart, for the pair loop.
+        for (l, &e) in self.dec_len.iter_mut().zip(self.dec.iter()) {
+            *l = e as u8;
+        }
         Ok(())
     }
 
@@ -532,7 +540,7 @@ impl<'a> Stream<'a> {
     fn step(&mut self, t: &Piz, out: &mut [u16]) -> Result<bool> {
         let e = t.dec[(self.s.window >> (64 - DEC_BITS)) as usize];
         if e & SPECIAL == 0 {
-            self.literal(e, out)?;
+            self.literal(e, e, out)?;
             return Ok(true);
         }
         if e & LEN_MASK != 0 {
@@ -559,12 +567,13 @@ impl<'a> Stream<'a> {
         Ok(true)
     }
 
-    /// A literal's first-level entry `e` (not [`SPECIAL`]): its value out, its code consumed.
+    /// A literal's first-level entry `e` (not [`SPECIAL`]) and its low byte `len`: its value out, its code
+    /// consumed.
     #[inline(always)]
-    fn literal(&mut self, e: u32, out: &mut [u16]) -> Result<()> {
+    fn literal(&mut self, len: u32, e: u32, out: &mut [u16]) -> Result<()> {
         // A shift uses its count's low 6 bits: the entry's length.
-        self.s.window = self.s.window.wrapping_shl(e);
-        self.s.bits -= e & LEN_MASK;
+        self.s.window = self.s.window.wrapping_shl(len);
+        self.s.bits -= len & LEN_MASK;
         self.push(e >> SYM_SHIFT, out)
     }
 
@@ -645,11 +654,11 @@ fn decode_pair(a: (&Piz, &Coded<'_>, &mut [u16]), b: (&Piz, &Coded<'_>, &mut [u1
                 }
                 sb.s.refill_whole();
             }
-            let ea = ta.dec[(sa.s.window >> (64 - DEC_BITS)) as usize];
-            let eb = tb.dec[(sb.s.window >> (64 - DEC_BITS)) as usize];
+            let (ia, ib) = ((sa.s.window >> (64 - DEC_BITS)) as usize, (sb.s.window >> (64 - DEC_BITS)) as usize);
+            let (la, lb) = (u32::from(ta.dec_len[ia]), u32::from(tb.dec_len[ib]));
             // Mostly two literals; anything else takes the general step.
-            let steps = if (ea | eb) & SPECIAL == 0 {
-                (sa.literal(ea, oa).map(|()| true), sb.literal(eb, ob).map(|()| true))
+            let steps = if (la | lb) & SPECIAL == 0 {
+                (sa.literal(la, ta.dec[ia], oa).map(|()| true), sb.literal(lb, tb.dec[ib], ob).map(|()| true))
             } else {
                 (sa.step(ta, oa), sb.step(tb, ob))
             };
