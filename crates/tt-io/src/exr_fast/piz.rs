@@ -48,15 +48,15 @@ const END_OF_TABLE: PizError = PizError("unexpected end of Huffman code table da
 const CODE_SHIFT: u32 = 6;
 const LEN_BITS: u32 = (1 << CODE_SHIFT) - 1;
 
-/// The reusable state of the decoder (about 400 kB once grown).
+/// The reusable state of the decoder (about 750 kB once grown; each thread keeps two).
 pub(crate) struct Piz {
     /// The symbols of the block's `[im, iM]` with a code, ascending, as `symbol << CODE_SHIFT | length`: OpenEXR's
     /// 65 537-entry table without its zeros, so that a block's table costs the symbols it uses. The first
     /// `n_codes` are the block's; the buffer is kept at [`ENC_SIZE`] entries, one per possible symbol.
     codes: Vec<u32>,
     n_codes: usize,
-    /// First-level look-up by the next [`DEC_BITS`] bits: `symbol << SYM_SHIFT | len` for codes up to
-    /// [`DEC_BITS`] long, 0 otherwise.
+    /// First-level look-up by the next [`DEC_BITS`] bits (entries as at [`SYM_SHIFT`]): a code up to
+    /// [`DEC_BITS`] long fills the slots it prefixes; the others are [`SPECIAL`] with length 0.
     dec: Box<[u32; DEC_SIZE]>,
     /// Each `dec` entry's low byte (length and flag): the pair loop's chain from one code to the next reads this
     /// 16 kB table, which stays in L1, and the symbol from `dec` beside it.
