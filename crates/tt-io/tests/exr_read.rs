@@ -84,12 +84,22 @@ fn write(
     seed: u64,
 ) {
     let mut rng = Rng(seed);
-    let list: Vec<AnyChannel<FlatSamples>> = names
-        .iter()
-        .zip(half)
-        .enumerate()
-        .map(|(c, (&name, &half))| {
-            let v = values(w, h, c, kind, &mut rng);
+    let channels =
+        names.iter().zip(half).enumerate().map(|(c, (&name, &half))| (name, half, values(w, h, c, kind, &mut rng)));
+    write_channels(path, (w, h), compression, line_order, channels.collect());
+}
+
+/// Writes one layer of `(name, half, values)` channels with the exr crate's writer (HALF where `half`).
+fn write_channels(
+    path: &Path,
+    size: (usize, usize),
+    compression: Compression,
+    line_order: LineOrder,
+    channels: Vec<(&str, bool, Vec<f32>)>,
+) {
+    let list: Vec<AnyChannel<FlatSamples>> = channels
+        .into_iter()
+        .map(|(name, half, v)| {
             let samples = if half {
                 FlatSamples::F16(v.iter().map(|&x| f16::from_f32(x)).collect())
             } else {
@@ -99,7 +109,7 @@ fn write(
         })
         .collect();
     let enc = Encoding { compression, blocks: Blocks::ScanLines, line_order };
-    let layer = Layer::new((w, h), LayerAttributes::default(), enc, AnyChannels::sort(list.into()));
+    let layer = Layer::new(size, LayerAttributes::default(), enc, AnyChannels::sort(list.into()));
     Image::from_layer(layer).write().to_file(path).unwrap();
 }
 
@@ -185,7 +195,7 @@ fn non_finite_samples_are_counted_in_every_compression() {
     for compression in COMPRESSIONS {
         for half in [true, false] {
             let path = tmp.path().join(format!("nan-{compression:?}-{half}.exr"));
-            let list: Vec<AnyChannel<FlatSamples>> = ["R", "G", "B", "A"]
+            let channels = ["R", "G", "B", "A"]
                 .iter()
                 .enumerate()
                 .map(|(c, &name)| {
@@ -198,17 +208,10 @@ fn non_finite_samples_are_counted_in_every_compression() {
                     if name == "A" {
                         v[7] = f32::NAN;
                     }
-                    let samples = if half {
-                        FlatSamples::F16(v.iter().map(|&x| f16::from_f32(x)).collect())
-                    } else {
-                        FlatSamples::F32(v)
-                    };
-                    AnyChannel::new(name, samples)
+                    (name, half, v)
                 })
                 .collect();
-            let enc = Encoding { compression, blocks: Blocks::ScanLines, line_order: LineOrder::Increasing };
-            let layer = Layer::new((w, h), LayerAttributes::default(), enc, AnyChannels::sort(list.into()));
-            Image::from_layer(layer).write().to_file(&path).unwrap();
+            write_channels(&path, (w, h), compression, LineOrder::Increasing, channels);
             match read_image(&path, false) {
                 Err(DatasetError::NonFinite { file, count }) => {
                     assert_eq!(count, bad.len(), "{compression:?}, half {half}");

@@ -49,9 +49,7 @@ pub(crate) fn read_scan_lines<R: std::io::Read + std::io::Seek>(
     if dst.len() != width * height * nc {
         return Err("output size differs from the header".into());
     }
-    // Each channel's output slot, if kept.
-    let slots: Vec<Option<usize>> =
-        (0..header.channels.list.len()).map(|ci| picked.iter().position(|&p| p == ci)).collect();
+    let layout = Layout::of(header, picked);
 
     let mut blocks = Vec::with_capacity(list.len());
     for chunk in list {
@@ -94,92 +92,107 @@ pub(crate) fn read_scan_lines<R: std::io::Read + std::io::Seek>(
     while let Some(first) = blocks.next() {
         pairs.push((first, blocks.next()));
     }
-    let counts: Vec<[Result<usize, String>; 2]> =
-        pairs.into_par_iter().map(|(a, b)| decode_two(header, a, b, &slots, nc)).collect();
+    let counts: Vec<[Result<usize, String>; 2]> = pairs.into_par_iter().map(|(a, b)| layout.decode_two(a, b)).collect();
     counts.into_iter().flatten().sum()
 }
 
 /// A block to decode: where it lies, its bytes, its rows of the output.
 type Work<'o> = (IntegerBounds, Vec<u8>, &'o mut [f32]);
 
-/// Decodes two blocks (the second may be absent: `Ok(0)`), PIZ blocks interleaved, each error naming its block.
-fn decode_two(
-    header: &Header,
-    a: Work<'_>,
-    b: Option<Work<'_>>,
-    slots: &[Option<usize>],
+/// What every block of a file shares.
+struct Layout<'h> {
+    header: &'h Header,
+    /// Each channel's sample type, and its 16-bit words per sample in PIZ's planes.
+    types: Vec<SampleType>,
+    sizes: Vec<usize>,
+    /// Each channel's output slot, if kept, and the kept channels' count.
+    slots: Vec<Option<usize>>,
     nc: usize,
-) -> [Result<usize, String>; 2] {
-    let at = |bounds: IntegerBounds| move |e: String| format!("block at line {}: {e}", bounds.position.y());
-    let types: Vec<SampleType> = header.channels.list.iter().map(|c| c.sample_type).collect();
-    let piz = |bounds: &IntegerBounds, bytes: &[u8]| {
-        header.compression == exr::compression::Compression::PIZ
-            && bytes.len() != bounds.size.width() * bounds.size.height() * header.channels.bytes_per_pixel
-    };
-    match b {
-        Some((bb, bytes_b, out_b)) if piz(&a.0, &a.1) && piz(&bb, &bytes_b) => {
-            let (ba, bytes_a, out_a) = a;
-            let sizes: Vec<usize> = types.iter().map(|t| t.bytes_per_sample() / 2).collect();
-            let block = |bounds: &IntegerBounds, data| piz::Block {
-                data,
-                sizes: &sizes,
-                nx: bounds.size.width(),
-                ny: bounds.size.height(),
-            };
-            PIZ.with(|p| {
-                let mut p = p.borrow_mut();
-                let [pa, pb] = &mut *p;
-                let (ra, rb) = piz::Piz::decompress_pair(pa, pb, &block(&ba, &bytes_a), &block(&bb, &bytes_b));
-                let scatter = |r: piz::Result<piz::Planes<'_>>, bounds: IntegerBounds, out: &mut [f32]| {
-                    r.map(|planes| {
-                        scatter_planes(&planes, &types, slots, bounds.size.width(), bounds.size.height(), nc, out)
-                    })
-                    .map_err(|e| at(bounds)(format!("compressed PIZ data ({})", e.0)))
-                };
-                [scatter(ra, ba, out_a), scatter(rb, bb, out_b)]
-            })
-        }
-        b => {
-            let (ba, bytes_a, out_a) = a;
-            let ra = decode_block(header, ba, bytes_a, slots, nc, out_a).map_err(at(ba));
-            let rb = b.map_or(Ok(0), |(bb, bytes_b, out_b)| {
-                decode_block(header, bb, bytes_b, slots, nc, out_b).map_err(at(bb))
-            });
-            [ra, rb]
-        }
-    }
 }
 
-/// Decodes one block into its rows `out`.
-fn decode_block(
-    header: &Header,
-    bounds: IntegerBounds,
-    bytes: Vec<u8>,
-    slots: &[Option<usize>],
-    nc: usize,
-    out: &mut [f32],
-) -> Result<usize, String> {
-    let (w, h) = (bounds.size.width(), bounds.size.height());
-    let expected = w * h * header.channels.bytes_per_pixel;
-    let types: Vec<SampleType> = header.channels.list.iter().map(|c| c.sample_type).collect();
-    if bytes.len() == expected {
-        // Stored without compression (always so when it would not have been smaller).
-        return Ok(scatter_lines(&bytes, &types, slots, w, h, nc, out, true));
+impl<'h> Layout<'h> {
+    fn of(header: &'h Header, picked: &[usize]) -> Self {
+        let types: Vec<SampleType> = header.channels.list.iter().map(|c| c.sample_type).collect();
+        let sizes = types.iter().map(|t| t.bytes_per_sample() / 2).collect();
+        let slots = (0..types.len()).map(|ci| picked.iter().position(|&p| p == ci)).collect();
+        Self { header, types, sizes, slots, nc: picked.len() }
     }
-    if header.compression == exr::compression::Compression::PIZ {
-        let sizes: Vec<usize> = types.iter().map(|t| t.bytes_per_sample() / 2).collect();
-        return PIZ.with(|p| {
-            let mut p = p.borrow_mut();
-            let planes = p[0].decompress(&bytes, &sizes, w, h).map_err(|e| format!("compressed PIZ data ({})", e.0))?;
-            Ok(scatter_planes(&planes, &types, slots, w, h, nc, out))
-        });
+
+    /// Bytes of the block at `bounds` stored without compression (as it is when compressing would not shrink it).
+    fn raw_bytes(&self, bounds: &IntegerBounds) -> usize {
+        bounds.size.width() * bounds.size.height() * self.header.channels.bytes_per_pixel
     }
-    let ne =
-        header.compression.decompress_image_section_from_le(header, bytes, bounds, false).map_err(|e| e.to_string())?;
-    if ne.len() != expected {
-        return Err("decompressed data has the wrong size".into());
+
+    /// Whether `bytes` are a PIZ-compressed block.
+    fn is_piz(&self, bounds: &IntegerBounds, bytes: &[u8]) -> bool {
+        self.header.compression == exr::compression::Compression::PIZ && bytes.len() != self.raw_bytes(bounds)
     }
-    Ok(scatter_lines(&ne, &types, slots, w, h, nc, out, false))
+
+    /// The PIZ decoder's view of a block.
+    fn piz_block<'d>(&'d self, bounds: &IntegerBounds, data: &'d [u8]) -> piz::Block<'d> {
+        piz::Block { data, sizes: &self.sizes, nx: bounds.size.width(), ny: bounds.size.height() }
+    }
+
+    /// Maps a decompressed PIZ block into its rows `out`, or names the decoder's error.
+    fn scatter_piz(
+        &self,
+        planes: piz::Result<piz::Planes<'_>>,
+        bounds: &IntegerBounds,
+        out: &mut [f32],
+    ) -> Result<usize, String> {
+        let planes = planes.map_err(|e| format!("compressed PIZ data ({})", e.0))?;
+        Ok(scatter_planes(&planes, &self.types, &self.slots, bounds.size.width(), bounds.size.height(), self.nc, out))
+    }
+
+    /// Decodes two blocks (the second may be absent: `Ok(0)`), PIZ blocks interleaved, each error naming its block.
+    fn decode_two(&self, a: Work<'_>, b: Option<Work<'_>>) -> [Result<usize, String>; 2] {
+        let at = |bounds: IntegerBounds| move |e: String| format!("block at line {}: {e}", bounds.position.y());
+        match b {
+            Some((bb, bytes_b, out_b)) if self.is_piz(&a.0, &a.1) && self.is_piz(&bb, &bytes_b) => {
+                let (ba, bytes_a, out_a) = a;
+                PIZ.with(|p| {
+                    let mut p = p.borrow_mut();
+                    let [pa, pb] = &mut *p;
+                    let (blk_a, blk_b) = (self.piz_block(&ba, &bytes_a), self.piz_block(&bb, &bytes_b));
+                    let (ra, rb) = piz::Piz::decompress_pair(pa, pb, &blk_a, &blk_b);
+                    [self.scatter_piz(ra, &ba, out_a).map_err(at(ba)), self.scatter_piz(rb, &bb, out_b).map_err(at(bb))]
+                })
+            }
+            b => {
+                let (ba, bytes_a, out_a) = a;
+                let ra = self.decode_block(ba, bytes_a, out_a).map_err(at(ba));
+                let rb = b.map_or(Ok(0), |(bb, bytes_b, out_b)| self.decode_block(bb, bytes_b, out_b).map_err(at(bb)));
+                [ra, rb]
+            }
+        }
+    }
+
+    /// Decodes one block into its rows `out`.
+    fn decode_block(&self, bounds: IntegerBounds, bytes: Vec<u8>, out: &mut [f32]) -> Result<usize, String> {
+        let (w, h) = (bounds.size.width(), bounds.size.height());
+        let (types, slots, nc) = (&self.types, &self.slots, self.nc);
+        let expected = self.raw_bytes(&bounds);
+        if bytes.len() == expected {
+            // Stored without compression (always so when it would not have been smaller).
+            return Ok(scatter_lines(&bytes, types, slots, w, h, nc, out, true));
+        }
+        if self.is_piz(&bounds, &bytes) {
+            return PIZ.with(|p| {
+                let mut p = p.borrow_mut();
+                let planes = p[0].decompress(&self.piz_block(&bounds, &bytes));
+                self.scatter_piz(planes, &bounds, out)
+            });
+        }
+        let header = self.header;
+        let ne = header
+            .compression
+            .decompress_image_section_from_le(header, bytes, bounds, false)
+            .map_err(|e| e.to_string())?;
+        if ne.len() != expected {
+            return Err("decompressed data has the wrong size".into());
+        }
+        Ok(scatter_lines(&ne, types, slots, w, h, nc, out, false))
+    }
 }
 
 /// One sample's value from its bytes (HALF: 2, FLOAT: 4), little-endian or native-endian.

@@ -116,15 +116,14 @@ impl Piz {
         }
     }
 
-    /// Decompresses one PIZ block of `nx × ny` pixels whose channels hold `sizes[c]` 16-bit words per sample
+    /// Decompresses one PIZ `block` of `nx × ny` pixels whose channels hold `sizes[c]` 16-bit words per sample
     /// (1 for HALF, 2 for FLOAT and UINT). Returns the samples planar: channel `c` starts at the sum of the earlier
     /// channels' `nx·ny·sizes`, its lines one after another, 32-bit samples as (low, high) little-endian words,
     /// each word still to be mapped through the returned reverse look-up table (so that the caller maps and
     /// converts in one pass).
-    pub(crate) fn decompress(&mut self, data: &[u8], sizes: &[usize], nx: usize, ny: usize) -> Result<Planes<'_>> {
-        let block = Block { data, sizes, nx, ny };
-        let coded = self.prepare(&block)?;
-        self.decode_prepared(&block, &coded)
+    pub(crate) fn decompress(&mut self, block: &Block<'_>) -> Result<Planes<'_>> {
+        let coded = self.prepare(block)?;
+        self.decode_prepared(block, &coded)
     }
 
     /// Two blocks at once, their Huffman decodes interleaved in one loop: each code's look-up waits on the
