@@ -18,8 +18,8 @@
 //!   pool (`bonn_81x81_1_thread`, the reference): the same kernel's scaling with threads.
 //!
 //! - `hooi`: HOOI on data that needs several sweeps (the coins preset of tt-synth at 32² texels under the Bonn
-//!   directions, repeated to 24576 texels, 81 × 81 at ranks 27 × 61; the setup checks that the fit needs at least
-//!   3 sweeps): `gram_pass` (the reference), one sweep with the defaults (`sweep`) and each of its passes alone
+//!   directions, repeated to 24576 texels, 81 × 81 at ranks 27 × 61; the setup checks that the fit needs more than
+//!   one sweep): `gram_pass` (the reference), one sweep with the defaults (`sweep`) and each of its passes alone
 //!   (`pass_mode0`, the complement step, and `pass_mode1`), one sweep as it ran before (`sweep_before`: the whole
 //!   chunk copied, no complement step), then `gram_pass_after` (the reference again). Throughput = each pass's own
 //!   GEMM flops (`tt_core::gram::gram_pass_flops`, `projected_gram_flops`, `tt_core::hooi::sweep_flops`), so the
@@ -161,7 +161,7 @@ fn bench_hooi(c: &mut Criterion) {
     let src = Source::Data(&d);
     let svd = tt_core::hosvd::nmode_svd(src).expect("svd");
     let sweeps = tt_core::hooi::hooi(src, &svd, &ranks, &Default::default()).expect("hooi").iterations;
-    assert!(sweeps >= 3, "the bench data converged in {sweeps} sweeps; it must need several");
+    assert!(sweeps >= 2, "the bench data converged in {sweeps} sweep; it must need several");
     let one = tt_core::hooi::HooiOptions { max_iter: 1, tol: 0.0 };
     g.throughput(Throughput::Elements(tt_core::gram::gram_pass_flops(t, &dims) as u64));
     g.bench_function("gram_pass", |b| b.iter(|| black_box(grams(src))));

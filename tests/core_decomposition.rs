@@ -5,7 +5,7 @@ use nalgebra::DMatrix;
 use tt_core::basis::{basis_to_tensor, reconstruct, tensortextures_basis};
 use tt_core::fit::{compress, fit, FitOptions};
 use tt_core::gram::gram;
-use tt_core::hooi::{hooi, HooiOptions};
+use tt_core::hooi::{hooi, HooiOptions, ROUNDING_FLOOR};
 use tt_core::hosvd::nmode_svd;
 use tt_core::mode::{ILLUM, VIEW};
 use tt_core::pca::pca;
@@ -160,6 +160,32 @@ fn hooi_error_never_increases_and_improves_on_truncated_nmode_svd() {
     // Orthonormal columns after refinement.
     for u in &t.u {
         assert!((u.transpose() * u - DMatrix::<f64>::identity(u.ncols(), u.ncols())).norm() < 1e-9);
+    }
+}
+
+#[test]
+fn hooi_stops_within_its_tolerance_of_the_converged_error_without_a_confirming_sweep() {
+    // BTF-like data (the coins preset at 8² texels under the Bonn dome, 81 × 81) at the Bonn ranks 27 × 61: the
+    // first sweep takes most of the decrease, the second a hundredth of that, and later sweeps only move within the
+    // f32 floor. Wherever the default rule stops, the error is within `tol` (or the floor) of where 30 sweeps
+    // settle; and it stops after the second sweep, whose decrease says that the rest is below any `tol` here,
+    // without a third that would only confirm it.
+    let synth = tt_synth::Synth::new(tt_synth::SynthOptions { preset: tt_synth::Preset::Coins, res: 8, seed: 1 })
+        .expect("valid synth options");
+    let dirs = tt_synth::bonn_directions();
+    let d = synth.tensor(&dirs, &dirs).unwrap();
+    let svd = nmode_svd(Source::Data(&d)).unwrap();
+    let ranks = [27, 61];
+    let floor = ROUNDING_FLOOR * svd.norm_sq;
+    let long = hooi(Source::Data(&d), &svd, &ranks, &HooiOptions { max_iter: 30, tol: 0.0 }).unwrap();
+    let settled = long.errors.iter().copied().fold(f64::INFINITY, f64::min);
+    let e = &long.errors;
+    assert!(e[1] - e[2] > floor && e[1] - e[2] < 0.01 * (e[0] - e[1]) && e[2] - settled <= floor, "{e:?}");
+    for tol in [1e-3, 1e-5, 1e-7] {
+        let t = hooi(Source::Data(&d), &svd, &ranks, &HooiOptions { max_iter: 30, tol }).unwrap();
+        assert_eq!(t.errors, e[..=t.iterations], "tol {tol}: the sweeps are not the same");
+        assert!(t.error_sq - settled <= (tol * t.error_sq).max(floor), "tol {tol}: stopped early: {e:?}");
+        assert_eq!(t.iterations, 2, "tol {tol}: {:?}", t.errors);
     }
 }
 

@@ -23,7 +23,7 @@ pub struct FitOptions {
     pub ranks: Ranks,
     /// At most this many HOOI sweeps.
     pub max_iter: usize,
-    /// HOOI stops when the relative change of the error falls below this.
+    /// HOOI stops when the error is within this fraction of its converged value ([`crate::hooi::converged`]).
     pub tol: f64,
 }
 

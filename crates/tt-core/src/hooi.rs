@@ -14,13 +14,41 @@ use crate::tuning::Tuning;
 /// fluctuation measured between sweeps at convergence), so HOOI treats them as converged.
 pub const ROUNDING_FLOOR: f64 = 2e-8;
 
+/// Largest ratio of two successive error decreases under which [`converged`] extrapolates the decreases to come.
+pub const FAST_RATIO: f64 = 0.1;
+
+/// Whether HOOI has converged, given `errors`: ‖D − D̂‖² of the truncated N-mode SVD, then after each sweep.
+///
+/// The error is within `tol` of its converged value (`tol` relative to the previous error, at least `floor`) when
+/// the last sweep changed it by no more than that, or when the decreases collapse: the last two decreases Δ_{k−1},
+/// Δ_k shrink by ρ = Δ_k / Δ_{k−1} ≤ [`FAST_RATIO`], and the decrease still to come if they keep shrinking
+/// geometrically, Δ_k·ρ / (1 − ρ) (ALS converges linearly), is no more than that. The second test saves the sweep
+/// that would only confirm a fast convergence. False when `tol` is 0 or fewer than two errors are known.
+pub fn converged(errors: &[f64], tol: f64, floor: f64) -> bool {
+    let &[.., prev, err] = errors else { return false };
+    if tol <= 0.0 {
+        return false;
+    }
+    let limit = (tol * prev).max(floor);
+    let last = prev - err;
+    if last.abs() <= limit {
+        return true;
+    }
+    // The decrease before the last one, when there was one.
+    let Some(&before) = errors.len().checked_sub(3).and_then(|i| errors.get(i)) else { return false };
+    let earlier = before - prev;
+    let rho = last / earlier;
+    last > 0.0 && earlier > 0.0 && rho <= FAST_RATIO && last * rho / (1.0 - rho) <= limit
+}
+
 /// Stopping rule of the ALS iterations.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct HooiOptions {
     /// At most this many sweeps over the truncated modes.
     pub max_iter: usize,
-    /// Stop when the relative change of the error ‖D − D̂‖² between sweeps falls below this (or below the
-    /// rounding floor [`ROUNDING_FLOOR`] of ‖D‖²). Zero disables early stopping: exactly `max_iter` sweeps run.
+    /// Stop when the error ‖D − D̂‖² is within this fraction of its converged value, as [`converged`] judges it
+    /// (or within the rounding floor [`ROUNDING_FLOOR`] of ‖D‖²). Zero disables early stopping: exactly
+    /// `max_iter` sweeps run.
     pub tol: f64,
 }
 
@@ -191,14 +219,10 @@ pub fn hooi_tuned(
             break;
         }
         iterations = it + 1;
-        let err = (norm_sq - core).max(0.0);
-        let prev = *errors.last().unwrap_or(&err);
-        errors.push(err);
-        // Converged when the change is below `tol` relative to the error, or below the rounding floor of the f32
-        // Gram accumulation (about 1e-8 of ‖D‖², measured), under which changes are noise, not progress.
-        // `tol = 0` runs exactly `max_iter` sweeps.
-        let floor = if opts.tol > 0.0 { ROUNDING_FLOOR * norm_sq } else { 0.0 };
-        if iterations >= opts.max_iter || (opts.tol > 0.0 && (prev - err).abs() <= (opts.tol * prev).max(floor)) {
+        errors.push((norm_sq - core).max(0.0));
+        // Changes under the rounding floor of the f32 Gram accumulation (about 1e-8 of ‖D‖², measured) are noise,
+        // not progress. `tol = 0` runs exactly `max_iter` sweeps.
+        if iterations >= opts.max_iter || converged(&errors, opts.tol, ROUNDING_FLOOR * norm_sq) {
             break;
         }
     }
@@ -214,6 +238,30 @@ mod tests {
     use super::*;
     use crate::hosvd::nmode_svd;
     use crate::tensor::DataTensor;
+
+    #[test]
+    fn convergence_is_a_small_last_change_or_collapsing_decreases() {
+        // A last change within tol (relative to the error before it) or within the floor; an increase counts too.
+        assert!(converged(&[10.0, 9.99999], 1e-5, 0.0));
+        assert!(!converged(&[10.0, 9.99], 1e-5, 0.0));
+        assert!(converged(&[10.0, 9.99], 1e-5, 0.02));
+        assert!(converged(&[10.0, 9.0, 9.000001], 1e-5, 0.0));
+        assert!(!converged(&[10.0, 9.0, 9.5], 1e-5, 0.0));
+        // Decreases of 90 then 1 (ρ = 1/90): about 1/89 = 0.011236 still to come. Within tol·9·10 = limit only when
+        // the limit is above that, not when it is between Δ·ρ = 0.011111 and Δ·ρ/(1 − ρ).
+        assert!(converged(&[100.0, 10.0, 9.0], 1.13e-3, 0.0));
+        assert!(!converged(&[100.0, 10.0, 9.0], 1.12e-3, 0.0));
+        // The Bonn JPEG folder at 27 × 61: the second sweep's decrease is 0.36 % of the first's.
+        assert!(converged(&[2_572_621.887_811, 2_569_280.403_855, 2_569_268.470_605], 1e-6, 6.1));
+        // Decreases of 40 then 10 (ρ = 1/4) leave about 3.3 to come, within a limit of 6, but ρ is too large to
+        // trust the extrapolation: only a last change within the limit stops.
+        assert!(!converged(&[100.0, 60.0, 50.0], 0.1, 0.0));
+        assert!(converged(&[100.0, 60.0, 55.0], 0.1, 0.0));
+        // No stop with tol 0 or before two errors are known.
+        assert!(!converged(&[10.0, 10.0], 0.0, 1.0));
+        assert!(!converged(&[10.0], 1.0, 1.0));
+        assert!(!converged(&[], 1.0, 1.0));
+    }
 
     #[test]
     fn the_complement_step_gives_the_direct_steps_result() {

@@ -34,8 +34,9 @@ pub struct ModelOptions {
     /// At most this many HOOI (ALS) sweeps.
     #[arg(long, default_value_t = 25)]
     pub max_iter: usize,
-    /// HOOI stops when the relative change of the error falls below this (or below the f32 rounding floor of the
-    /// Gram matrices); 0 runs exactly --max-iter sweeps.
+    /// HOOI stops when the error is within this fraction of its converged value: the last sweep changed it by
+    /// less, or the sweeps' decreases shrink fast enough that the rest is less (or below the f32 rounding floor of
+    /// the Gram matrices); 0 runs exactly --max-iter sweeps.
     #[arg(long, default_value_t = 1e-6)]
     pub tol: f64,
     /// Store the basis in half precision (half the size, faster renders).
