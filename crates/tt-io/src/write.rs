@@ -94,6 +94,61 @@ where
     result
 }
 
+/// Disk writes started while a large file is still being written: a helper thread syncs the file's data
+/// (`fdatasync` on a second handle) each time [`Writeback::STEP`] more bytes have been handed to the kernel, so the
+/// disk takes the file while the rest of it is computed and written, and the writer's final sync waits for the
+/// last step only. The model writer uses it; errors of the helper's syncs come back from [`Writeback::finish`].
+pub(crate) struct Writeback {
+    pending: u64,
+    tx: Option<std::sync::mpsc::SyncSender<()>>,
+    thread: Option<std::thread::JoinHandle<std::io::Result<()>>>,
+}
+
+impl Writeback {
+    /// Bytes written between two syncs.
+    pub(crate) const STEP: u64 = 64 << 20;
+
+    /// A helper for `file`; `None` where the handle cannot be cloned or the thread cannot start (the writer then
+    /// syncs everything at the end, as without one).
+    pub(crate) fn start(file: &File) -> Option<Self> {
+        let handle = file.try_clone().ok()?;
+        // One pending request at most: a step that finds the helper busy is folded into its next sync.
+        let (tx, rx) = std::sync::mpsc::sync_channel::<()>(1);
+        let thread = std::thread::Builder::new()
+            .name("tt-writeback".into())
+            .spawn(move || rx.iter().try_for_each(|()| handle.sync_data()))
+            .ok()?;
+        Some(Self { pending: 0, tx: Some(tx), thread: Some(thread) })
+    }
+
+    /// Counts `n` more bytes handed to the kernel; past a step, asks the helper for a sync.
+    pub(crate) fn wrote(&mut self, n: usize) {
+        self.pending += n as u64;
+        if self.pending >= Self::STEP && self.tx.as_ref().is_some_and(|tx| tx.try_send(()).is_ok()) {
+            self.pending = 0;
+        }
+    }
+
+    /// Waits for the helper's last sync and stops it; its first error, if any.
+    pub(crate) fn finish(mut self) -> std::io::Result<()> {
+        self.stop()
+    }
+
+    fn stop(&mut self) -> std::io::Result<()> {
+        drop(self.tx.take());
+        match self.thread.take() {
+            Some(t) => t.join().unwrap_or_else(|_| Err(std::io::Error::other("the writeback thread panicked"))),
+            None => Ok(()),
+        }
+    }
+}
+
+impl Drop for Writeback {
+    fn drop(&mut self) {
+        let _ = self.stop();
+    }
+}
+
 /// A fresh temporary path for writing `path` atomically: `.<name>.tmp-<pid>-<counter>` in `path`'s folder, which
 /// must exist (stale temporaries of the same name are removed first, see [`remove_stale_temporaries`]). For
 /// writers that cannot use [`write_atomic`]'s closure (the model writer, which seeks back to its header); they
@@ -414,6 +469,28 @@ mod tests {
 
     fn leftovers(dir: &Path) -> Vec<String> {
         std::fs::read_dir(dir).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect()
+    }
+
+    #[test]
+    fn writeback_syncs_each_step_and_reports_a_failed_sync() {
+        // A regular file: a step's worth of writes asks for a sync, which succeeds.
+        let t = tempfile::tempdir().unwrap();
+        let mut f = File::create(t.path().join("f")).unwrap();
+        let mut wb = Writeback::start(&f).expect("a writeback helper");
+        f.write_all(&[7u8; 4096]).unwrap();
+        wb.wrote(Writeback::STEP as usize);
+        assert_eq!(wb.pending, 0, "the step did not ask for a sync");
+        wb.wrote(1);
+        assert_eq!(wb.pending, 1);
+        wb.finish().unwrap();
+        // A device that cannot sync (fdatasync on /dev/null is EINVAL): the helper's error comes back at the end.
+        #[cfg(target_os = "linux")]
+        {
+            let null = File::options().write(true).open("/dev/null").unwrap();
+            let mut wb = Writeback::start(&null).expect("a writeback helper");
+            wb.wrote(Writeback::STEP as usize);
+            assert!(wb.finish().is_err(), "a failed sync was not reported");
+        }
     }
 
     #[test]

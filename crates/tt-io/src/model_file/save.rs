@@ -145,12 +145,14 @@ struct Entry {
 ///
 /// The chunk hashes of the checksum (1 MiB chunks of the basis bytes, see [`super::spec`]) and the finiteness
 /// scan run on each piece as it is written, carrying a partial chunk to the next piece; so the basis is never
-/// held. Dropping the writer before `finish` (an error part-way) removes the temporary file: nothing is left at
-/// the output or beside it.
+/// held. A helper thread syncs the data written so far every 64 MiB, so the disk writes overlap the computing and
+/// writing of the rest and `finish` waits for the last step only. Dropping the writer before `finish` (an error
+/// part-way) removes the temporary file: nothing is left at the output or beside it.
 pub struct ModelWriter {
     path: PathBuf,
     tmp: PathBuf,
     file: Option<BufWriter<File>>,
+    writeback: Option<crate::write::Writeback>,
     entries: Vec<Entry>,
     digests: Vec<Digest>,
     meta: BTreeMap<String, String>,
@@ -285,10 +287,12 @@ impl ModelWriter {
         let tmp = crate::write::temporary_path(path)
             .map_err(|source| ModelFileError::Write { path: path.to_path_buf(), source })?;
         let file = File::create(&tmp).map_err(|e| write_err(path, "creating the temporary file", e))?;
+        let writeback = crate::write::Writeback::start(&file);
         let mut w = Self {
             path: path.to_path_buf(),
             tmp,
             file: Some(BufWriter::with_capacity(1 << 20, file)),
+            writeback,
             entries,
             digests,
             meta: kv,
@@ -408,6 +412,9 @@ impl ModelWriter {
         let mut file = w.into_inner().map_err(|e| write_err(&path, "flushing", e.into_error()))?;
         file.seek(SeekFrom::Start(8)).map_err(|e| write_err(&path, "seeking to the header", e))?;
         file.write_all(h.as_bytes()).map_err(|e| write_err(&path, "writing the header", e))?;
+        if let Some(wb) = self.writeback.take() {
+            wb.finish().map_err(|e| write_err(&path, "syncing", e))?;
+        }
         file.sync_all().map_err(|e| write_err(&path, "syncing", e))?;
         drop(file);
         std::fs::rename(&self.tmp, &path).map_err(|e| write_err(&path, "renaming the temporary file", e))?;
@@ -419,7 +426,13 @@ impl ModelWriter {
     fn put(&mut self, bytes: &[u8]) -> Result<(), ModelFileError> {
         let path = &self.path;
         match self.file.as_mut() {
-            Some(f) => f.write_all(bytes).map_err(|e| write_err(path, "writing", e)),
+            Some(f) => {
+                f.write_all(bytes).map_err(|e| write_err(path, "writing", e))?;
+                if let Some(wb) = &mut self.writeback {
+                    wb.wrote(bytes.len());
+                }
+                Ok(())
+            }
             None => Err(ModelFileError::Invalid { path: path.clone(), detail: "the writer was closed".into() }),
         }
     }
@@ -428,6 +441,7 @@ impl ModelWriter {
 impl Drop for ModelWriter {
     fn drop(&mut self) {
         if !self.tmp.as_os_str().is_empty() {
+            drop(self.writeback.take());
             drop(self.file.take());
             let _ = std::fs::remove_file(&self.tmp);
         }
