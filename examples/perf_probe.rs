@@ -19,6 +19,9 @@
 //! perf_probe load DIR...       `tt_io::dataset::load` of each folder, $TT_REPS (default 5) rounds alternating
 //!                               between them: the median and fastest wall times of each, and their ratios to the
 //!                               first folder's
+//! perf_probe cacheread T CHUNK  parallel block reads of a T-texel 81 × 81 8-bit code cache in CHUNK-texel blocks
+//!                               ($TT_CACHE_DIR), $TT_REPS (default 6) rounds; with $TT_AB = bytes, alternating
+//!                               with that many bytes per read run instead of the default
 //! perf_probe touch MB PAUSE_MS  backing fresh MB-sized mappings (2 threads): huge or 4 KiB pages, written or
 //!                               populated, each after a pause of PAUSE_MS (the basis's fresh-memory cost)
 //! ```
@@ -391,6 +394,59 @@ fn main() {
                 tp / t32,
                 t32 / t16
             );
+        }
+        Some("cacheread") => {
+            use rayon::prelude::*;
+            use tt_core::source::TexelBlocks;
+            let (t, chunk) = (num(1).unwrap_or(24576), num(2).unwrap_or(304));
+            let f_n = 81 * 81;
+            let codes: Vec<u8> = (0..t * f_n).map(|i| (i.wrapping_mul(2654435761) >> 13) as u8).collect();
+            let dir = std::env::var("TT_CACHE_DIR").unwrap_or(".".into());
+            let mut cache = tt_io::dataset::cache::TexelCache::from_codes(
+                std::path::Path::new(&dir),
+                &codes,
+                t,
+                [81, 81],
+                16,
+                false,
+            )
+            .expect("cache");
+            let b_run: Option<usize> = std::env::var("TT_AB").ok().and_then(|s| s.parse().ok());
+            let chunks: Vec<(usize, usize)> = (0..t).step_by(chunk).map(|t0| (t0, (t0 + chunk).min(t))).collect();
+            let pass = |cache: &tt_io::dataset::cache::TexelCache| {
+                let st = Instant::now();
+                let s: f64 = chunks
+                    .par_iter()
+                    .map_init(Vec::new, |out: &mut Vec<f32>, &(t0, t1)| {
+                        out.resize(f_n * (t1 - t0), 0.0);
+                        cache.read_block(t0, t1, out).expect("read");
+                        f64::from(out[out.len() / 2])
+                    })
+                    .sum();
+                std::hint::black_box(s);
+                st.elapsed().as_secs_f64()
+            };
+            let (mut a, mut b) = (Vec::new(), Vec::new());
+            for _ in 0..reps(6) {
+                cache.set_read_run_bytes(None);
+                a.push(pass(&cache));
+                if let Some(r) = b_run {
+                    cache.set_read_run_bytes(Some(r));
+                    b.push(pass(&cache));
+                }
+            }
+            let gb = (t * f_n * 4) as f64 / 1e9;
+            let med = |v: &mut Vec<f64>| {
+                v.sort_by(f64::total_cmp);
+                v[v.len() / 2]
+            };
+            let ma = med(&mut a);
+            print!("cache read {t} texels in chunks of {chunk}: default {ma:.3} s ({:.2} GB/s of f32)", gb / ma);
+            if !b.is_empty() {
+                let mb = med(&mut b);
+                print!(", runs of {} B {mb:.3} s ({:.2} GB/s), {:.2}x", b_run.unwrap_or(0), gb / mb, ma / mb);
+            }
+            println!();
         }
         Some("touch") => {
             // What a fit's fresh basis costs before any arithmetic: fresh anonymous mappings with huge or 4 KiB pages,

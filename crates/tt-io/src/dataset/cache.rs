@@ -47,8 +47,10 @@ pub const DEFAULT_BLOCK: usize = 16;
 /// both stay in the last-level cache instead of going through memory twice.
 pub const CHUNK_FLOATS: usize = 2 << 20;
 
-/// Bytes read per `pread` when a block read spans many slabs (the per-thread read buffer).
-pub const READ_CHUNK_BYTES: usize = 256 << 10;
+/// Bytes read per `pread` when a block read spans many slabs (the per-thread read buffer): at most 16 MiB, so
+/// that every block of the fit's chunks ([`CHUNK_FLOATS`] of f32) is read whole and each image's row of the
+/// block is converted in one sweep across its slabs, rather than one sweep over the block per run of slabs.
+pub const READ_CHUNK_BYTES: usize = 16 << 20;
 
 static CACHE_COUNTER: AtomicU64 = AtomicU64::new(0);
 
@@ -156,6 +158,8 @@ pub struct TexelCache {
     dims: [usize; 2],
     block: usize,
     stored: Stored,
+    /// Bytes per `pread` of a block read ([`READ_CHUNK_BYTES`] unless a probe sets it).
+    run_bytes: usize,
     /// Whether the file still has a name to remove on drop (it was not unlinked at creation).
     named: bool,
 }
@@ -173,7 +177,8 @@ impl TexelCache {
             .open(&path)
             .map_err(io(&path, "creating the file"))?;
         // From here on a failure drops `cache`, which removes the file if it still has a name.
-        let mut cache = Self { file, path, texels, dims, block: block.max(1), stored, named: true };
+        let mut cache =
+            Self { file, path, texels, dims, block: block.max(1), stored, run_bytes: READ_CHUNK_BYTES, named: true };
         if cfg!(unix) && std::fs::remove_file(&cache.path).is_ok() {
             cache.named = false;
         }
@@ -217,6 +222,12 @@ impl TexelCache {
         }
         cache.write_group(0, dims[0] * dims[1], codes)?;
         Ok(cache)
+    }
+
+    /// Sets the bytes per `pread` of a block read (`None`: [`READ_CHUNK_BYTES`]), for probes.
+    #[doc(hidden)]
+    pub fn set_read_run_bytes(&mut self, bytes: Option<usize>) {
+        self.run_bytes = bytes.unwrap_or(READ_CHUNK_BYTES).max(1);
     }
 
     /// The file's path (already unlinked on Unix: it names where the data lives, not a file to open).
@@ -303,7 +314,7 @@ impl TexelBlocks for TexelCache {
         // Runs of whole slabs, each read with one pread, then converted row by row into `out`.
         let s = self.stored.bytes();
         let (b_first, b_end) = (t0 / self.block, t1.div_ceil(self.block));
-        let per_run = (READ_CHUNK_BYTES / (s * f_n * self.block)).max(1);
+        let per_run = (self.run_bytes / (s * f_n * self.block)).max(1);
         READ_BUF.with_borrow_mut(|buf| {
             let mut b = b_first;
             while b < b_end {
@@ -491,14 +502,20 @@ mod tests {
     fn blocks_read_back_factor_major_at_any_alignment() {
         let t = tempfile::tempdir().unwrap();
         // 53 texels in blocks of 16 (a short last block), 3 × 4 images written in uneven groups of 5.
-        let cache = filled(t.path(), 53, [3, 4], 16, 5);
-        for (t0, t1) in [(0, 53), (0, 16), (16, 48), (48, 53), (5, 37), (17, 18), (52, 53), (7, 7)] {
-            let n = t1 - t0;
-            let mut out = vec![-1f32; 12 * n];
-            cache.read_block(t0, t1, &mut out).unwrap();
-            for f in 0..12 {
-                for tt in t0..t1 {
-                    assert_eq!(out[f * n + tt - t0], (1000 * f + tt) as f32, "block {t0}..{t1}, f {f}, t {tt}");
+        let mut cache = filled(t.path(), 53, [3, 4], 16, 5);
+        // Each block read whole, then in runs of one and of two slabs (a slab is 12 · 16 · 4 bytes here), so that
+        // reads span several runs with a short last one.
+        for run in [None, Some(1), Some(2 * 12 * 16 * 4)] {
+            cache.set_read_run_bytes(run);
+            for (t0, t1) in [(0, 53), (0, 16), (16, 48), (48, 53), (5, 37), (17, 18), (52, 53), (7, 7)] {
+                let n = t1 - t0;
+                let mut out = vec![-1f32; 12 * n];
+                cache.read_block(t0, t1, &mut out).unwrap();
+                for f in 0..12 {
+                    for tt in t0..t1 {
+                        let got = out[f * n + tt - t0];
+                        assert_eq!(got, (1000 * f + tt) as f32, "runs {run:?}, block {t0}..{t1}, f {f}, t {tt}");
+                    }
                 }
             }
         }
