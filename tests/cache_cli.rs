@@ -1,7 +1,8 @@
 //! The streamed fit of an image folder over the memory budget (issue 17): the folder is decoded once into a
 //! texel-blocked cache on disk and the fit reads it block by block. Checked against the in-memory fit of the same
-//! folder (same rel. error to 1e-6, same mode matrices to 1e-5), the cache gone after a fit and after a failed
-//! one, and a folder over the cache disk's free space refused before any image is decoded.
+//! folder (the same rel. error to 1e-12 and mode matrices to 1e-10: both cut their f32 sums at the same texels),
+//! the cache gone after a fit and after a failed one, and a folder over the cache disk's free space refused before
+//! any image is decoded.
 
 mod common;
 
@@ -63,7 +64,9 @@ fn the_streamed_fit_gives_the_in_memory_model_and_leaves_no_cache() {
 
     let (m, st) = (load_model(&mem).unwrap().model, load_model(&streamed).unwrap().model);
     let (e, es) = (m.stats.rel_error(), st.stats.rel_error());
-    assert!((e - es).abs() <= 1e-6 * e, "rel. error in memory {e} vs streamed {es}");
+    // The streamed passes cut their f32 sums at the in-memory passes' texels (tt_core::gram), so the two fits
+    // agree to f64 rounding (the issue asks 1e-6 and 1e-5).
+    assert!((e - es).abs() <= 1e-12 * e, "rel. error in memory {e} vs streamed {es}");
     assert!(m.stats.iterations >= 1);
     for (a, b) in m.modes.iter().zip(&st.modes) {
         assert_eq!((&a.name, a.u.shape()), (&b.name, b.u.shape()));
@@ -71,7 +74,7 @@ fn the_streamed_fit_gives_the_in_memory_model_and_leaves_no_cache() {
             // Columns are determined up to sign.
             let sign = if a.u.column(j).dot(&b.u.column(j)) < 0.0 { -1.0 } else { 1.0 };
             let d = (a.u.column(j) - b.u.column(j) * sign).amax();
-            assert!(d <= 1e-5, "mode {} column {j} differs by {d}", a.name);
+            assert!(d <= 1e-10, "mode {} column {j} differs by {d}", a.name);
         }
     }
 
@@ -80,7 +83,7 @@ fn the_streamed_fit_gives_the_in_memory_model_and_leaves_no_cache() {
     a.extend(ranks);
     let j = ok(&a);
     assert!(j.contains("\"data_path\":\"streamed from an on-disk cache"), "{j}");
-    assert!((json_num(&j, "rel_error") - e).abs() <= 1e-6 * e);
+    assert!((json_num(&j, "rel_error") - e).abs() <= 1e-9 * e);
 }
 
 /// Truncates an image after its first bytes, so that its header reads and its pixels do not.

@@ -24,12 +24,16 @@ const GROUP_TEXELS: usize = 4096;
 /// The fewest groups a pass is split into when it has that many chunks (see [`GROUP_TEXELS`]).
 const MIN_GROUPS: usize = 16;
 
-/// Floats of scratch per thread in a chunk of a projected pass, and of a streamed source's Gram pass, unless the
-/// producer asks for another size ([`crate::source::TexelBlocks::chunk_floats`]).
-const CHUNK_SCRATCH_FLOATS: usize = 4 << 20;
+/// Floats of scratch per thread (8 MiB) that a chunk of a projected pass is sized to, as a streamed block and its
+/// projections need it, over the data tensor and over every streamed source without a size of its own
+/// ([`crate::source::TexelBlocks::chunk_floats`]); a streamed Gram pass's chunks start from it too.
+const CHUNK_SCRATCH_FLOATS: usize = 2 << 20;
 
-/// Texels per chunk of a Gram pass over the data tensor with no projection (no per-texel scratch: pieces are
-/// packed as they are read).
+/// Floats of scratch per thread in a chunk of a pass over a model's basis (compression).
+const BASIS_CHUNK_FLOATS: usize = 4 << 20;
+
+/// Texels per chunk of a Gram pass over the data tensor with no projection, at most (no per-texel scratch: pieces
+/// are packed as they are read).
 const IN_MEMORY_GRAM_CHUNK: usize = 4096;
 
 /// A mode matrix to project a mode with before taking Grams: `Ûᵀ` as f32, `R × I`.
@@ -187,21 +191,30 @@ pub(crate) fn stream_grams(
     }
     // A strided view with projections is packed one unfolding part at a time (see `project`), not copied whole.
     let pack_parts = tuning.hooi_pack_parts && matches!(src, Source::Data(_)) && !proj.is_empty();
-    let mut spt = scratch_per_texel(&src, proj);
-    if pack_parts {
-        spt -= dims.iter().product::<usize>();
-    }
+    let spt = scratch_per_texel(&src, proj);
+    // Texel pieces small enough to stay in L2 while every mode's Gram reads them (the data is read from memory
+    // once, not once per mode); each piece's Gram is one f32 sum.
+    let rows: usize = pdims.iter().product();
+    let piece = gram_piece(rows, tuning);
+    // The data tensor and a streamed producer without a chunk size of its own are cut so that their f32 sums
+    // cover the same texels, and a folder streamed from its cache gives the in-memory Grams bit for bit: a Gram
+    // pass's chunks are whole pieces (so every piece starts at a multiple of the piece), a projected pass's chunk
+    // (one f32 sum each where the piece is larger) is sized as a streamed block and its projections need it.
+    let whole_pieces = |c: usize| (c / piece).max(1) * piece;
+    let own = match src {
+        Source::Blocks(b) => b.chunk_floats(),
+        Source::Data(_) | Source::Basis(_) => None,
+    };
     let chunk = match (tuning.hooi_chunk, tuning.gram_chunk) {
         (Some(c), _) if !proj.is_empty() => c.max(16),
         (_, Some(c)) if proj.is_empty() => c.max(1),
-        _ if spt == 0 => IN_MEMORY_GRAM_CHUNK,
-        _ => {
-            let floats = match src {
-                Source::Blocks(b) => b.chunk_floats(),
-                Source::Data(_) | Source::Basis(_) => None,
-            };
-            block::chunk_size(spt, floats.unwrap_or(CHUNK_SCRATCH_FLOATS))
-        }
+        _ => match (src, own) {
+            (_, Some(floats)) => block::chunk_size(spt, floats),
+            (Source::Basis(_), None) => block::chunk_size(spt, BASIS_CHUNK_FLOATS),
+            _ if !proj.is_empty() => block::chunk_size(spt, CHUNK_SCRATCH_FLOATS),
+            (Source::Data(_), None) => whole_pieces(IN_MEMORY_GRAM_CHUNK),
+            (Source::Blocks(_), None) => whole_pieces(block::chunk_size(spt, CHUNK_SCRATCH_FLOATS)),
+        },
     };
     let chunks = block::chunks(src.texels(), chunk);
     // At most GROUP_TEXELS per group, and at least MIN_GROUPS groups where there are chunks enough, so that small
@@ -219,18 +232,18 @@ pub(crate) fn stream_grams(
                     src.with_block(t0, t1, |b| {
                         let projected = project(b, proj, bufs, pack_parts.then_some(&mut *proj_buf));
                         let b = projected.map_or(b, |p| p.as_ref());
-                        // Texel pieces small enough to stay in L2 while every mode's Gram reads them (the data is
-                        // read from memory once, not once per mode).
-                        let rows: usize = pdims.iter().product();
-                        let piece = gram_piece(rows, tuning);
                         // Pieces are copied into a contiguous buffer when they fit in L2: the data tensor's row
                         // stride (T floats) is often a multiple of the L2 way size, so the rows of a strided piece
                         // would all compete for the same cache sets. Larger blocks are packed one unfolding part at
                         // a time instead.
+                        // In a Gram pass a piece shorter than a whole one (the data's last) is copied too, whatever
+                        // its layout: a contiguous block's unfolding parts would merge across the trailing modes
+                        // and cut its f32 sums elsewhere than the data tensor's strided parts, one per index.
                         let whole = rows * piece * 4 <= PACK_BYTES;
                         for k0 in (0..b.cols).step_by(piece) {
                             let sub = BlockRef { data: &b.data[k0..], cols: piece.min(b.cols - k0), ..b };
-                            let sub = if whole { block::pack(&sub, packed) } else { sub };
+                            let short = proj.is_empty() && sub.cols < piece;
+                            let sub = if whole || short { block::pack(&sub, packed) } else { sub };
                             for (acc, &n) in accs.iter_mut().zip(modes) {
                                 block::gram_acc(&sub, n, acc, scratch, part_buf, !whole);
                             }
@@ -433,8 +446,8 @@ mod tests {
         }
     }
 
-    /// The data tensor as a block producer asking for `floats` of scratch per chunk.
-    struct Copied<'a>(&'a crate::tensor::DataTensor, usize);
+    /// The data tensor as a block producer asking for `floats` of scratch per chunk (`None`: no size of its own).
+    struct Copied<'a>(&'a crate::tensor::DataTensor, Option<usize>);
 
     impl crate::source::TexelBlocks for Copied<'_> {
         fn texels(&self) -> usize {
@@ -444,7 +457,7 @@ mod tests {
             self.0.factor_dims()
         }
         fn chunk_floats(&self) -> Option<usize> {
-            Some(self.1)
+            self.1
         }
         fn read_block(&self, t0: usize, t1: usize, out: &mut [f32]) -> Result<()> {
             for (f, row) in out.chunks_exact_mut(t1 - t0).enumerate() {
@@ -477,7 +490,7 @@ mod tests {
             }
             g
         };
-        let blocks = Copied(&d, 12 * 16);
+        let blocks = Copied(&d, Some(12 * 16));
         let src = crate::source::BlockSource::new(&blocks);
         let tuned = Tuning { gram_chunk: Some(16), ..Tuning::default() };
         for (name, got) in
@@ -487,6 +500,42 @@ mod tests {
                 let w = want(n);
                 let rel = (g - &w).norm() / w.norm();
                 assert!(rel < 1e-6, "{name}, mode {n}: relative error {rel}");
+            }
+        }
+    }
+
+    #[test]
+    fn a_streamed_source_without_a_chunk_size_gives_the_in_memory_grams() {
+        // 5000 texels under 45 × 45 images (2025 rows: pieces of 1024 texels, summed part by part, as at the Bonn
+        // shape) at ranks 15 × 34, and under 21 × 37 (777 rows: pieces of 576, copied whole) at 11 × 27. In memory
+        // the Gram pass takes chunks of up to 4096 texels, a streamed source blocks of whole pieces, the last piece
+        // short in both; both projected steps (the complement step onto the discarded views, the view step onto
+        // the kept lights) take chunks sized alike. Every f32 sum then covers the same texels in the same order,
+        // so the Grams agree to f64 rounding (here bit for bit). Before, the streamed chunks (2064 texels at 45 × 45) and the in-memory projected
+        // ones (6208) were sized by other rules, and the short last piece merged its parts only when streamed:
+        // 1e-9 apart.
+        for (dims, ranks) in [([45usize, 45], [15usize, 34]), ([21, 37], [11, 27])] {
+            let t = 5000;
+            let d = crate::tensor::DataTensor::from_fn(t, &dims, |tt, i| {
+                let z = ((tt * 131 + i[0] * 37 + i[1] * 11) * 7919 % 997) as f32;
+                1.0 + z / 997.0 + 0.25 * ((i[0] as f32) * 0.3).sin() * ((tt as f32) * 0.01).cos()
+            })
+            .unwrap();
+            let blocks = Copied(&d, None);
+            let streamed = crate::source::BlockSource::new(&blocks);
+            let equal = |a: &DMatrix<f64>, b: &DMatrix<f64>, what: &str| {
+                let rel = (a - b).norm() / b.norm();
+                assert!(rel <= 1e-14, "{dims:?}, {what}: the streamed Gram is {rel:e} from the in-memory one");
+            };
+            for (n, (a, b)) in grams(Source::Blocks(&streamed)).iter().zip(&grams(Source::Data(&d))).enumerate() {
+                equal(a, b, &format!("Gram pass, mode {n}"));
+            }
+            let bar = orthonormal(dims[1], dims[1] - ranks[1], 3);
+            let u_illum = orthonormal(dims[0], ranks[0], 5);
+            for (n, u) in [(0, [None, Some(&bar)]), (1, [Some(&u_illum), None])] {
+                let a = projected_gram(Source::Blocks(&streamed), n, &u).unwrap();
+                let b = projected_gram(Source::Data(&d), n, &u).unwrap();
+                equal(&a, &b, &format!("projected Gram of mode {n}"));
             }
         }
     }

@@ -27,9 +27,10 @@ pub trait TexelBlocks: Sync {
     fn read_block(&self, t0: usize, t1: usize, out: &mut [f32]) -> Result<()>;
 
     /// The floats of scratch per thread (the block and its projections) that a Gram pass's chunks should be sized
-    /// to, where the producer has a preference; `None` takes the in-memory passes' budget. A producer that copies
-    /// stored values prefers small blocks, which stay in the cache between its write and the pass's read; one
-    /// whose every block costs a fixed read (a `.btf` file's whole U matrix) prefers large ones.
+    /// to, where the producer has a preference (one whose every block costs a fixed read, a `.btf` file's whole U
+    /// matrix, prefers large blocks). `None`, the default, cuts the chunks as the in-memory data tensor's passes
+    /// cut theirs, so that every f32 sum covers the same texels and the Grams equal the in-memory ones bit for bit:
+    /// a folder's on-disk cache asks for that.
     fn chunk_floats(&self) -> Option<usize> {
         None
     }

@@ -299,6 +299,11 @@ impl TexelBlocks for BtfFile {
         self.decode_block(t0, t1, out)
             .map_err(|e| TtError::Read { what: self.path.display().to_string(), detail: e.to_string() })
     }
+
+    /// 16 MiB of scratch per thread: every block's decode reads the file's whole U matrix, so blocks are kept large.
+    fn chunk_floats(&self) -> Option<usize> {
+        Some(4 << 20)
+    }
 }
 
 #[allow(unsafe_code)] // memmap2's `Mmap::map` is unsafe: the map is only sound while the file is not modified

@@ -42,14 +42,10 @@ pub const CACHE_NAME: &str = "tt-cache";
 /// every block read covers whole slabs and nothing is read twice.
 pub const DEFAULT_BLOCK: usize = 16;
 
-/// Floats of scratch per thread that the fit's Gram passes size their chunks to when reading the cache
-/// ([`TexelBlocks::chunk_floats`]): each block is converted just before the pass reads it, and at 8 MiB per thread
-/// both stay in the last-level cache instead of going through memory twice.
-pub const CHUNK_FLOATS: usize = 2 << 20;
-
 /// Bytes read per `pread` when a block read spans many slabs (the per-thread read buffer): at most 16 MiB, so
-/// that every block of the fit's chunks ([`CHUNK_FLOATS`] of f32) is read whole and each image's row of the
-/// block is converted in one sweep across its slabs, rather than one sweep over the block per run of slabs.
+/// that a block of the fit's chunks (8 MiB of f32 and its projections in a projected pass, about a Gram piece of
+/// every image in a Gram pass) is read whole and each image's row of the block is converted in one sweep across
+/// its slabs, rather than one sweep over the block per run of slabs.
 pub const READ_CHUNK_BYTES: usize = 16 << 20;
 
 static CACHE_COUNTER: AtomicU64 = AtomicU64::new(0);
@@ -294,10 +290,6 @@ impl TexelBlocks for TexelCache {
 
     fn factor_dims(&self) -> &[usize] {
         &self.dims
-    }
-
-    fn chunk_floats(&self) -> Option<usize> {
-        Some(CHUNK_FLOATS)
     }
 
     fn read_block(&self, t0: usize, t1: usize, out: &mut [f32]) -> tt_core::Result<()> {
