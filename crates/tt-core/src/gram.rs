@@ -511,9 +511,9 @@ mod tests {
         // the Gram pass takes chunks of up to 4096 texels, a streamed source blocks of whole pieces, the last piece
         // short in both; both projected steps (the complement step onto the discarded views, the view step onto
         // the kept lights) take chunks sized alike. Every f32 sum then covers the same texels in the same order,
-        // so the Grams agree to f64 rounding (here bit for bit). Before, the streamed chunks (2064 texels at 45 × 45) and the in-memory projected
-        // ones (6208) were sized by other rules, and the short last piece merged its parts only when streamed:
-        // 1e-9 apart.
+        // so the Grams agree to f64 rounding (here bit for bit). Before, the streamed chunks (2064 texels at
+        // 45 × 45) and the in-memory projected ones (6208) were sized by other rules, and the short last piece
+        // merged its parts only when streamed: 1e-9 apart.
         for (dims, ranks) in [([45usize, 45], [15usize, 34]), ([21, 37], [11, 27])] {
             let t = 5000;
             let d = crate::tensor::DataTensor::from_fn(t, &dims, |tt, i| {
