@@ -436,14 +436,10 @@ fn main() {
                 }
             }
             let gb = (t * f_n * 4) as f64 / 1e9;
-            let med = |v: &mut Vec<f64>| {
-                v.sort_by(f64::total_cmp);
-                v[v.len() / 2]
-            };
-            let ma = med(&mut a);
+            let ma = median(&a);
             print!("cache read {t} texels in chunks of {chunk}: default {ma:.3} s ({:.2} GB/s of f32)", gb / ma);
             if !b.is_empty() {
-                let mb = med(&mut b);
+                let mb = median(&b);
                 print!(", runs of {} B {mb:.3} s ({:.2} GB/s), {:.2}x", b_run.unwrap_or(0), gb / mb, ma / mb);
             }
             println!();

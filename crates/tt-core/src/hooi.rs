@@ -35,7 +35,7 @@ pub fn converged(errors: &[f64], tol: f64, floor: f64) -> bool {
         return true;
     }
     // The decrease before the last one, when there was one.
-    let Some(&before) = errors.len().checked_sub(3).and_then(|i| errors.get(i)) else { return false };
+    let &[.., before, _, _] = errors else { return false };
     let earlier = before - prev;
     let rho = last / earlier;
     last > 0.0 && earlier > 0.0 && rho <= FAST_RATIO && last * rho / (1.0 - rho) <= limit
