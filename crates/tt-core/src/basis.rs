@@ -34,18 +34,22 @@ pub fn tensortextures_basis_tuned(src: Source<'_>, u: &[DMatrix<f64>], tuning: &
 }
 
 /// Where [`tensortextures_basis_into`] puts the basis as it is computed: consecutive texel-major pieces, in
-/// texel order (a model file writer, so that a basis larger than memory is never held).
-pub trait BasisSink {
+/// texel order (a model file writer, so that a basis larger than memory is never held). It is handed to a writer
+/// thread, so that each piece is written while the next one is computed.
+pub trait BasisSink: Send {
     /// Takes the coefficients of texels `t0 .. t0 + values.len() / p` (texel-major, `p = R_1⋯R_N` values per
     /// texel); `t0` is where the previous piece ended (0 for the first).
     fn write(&mut self, t0: usize, values: &[f32]) -> Result<()>;
 }
 
 /// [`tensortextures_basis`] handed to `sink` in texel order, piece by piece, holding at most about `max_bytes` of
-/// it at a time (at least one chunk of texels): each piece is computed in parallel, exactly as the in-memory basis
-/// (the same chunks, so the same values bit for bit), then written.
+/// it at a time (two pieces of half that, each at least one chunk of texels): each piece is computed in parallel,
+/// exactly as the in-memory basis (the same chunks, so the same values bit for bit), while a writer thread hands
+/// the one before it to `sink`. Writing a model file is bound by the disk, so it runs beside the products rather
+/// than after them.
 ///
-/// A block read error of a [`Source::Blocks`] source is returned before the piece it spoilt is written.
+/// A block read error of a [`Source::Blocks`] source is returned before the piece it spoilt is written; the first
+/// error of `sink` stops the products.
 pub fn tensortextures_basis_into(
     src: Source<'_>,
     u: &[DMatrix<f64>],
@@ -55,18 +59,55 @@ pub fn tensortextures_basis_into(
     let plan = Plan::new(&src, u, &Tuning::default())?;
     let texels = src.texels();
     // Whole chunks per piece, so the chunk boundaries are those of the in-memory basis.
-    let per_piece = (max_bytes / (4 * plan.p * plan.chunk)).max(1) * plan.chunk;
-    let mut buf = vec![0f32; per_piece.min(texels) * plan.p];
-    let mut t0 = 0;
-    while t0 < texels {
-        let t1 = (t0 + per_piece).min(texels);
-        let out = &mut buf[..(t1 - t0) * plan.p];
-        plan.fill(&src, t0, out);
-        src.check()?;
-        sink.write(t0, out)?;
-        t0 = t1;
-    }
-    Ok(())
+    let per_piece = (max_bytes / 2 / (4 * plan.p * plan.chunk)).max(1) * plan.chunk;
+    let piece_len = per_piece.min(texels) * plan.p;
+    // Computed pieces go to the writer, and their buffers come back to be filled again: two in all.
+    let (to_writer, written) = std::sync::mpsc::sync_channel::<(usize, Vec<f32>)>(1);
+    let (to_fill, spare) = std::sync::mpsc::channel::<Vec<f32>>();
+    std::thread::scope(|scope| {
+        let writer = std::thread::Builder::new()
+            .name("tt-basis-writer".into())
+            .spawn_scoped(scope, move || -> Result<()> {
+                for (t0, buf) in written {
+                    sink.write(t0, &buf)?;
+                    // The filler may have stopped already; the buffer is then simply dropped.
+                    let _ = to_fill.send(buf);
+                }
+                Ok(())
+            })
+            .map_err(|e| TtError::Thread { what: "the basis writer thread", detail: e.to_string() })?;
+        let mut fresh = 2;
+        let mut t0 = 0;
+        let filled = loop {
+            if t0 >= texels {
+                break Ok(());
+            }
+            let mut buf = if fresh > 0 {
+                fresh -= 1;
+                vec![0f32; piece_len]
+            } else {
+                match spare.recv() {
+                    Ok(b) => b,
+                    // The writer stopped on an error, which its join returns.
+                    Err(_) => break Ok(()),
+                }
+            };
+            let t1 = (t0 + per_piece).min(texels);
+            buf.truncate((t1 - t0) * plan.p);
+            plan.fill(&src, t0, &mut buf);
+            if let Err(e) = src.check() {
+                break Err(e);
+            }
+            if to_writer.send((t0, buf)).is_err() {
+                break Ok(());
+            }
+            t0 = t1;
+        };
+        drop(to_writer);
+        // A panic of the sink is passed on, as if it had been called on this thread.
+        let wrote = writer.join().unwrap_or_else(|p| std::panic::resume_unwind(p));
+        filled.and(wrote)
+    })
 }
 
 /// The products of eq. (7) for given mode matrices, in the cheapest order, and the texel chunk each thread takes.
@@ -235,6 +276,58 @@ mod tests {
     fn rnd(k: usize) -> f32 {
         let x = (k as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15).rotate_left(17).wrapping_mul(0xBF58_476D_1CE4_E5B9);
         (x >> 40) as f32 / (1u64 << 23) as f32 - 1.0
+    }
+
+    /// Records the pieces it takes; fails on piece `fail_at`.
+    struct Recorder {
+        pieces: Vec<(usize, usize)>,
+        values: Vec<f32>,
+        fail_at: usize,
+    }
+
+    impl BasisSink for Recorder {
+        fn write(&mut self, t0: usize, values: &[f32]) -> Result<()> {
+            if self.pieces.len() == self.fail_at {
+                return Err(TtError::Read { what: "the sink".into(), detail: "disk full".into() });
+            }
+            self.pieces.push((t0, values.len()));
+            self.values.extend_from_slice(values);
+            Ok(())
+        }
+    }
+
+    #[test]
+    fn basis_into_hands_every_piece_in_texel_order_and_stops_at_the_sinks_error() {
+        // 20000 texels under 7 × 9 directions at ranks 4 × 5 (20 values per texel): several chunks of texels.
+        let (t, dims) = (20_000, [7usize, 9]);
+        let v: Vec<f32> = (0..t * 63).map(rnd).collect();
+        let d = crate::tensor::DataTensor::from_vec(v, t, &dims).unwrap();
+        let u: Vec<DMatrix<f64>> = [(7, 4), (9, 5)]
+            .iter()
+            .enumerate()
+            .map(|(m, &(i, r))| DMatrix::from_fn(i, r, |a, b| f64::from(rnd(10_000 * (m + 1) + a * 16 + b))))
+            .collect();
+        let whole = tensortextures_basis(Source::Data(&d), &u).unwrap().to_f32_vec();
+        // Pieces of one chunk of texels (the least a piece holds), of a few chunks, and one piece for all.
+        for max_bytes in [10_240, 1 << 20, 1 << 30] {
+            let mut r = Recorder { pieces: Vec::new(), values: Vec::new(), fail_at: usize::MAX };
+            tensortextures_basis_into(Source::Data(&d), &u, &mut r, max_bytes).unwrap();
+            assert_eq!(r.values, whole, "pieces of at most {max_bytes} bytes");
+            let mut next = 0;
+            for &(t0, len) in &r.pieces {
+                assert_eq!(t0, next, "pieces of at most {max_bytes} bytes: {:?}", r.pieces);
+                next += len / 20;
+            }
+            assert_eq!(next, t);
+            if max_bytes == 10_240 {
+                assert!(r.pieces.len() >= 4, "{} pieces", r.pieces.len());
+            }
+        }
+        // A sink that fails on its third piece: that error comes back, and no piece is handed over after it.
+        let mut r = Recorder { pieces: Vec::new(), values: Vec::new(), fail_at: 2 };
+        let e = tensortextures_basis_into(Source::Data(&d), &u, &mut r, 10_240).unwrap_err();
+        assert!(e.to_string().contains("disk full"), "{e}");
+        assert_eq!(r.pieces.len(), 2);
     }
 
     #[test]

@@ -73,6 +73,15 @@ pub enum TtError {
         /// What went wrong.
         detail: String,
     },
+    /// The system could not start a helper thread (for example the basis writer of
+    /// [`crate::basis::tensortextures_basis_into`]).
+    #[error("cannot start {what}: {detail}")]
+    Thread {
+        /// The thread's job.
+        what: &'static str,
+        /// The system's error.
+        detail: String,
+    },
     /// A numerical routine failed (for example an eigensolver that did not converge).
     #[error("numerical failure in {what}: {detail}")]
     Numerical {

@@ -48,7 +48,7 @@ pub fn fit_btf(job: &FitJob, progress: &dyn Progress) -> Result<ModelSummary> {
         grams: fit.grams,
         decode_threads: Some(timed.thread_seconds()),
     };
-    let mut s = ModelSummary::of(&fit.model, &job.output, start.elapsed().as_secs_f64(), stages);
+    let mut s = fit.summary(&job.output, start.elapsed().as_secs_f64(), stages);
     s.data_path = Some(format!(
         "streamed block by block from {} ({:.2} GB decoded, never held whole); basis written to the model file as \
          computed ({:.2} GB, never held)",

@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Instant;
 
-use tt_core::fit::{compress, decompose_source, fit_source, FitOptions, FitStage};
+use tt_core::fit::{compress, decompose_source, FitOptions, FitStage};
 use tt_core::hooi::HooiOptions;
 use tt_core::source::{BlockSource, TexelBlocks};
 use tt_core::{ImageFormat, Ranks, Source, TensorTexture};
@@ -17,7 +17,7 @@ use tt_render::Interp;
 
 use crate::error::{ReportError, Result};
 use crate::fig8::{self, Fig8Report};
-use crate::metrics::{basis_dtype, compression, model_rms_unit, psnr, raw_bytes};
+use crate::metrics::{basis_dtype, compression, model_rms_unit, psnr, raw_bytes_of};
 use crate::progress::Progress;
 use crate::{ILLUM, TOOL_VERSION, VIEW};
 
@@ -155,31 +155,43 @@ impl ModelSummary {
     }
 
     pub(crate) fn of(model: &TensorTexture, out: &Path, seconds: f64, timings: StageSeconds) -> Self {
-        let c = compression(model);
-        let rms_unit = model_rms_unit(model);
-        let scale = model.format.encoding.scale();
+        let precision = if basis_dtype(model) == "f16" { BasisPrecision::F16 } else { BasisPrecision::F32 };
+        let head = ModelHead { format: model.format, modes: &model.modes, stats: model.stats, precision };
+        Self::of_head(&head, out, seconds, timings)
+    }
+
+    /// The summary of the model saved at `out` with `head`: everything but its basis values, which it does not read.
+    pub(crate) fn of_head(head: &ModelHead<'_>, out: &Path, seconds: f64, timings: StageSeconds) -> Self {
+        let basis: usize = head.modes.iter().map(|m| m.rank()).product();
+        let images: usize = head.modes.iter().map(|m| m.samples()).product();
+        let f = &head.format;
+        let rms_unit = head.stats.rms(f.texels() * images);
+        let scale = f.encoding.scale();
         Self {
-            ranks: model
+            ranks: head
                 .modes
                 .iter()
                 .map(|m| ModeRank { name: m.name.clone(), rank: m.rank(), samples: m.samples() })
                 .collect(),
-            basis: c.basis,
-            images: c.images,
-            compression: c.ratio,
-            rel_error: model.stats.rel_error(),
-            error_bound: model.stats.rel_error_bound(),
+            basis,
+            images,
+            compression: 1.0 - basis as f64 / images as f64,
+            rel_error: head.stats.rel_error(),
+            error_bound: head.stats.rel_error_bound(),
             rms: rms_unit * scale,
             scale,
             psnr: psnr(rms_unit),
-            linearized: model.format.linearized,
-            iterations: model.stats.iterations,
+            linearized: f.linearized,
+            iterations: head.stats.iterations,
             seconds,
             timings,
             model: out.to_path_buf(),
             model_bytes: std::fs::metadata(out).map(|m| m.len()).unwrap_or(0),
-            raw_bytes: raw_bytes(model),
-            basis_dtype: basis_dtype(model),
+            raw_bytes: raw_bytes_of(f, images),
+            basis_dtype: match head.precision {
+                BasisPrecision::F16 => "f16",
+                BasisPrecision::F32 => "f32",
+            },
             ignored_files: None,
             data_path: None,
             report: None,
@@ -288,11 +300,17 @@ fn basis_piece_bytes() -> usize {
     budget::basis_piece_bytes(&budget::process_budget()) as usize
 }
 
-/// A fit whose basis went straight into the model file: the model as loaded back from it (the basis memory-mapped,
-/// never held), and the stage seconds.
+/// A fit whose basis went straight into the model file: what the file holds besides the basis, and the stage
+/// seconds.
 pub struct StreamedFit {
-    /// The saved model, loaded back.
-    pub model: TensorTexture,
+    /// The saved model's factor modes.
+    pub modes: Vec<tt_core::FactorMode>,
+    /// Its fit statistics.
+    pub stats: tt_core::FitStats,
+    /// Its image format.
+    pub format: ImageFormat,
+    /// The basis's stored precision.
+    pub precision: BasisPrecision,
     /// Seconds to the end of the Gram pass and N-mode SVD.
     pub grams: Option<f64>,
     /// Grams, N-mode SVD and HOOI, in seconds.
@@ -301,6 +319,14 @@ pub struct StreamedFit {
     pub basis: f64,
     /// Bytes of the basis, written as computed.
     pub basis_bytes: u64,
+}
+
+impl StreamedFit {
+    /// The summary of the model saved at `out` (its basis is not read back).
+    pub(crate) fn summary(&self, out: &Path, seconds: f64, timings: StageSeconds) -> ModelSummary {
+        let head = ModelHead { format: self.format, modes: &self.modes, stats: self.stats, precision: self.precision };
+        ModelSummary::of_head(&head, out, seconds, timings)
+    }
 }
 
 /// A fit of any [`Source`] whose basis (eq. 7) is written to `job.output` as it is computed, piece by piece
@@ -355,8 +381,7 @@ pub fn fit_to_file(
     let basis = basis_start.elapsed().as_secs_f64();
     progress.end();
     let basis_bytes = written?;
-    let model = load_model(&job.output)?.model;
-    Ok(StreamedFit { model, grams, decompose, basis, basis_bytes })
+    Ok(StreamedFit { modes, stats, format, precision, grams, decompose, basis, basis_bytes })
 }
 
 /// A [`ModelWriter`] as the basis's sink, keeping its typed error.
@@ -446,13 +471,35 @@ fn fit_in_memory(job: &FitJob, ranks: Ranks, start: Instant, progress: &dyn Prog
     let load_s = start.elapsed().as_secs_f64();
     progress.begin("Gram matrices and N-mode SVD", None);
     let opts = FitOptions { ranks, max_iter: job.hooi.max_iter, tol: job.hooi.tol };
-    let fit = fit_source(Source::Data(&ds.tensor), &Dataset::MODES, &opts, &|s| progress.message(&stage_message(s)));
-    let fit = ended(progress, fit)?;
-    let timings = fit.timings;
-    let format: ImageFormat = ds.format;
-    let model = fit.into_model(format, vec![(ILLUM.to_string(), ds.lights), (VIEW.to_string(), ds.views)])?;
+    let extra = vec![
+        ("ignored_files".into(), ds.ignored.to_string()),
+        (tt_io::colour::COLOUR_SPACE_KEY.into(), ds.colour_space.name().into()),
+    ];
+    let directions = vec![(ILLUM.to_string(), ds.lights), (VIEW.to_string(), ds.views)];
+    // The basis goes into the model file piece by piece, as in the streamed fit: it is never held beside the data
+    // tensor, and its pages are written once (into the file) instead of twice (a buffer, then the file).
+    let fit = fit_to_file(
+        Source::Data(&ds.tensor),
+        &Dataset::MODES,
+        &opts,
+        ds.format,
+        directions,
+        job,
+        start,
+        extra,
+        progress,
+    )?;
     drop(ds.tensor);
-    finish_folder_fit(model, job, start, (load_s, timings), (ds.ignored, ds.colour_space), Vec::new(), progress)
+    let stages = StageSeconds {
+        load: Some(load_s),
+        decompose: fit.decompose,
+        basis: Some(fit.basis),
+        grams: fit.grams,
+        ..Default::default()
+    };
+    let mut s = fit.summary(&job.output, start.elapsed().as_secs_f64(), stages);
+    s.ignored_files = Some(ds.ignored);
+    Ok(s)
 }
 
 /// A block producer with the thread-seconds spent in its reads.
@@ -540,8 +587,7 @@ fn fit_cached(
         grams: fit.grams,
         decode_threads: Some(decode_threads),
     };
-    let model = fit.model;
-    let mut s = ModelSummary::of(&model, &job.output, start.elapsed().as_secs_f64(), stages);
+    let mut s = fit.summary(&job.output, start.elapsed().as_secs_f64(), stages);
     s.ignored_files = Some(ignored);
     s.data_path = Some(format!(
         "streamed from an on-disk cache at {} ({}, deleted after the fit), the basis ({}) written as computed; \

@@ -205,12 +205,17 @@ pub fn images(model: &TensorTexture) -> usize {
 
 /// Bytes of the raw sample values at their stored depth.
 pub fn raw_bytes(model: &TensorTexture) -> u64 {
-    let per = match model.format.encoding {
+    raw_bytes_of(&model.format, images(model))
+}
+
+/// Bytes of `images` images of `format` at their stored depth.
+pub fn raw_bytes_of(format: &ImageFormat, images: usize) -> u64 {
+    let per = match format.encoding {
         ValueEncoding::Unorm8 => 1,
         ValueEncoding::Unorm16 => 2,
         ValueEncoding::Float => 4,
     };
-    (model.format.texels() * images(model) * per) as u64
+    (format.texels() * images * per) as u64
 }
 
 /// The stored basis's value type, `f16` or `f32`.
