@@ -13,7 +13,7 @@
 //! The budget is process-wide: `tt --memory SIZE` sets it once ([`set_process_budget`]); when it is not set,
 //! [`process_budget`] is the machine's available memory (`MemAvailable` in `/proc/meminfo`). The whole available
 //! memory, not half of it, is the default because every check compares a *peak* estimate with it (the fit's
-//! peak is [`FIT_PEAK_FACTOR`] × its data tensor), so a half budget would refuse fits that run today. Where
+//! peak is its data tensor and more, [`FitNeed::peak`]), so a half budget would refuse fits that run today. Where
 //! `/proc/meminfo` cannot be read, the budget is unlimited and only the decoders' own checks apply.
 //!
 //! ```
@@ -32,9 +32,18 @@ use std::sync::OnceLock;
 
 use crate::dataset::{self, DatasetError, ImageInfo};
 
-/// The fit's peak resident memory as a multiple of its data tensor (texels × images × 4 bytes), with a little room
-/// above the peaks measured at reduced and full rank (docs/benchmarks.md, "Other measurements").
-pub const FIT_PEAK_FACTOR: f64 = 2.1;
+/// The in-memory TensorTextures fit's peak resident memory, besides the basis pieces it holds while writing them
+/// ([`MAX_BASIS_PIECE`]), as a multiple of its data tensor (texels × images × 4 bytes): the tensor, and room for
+/// the decoders, the passes' scratch and the allocator (docs/benchmarks.md measured 1.06 × in all at the Bonn shape,
+/// at 27 × 61 and at full rank).
+pub const FIT_PEAK_FACTOR: f64 = 1.1;
+
+/// The PCA fit's peak as a multiple of its data tensor: it holds its basis images, up to the tensor's size, beside
+/// the tensor (2.02 × measured at full rank, docs/benchmarks.md "Other measurements").
+pub const PCA_PEAK_FACTOR: f64 = 2.1;
+
+/// The most bytes of the basis a fit computes and writes to the model file at a time ([`basis_piece_bytes`]).
+pub const MAX_BASIS_PIECE: u64 = 256 << 20;
 
 /// Where a budget's size came from (said in the error message).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -221,8 +230,12 @@ pub struct FitNeed {
     pub dims: [usize; 2],
     /// The data tensor's bytes.
     pub tensor: u64,
-    /// The in-memory fit's estimated peak bytes ([`FIT_PEAK_FACTOR`] × the tensor).
+    /// The in-memory TensorTextures fit's estimated peak bytes: [`FIT_PEAK_FACTOR`] × the tensor, and the basis
+    /// pieces it holds while writing them to the model file (at most [`MAX_BASIS_PIECE`], and no more than the
+    /// tensor, which no basis exceeds).
     pub peak: u64,
+    /// The in-memory PCA fit's estimated peak bytes ([`PCA_PEAK_FACTOR`] × the tensor: its basis is held).
+    pub pca_peak: u64,
 }
 
 /// Why a fit cannot start: the folder is not a dataset, or it fits neither the budget nor the cache's disk.
@@ -263,12 +276,12 @@ pub enum FitBudgetError {
     },
 }
 
-/// Checks, before any pixel is decoded, that a fit of `dir` fits `budget`: discovery and the grid check run, the
-/// first image's header is read, and the fit's peak ([`FIT_PEAK_FACTOR`] × texels × images × 4 bytes) is
-/// compared with the budget. [`dataset::load`] later checks that every image agrees with the first.
-pub fn check_fit(dir: &Path, budget: &MemoryBudget) -> Result<FitNeed, FitBudgetError> {
+/// Checks, before any pixel is decoded, that the PCA fit of `dir` (which has no streamed path) fits `budget`:
+/// discovery and the grid check run, the first image's header is read, and the fit's peak ([`FitNeed::pca_peak`])
+/// is compared with the budget. [`dataset::load`] later checks that every image agrees with the first.
+pub fn check_pca_fit(dir: &Path, budget: &MemoryBudget) -> Result<FitNeed, FitBudgetError> {
     let need = fit_need(dir)?;
-    budget.check(need.peak, || need.what())?;
+    budget.check(need.pca_peak, || need.what())?;
     Ok(need)
 }
 
@@ -280,9 +293,16 @@ pub fn fit_need(dir: &Path) -> Result<FitNeed, DatasetError> {
     let info = dataset::probe_image(&first)?;
     let images = grid.files.len();
     let tensor = tensor_bytes(&info, images);
-    let peak = (tensor as f64 * FIT_PEAK_FACTOR).min(u64::MAX as f64) as u64;
+    let (peak, pca_peak) = fit_peaks(tensor);
     let dims = [grid.lights.len(), grid.views.len()];
-    Ok(FitNeed { dir: dir.to_path_buf(), first, info, images, dims, tensor, peak })
+    Ok(FitNeed { dir: dir.to_path_buf(), first, info, images, dims, tensor, peak, pca_peak })
+}
+
+/// The in-memory fits' peaks for a data tensor of `tensor` bytes: TensorTextures ([`FitNeed::peak`]) and PCA
+/// ([`FitNeed::pca_peak`]).
+fn fit_peaks(tensor: u64) -> (u64, u64) {
+    let times = |f: f64| (tensor as f64 * f).min(u64::MAX as f64) as u64;
+    (times(FIT_PEAK_FACTOR).saturating_add(tensor.min(MAX_BASIS_PIECE)), times(PCA_PEAK_FACTOR))
 }
 
 impl FitNeed {
@@ -328,10 +348,10 @@ pub struct CachePlan {
     pub piece: u64,
 }
 
-/// Bytes of the basis a streamed fit computes and writes to the model file at a time: an eighth of the memory
-/// budget, between 1 MiB and 256 MiB.
+/// Bytes of the basis a fit computes and writes to the model file at a time: an eighth of the memory budget,
+/// between 1 MiB and [`MAX_BASIS_PIECE`].
 pub fn basis_piece_bytes(budget: &MemoryBudget) -> u64 {
-    (budget.bytes() / 8).clamp(1 << 20, 256 << 20)
+    (budget.bytes() / 8).clamp(1 << 20, MAX_BASIS_PIECE)
 }
 
 /// The texels per block of a Gram pass over a streamed source, which sizes each thread's block buffer.
@@ -463,5 +483,18 @@ mod tests {
         let msg = e.to_string();
         assert!(msg.starts_with("x.png needs 1001 B, but the memory budget is 1000 B (set by --memory)"), "{msg}");
         assert_eq!(human(3 << 29), "1.5 GiB");
+    }
+
+    #[test]
+    fn fit_peaks_hold_the_tensor_and_what_each_fit_holds_beside_it() {
+        // A small tensor: the TensorTextures fit may hold a basis as large as the tensor (full rank, one piece).
+        assert_eq!(fit_peaks(1000), (2100, 2100));
+        // The Bonn shape (196608 texels × 6561 images): the tensor and a tenth, one piece of at most 256 MiB; the PCA
+        // holds its basis beside the tensor.
+        let bonn = 196_608 * 6561 * 4;
+        let (tt, pca) = fit_peaks(bonn);
+        assert_eq!(tt, (bonn as f64 * 1.1) as u64 + (256 << 20));
+        assert_eq!(pca, (bonn as f64 * 2.1) as u64);
+        assert_eq!(fit_peaks(u64::MAX), (u64::MAX, u64::MAX));
     }
 }

@@ -42,7 +42,7 @@ fn check_basis(k: usize, max: usize, ranks: &[(String, usize)], limit: impl FnOn
 /// `job.ranks` must be empty.
 pub fn fit_folder_pca(job: &FitJob, k: Option<usize>, progress: &dyn Progress) -> Result<ModelSummary> {
     let start = Instant::now();
-    let need = tt_io::budget::check_fit(&job.dir, &tt_io::budget::process_budget())?;
+    let need = tt_io::budget::check_pca_fit(&job.dir, &tt_io::budget::process_budget())?;
     let k = k.unwrap_or(need.images);
     check_basis(k, need.images, &job.ranks, || format!("the {} images of the data", need.images))?;
     progress.begin("decoding", Some(0));
