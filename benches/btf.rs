@@ -9,6 +9,7 @@
 
 #[path = "../crates/tt-io/tests/common/btf_writer.rs"]
 mod btf_writer;
+mod support;
 
 use std::path::Path;
 
@@ -19,24 +20,12 @@ use tt_core::basis::tensortextures_basis_into;
 use tt_core::fit::{decompose_source, fit, FitOptions};
 use tt_core::mode::{ILLUM, VIEW};
 use tt_core::source::BlockSource;
-use tt_core::{BasisSink, Ranks, Source, TtError};
+use tt_core::{Ranks, Source};
 use tt_io::btf::BtfFile;
-use tt_io::model_file::{save_model, BasisPrecision, ModelHead, ModelMeta, ModelWriter};
+use tt_io::model_file::{save_model, BasisPrecision, ModelHead, ModelWriter};
 
 fn dfmf() -> Vec<u8> {
     random_dfmf([37, 21, 128, 128, 16], 5, 0.1, 1.2 / 37.0)
-}
-
-struct Sink<'a>(&'a mut ModelWriter);
-
-impl BasisSink for Sink<'_> {
-    fn write(&mut self, _t0: usize, values: &[f32]) -> tt_core::Result<()> {
-        self.0.write_f32(values).map_err(|e| TtError::Read { what: "model".into(), detail: e.to_string() })
-    }
-}
-
-fn meta() -> ModelMeta {
-    ModelMeta { tool_version: "bench".into(), source: None, extra: Vec::new() }
 }
 
 fn in_memory(file: &Path, opts: &FitOptions, out: &Path) {
@@ -45,7 +34,7 @@ fn in_memory(file: &Path, opts: &FitOptions, out: &Path) {
     let d = f.to_tensor().expect("decodes");
     let fit = fit(&d, &[ILLUM, VIEW], opts).expect("fit");
     let m = fit.into_model(info.image_format(), vec![(ILLUM.into(), info.lights), (VIEW.into(), info.views)]);
-    save_model(&m.expect("model"), out, &meta()).expect("saved");
+    save_model(&m.expect("model"), out, &support::bench_meta()).expect("saved");
 }
 
 fn streamed(file: &Path, opts: &FitOptions, out: &Path) {
@@ -59,8 +48,8 @@ fn streamed(file: &Path, opts: &FitOptions, out: &Path) {
     let modes = d.into_modes(vec![(ILLUM.into(), info.lights.clone()), (VIEW.into(), info.views.clone())]);
     let modes = modes.expect("modes");
     let head = ModelHead { format: info.image_format(), modes: &modes, stats, precision: BasisPrecision::F32 };
-    let mut w = ModelWriter::create(out, &head, &meta()).expect("writer");
-    tensortextures_basis_into(src, &u, &mut Sink(&mut w), 64 << 20).expect("basis");
+    let mut w = ModelWriter::create(out, &head, &support::bench_meta()).expect("writer");
+    tensortextures_basis_into(src, &u, &mut support::ModelSink(&mut w), 64 << 20).expect("basis");
     w.finish(&[]).expect("saved");
 }
 

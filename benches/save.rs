@@ -18,25 +18,13 @@ use nalgebra::DMatrix;
 use tt_core::basis::{tensortextures_basis, tensortextures_basis_into};
 use tt_core::fit::{fit, FitOptions};
 use tt_core::mode::{ILLUM, VIEW};
-use tt_core::{BasisSink, ImageFormat, Ranks, Source, TensorTexture, TtError, ValueEncoding};
-use tt_io::model_file::{save_model, BasisPrecision, ModelHead, ModelMeta, ModelWriter};
-
-struct Sink<'a>(&'a mut ModelWriter);
-
-impl BasisSink for Sink<'_> {
-    fn write(&mut self, _t0: usize, values: &[f32]) -> tt_core::Result<()> {
-        self.0.write_f32(values).map_err(|e| TtError::Read { what: "model".into(), detail: e.to_string() })
-    }
-}
-
-fn meta() -> ModelMeta {
-    ModelMeta { tool_version: "bench".into(), source: None, extra: Vec::new() }
-}
+use tt_core::{ImageFormat, Ranks, Source, TensorTexture, ValueEncoding};
+use tt_io::model_file::{save_model, BasisPrecision, ModelHead, ModelWriter};
 
 fn streamed(d: &tt_core::DataTensor, m: &TensorTexture, u: &[DMatrix<f64>], out: &Path, piece: usize) {
     let head = ModelHead { format: m.format, modes: &m.modes, stats: m.stats, precision: BasisPrecision::F32 };
-    let mut w = ModelWriter::create(out, &head, &meta()).expect("model file");
-    tensortextures_basis_into(Source::Data(d), u, &mut Sink(&mut w), piece).expect("basis");
+    let mut w = ModelWriter::create(out, &head, &support::bench_meta()).expect("model file");
+    tensortextures_basis_into(Source::Data(d), u, &mut support::ModelSink(&mut w), piece).expect("basis");
     w.finish(&[]).expect("saved");
 }
 
@@ -71,7 +59,7 @@ fn bench_save(c: &mut Criterion) {
             |mut held| {
                 let old =
                     std::mem::replace(&mut held.basis, tensortextures_basis(Source::Data(&d), &u).expect("basis"));
-                save_model(&held, &out, &meta()).expect("saved");
+                save_model(&held, &out, &support::bench_meta()).expect("saved");
                 (held, old)
             },
             BatchSize::PerIteration,

@@ -2,7 +2,22 @@
 #![allow(dead_code)]
 
 use rayon::prelude::*;
-use tt_core::{Basis, DataTensor};
+use tt_core::{Basis, BasisSink, DataTensor, TtError};
+use tt_io::model_file::{ModelMeta, ModelWriter};
+
+/// A [`ModelWriter`] as the sink of `tensortextures_basis_into`, as `tt fit` uses one.
+pub struct ModelSink<'a>(pub &'a mut ModelWriter);
+
+impl BasisSink for ModelSink<'_> {
+    fn write(&mut self, _t0: usize, values: &[f32]) -> tt_core::Result<()> {
+        self.0.write_f32(values).map_err(|e| TtError::Read { what: "model".into(), detail: e.to_string() })
+    }
+}
+
+/// The metadata of the benches' model files.
+pub fn bench_meta() -> ModelMeta {
+    ModelMeta { tool_version: "bench".into(), source: None, extra: Vec::new() }
+}
 
 /// xorshift32 step.
 fn xorshift(s: &mut u32) -> f32 {

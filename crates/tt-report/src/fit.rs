@@ -17,7 +17,9 @@ use tt_render::Interp;
 
 use crate::error::{ReportError, Result};
 use crate::fig8::{self, Fig8Report};
-use crate::metrics::{basis_dtype, compression, model_rms_unit, psnr, raw_bytes_of};
+use crate::metrics::{
+    basis_dtype, basis_precision, compression, compression_of, dtype_name, model_rms_unit, psnr, raw_bytes_of,
+};
 use crate::progress::Progress;
 use crate::{ILLUM, TOOL_VERSION, VIEW};
 
@@ -155,17 +157,16 @@ impl ModelSummary {
     }
 
     pub(crate) fn of(model: &TensorTexture, out: &Path, seconds: f64, timings: StageSeconds) -> Self {
-        let precision = if basis_dtype(model) == "f16" { BasisPrecision::F16 } else { BasisPrecision::F32 };
+        let precision = basis_precision(model);
         let head = ModelHead { format: model.format, modes: &model.modes, stats: model.stats, precision };
         Self::of_head(&head, out, seconds, timings)
     }
 
     /// The summary of the model saved at `out` with `head`: everything but its basis values, which it does not read.
     pub(crate) fn of_head(head: &ModelHead<'_>, out: &Path, seconds: f64, timings: StageSeconds) -> Self {
-        let basis: usize = head.modes.iter().map(|m| m.rank()).product();
-        let images: usize = head.modes.iter().map(|m| m.samples()).product();
+        let c = compression_of(head.modes);
         let f = &head.format;
-        let rms_unit = head.stats.rms(f.texels() * images);
+        let rms_unit = head.stats.rms(f.texels() * c.images);
         let scale = f.encoding.scale();
         Self {
             ranks: head
@@ -173,9 +174,9 @@ impl ModelSummary {
                 .iter()
                 .map(|m| ModeRank { name: m.name.clone(), rank: m.rank(), samples: m.samples() })
                 .collect(),
-            basis,
-            images,
-            compression: 1.0 - basis as f64 / images as f64,
+            basis: c.basis,
+            images: c.images,
+            compression: c.ratio,
             rel_error: head.stats.rel_error(),
             error_bound: head.stats.rel_error_bound(),
             rms: rms_unit * scale,
@@ -187,11 +188,8 @@ impl ModelSummary {
             timings,
             model: out.to_path_buf(),
             model_bytes: std::fs::metadata(out).map(|m| m.len()).unwrap_or(0),
-            raw_bytes: raw_bytes_of(f, images),
-            basis_dtype: match head.precision {
-                BasisPrecision::F16 => "f16",
-                BasisPrecision::F32 => "f32",
-            },
+            raw_bytes: raw_bytes_of(f, c.images),
+            basis_dtype: dtype_name(head.precision),
             ignored_files: None,
             data_path: None,
             report: None,
@@ -331,7 +329,7 @@ impl StreamedFit {
 
 /// A fit of any [`Source`] whose basis (eq. 7) is written to `job.output` as it is computed, piece by piece
 /// ([`tt_core::basis::tensortextures_basis_into`] into a [`ModelWriter`]), so a model larger than memory is never
-/// held: Grams, N-mode SVD and HOOI as [`fit_source`], then the basis, then the header with `fit_seconds` (from
+/// held: Grams, N-mode SVD and HOOI as [`tt_core::fit::fit_source`], then the basis, then the header with `fit_seconds` (from
 /// `start`) and `extra`. The progress display ends either way; on any error nothing is left at the output.
 #[allow(clippy::too_many_arguments)]
 pub fn fit_to_file(

@@ -7,7 +7,8 @@
 //! then compared by LDR-ꟻLIP: the `nv-flip` bindings expose no HDR-ꟻLIP.
 
 use image_compare::Algorithm;
-use tt_core::{ImageFormat, TensorTexture, ValueEncoding};
+use tt_core::{FactorMode, ImageFormat, TensorTexture, ValueEncoding};
+use tt_io::model_file::BasisPrecision;
 use tt_io::write::srgb_encode;
 
 /// Σ (x − y)² in f64 over two equally long slices (extra values of the longer one are ignored).
@@ -193,8 +194,13 @@ pub struct Compression {
 
 /// The paper's compression figures of a model.
 pub fn compression(model: &TensorTexture) -> Compression {
-    let basis = model.basis.per_texel();
-    let images = images(model);
+    compression_of(&model.modes)
+}
+
+/// The paper's compression figures of a model with these factor modes (their ranks are the basis's).
+pub fn compression_of(modes: &[FactorMode]) -> Compression {
+    let basis = modes.iter().map(|m| m.rank()).product();
+    let images = modes.iter().map(|m| m.samples()).product();
     Compression { basis, images, ratio: 1.0 - basis as f64 / images as f64 }
 }
 
@@ -203,12 +209,7 @@ pub fn images(model: &TensorTexture) -> usize {
     model.modes.iter().map(|m| m.samples()).product()
 }
 
-/// Bytes of the raw sample values at their stored depth.
-pub fn raw_bytes(model: &TensorTexture) -> u64 {
-    raw_bytes_of(&model.format, images(model))
-}
-
-/// Bytes of `images` images of `format` at their stored depth.
+/// Bytes of `images` images of `format`, the raw sample values at their stored depth.
 pub fn raw_bytes_of(format: &ImageFormat, images: usize) -> u64 {
     let per = match format.encoding {
         ValueEncoding::Unorm8 => 1,
@@ -218,13 +219,26 @@ pub fn raw_bytes_of(format: &ImageFormat, images: usize) -> u64 {
     (format.texels() * images * per) as u64
 }
 
+/// The stored basis's precision.
+pub fn basis_precision(model: &TensorTexture) -> BasisPrecision {
+    if model.basis.values().value_bytes() == 2 {
+        BasisPrecision::F16
+    } else {
+        BasisPrecision::F32
+    }
+}
+
+/// A basis precision's value type name, `f16` or `f32`.
+pub fn dtype_name(precision: BasisPrecision) -> &'static str {
+    match precision {
+        BasisPrecision::F16 => "f16",
+        BasisPrecision::F32 => "f32",
+    }
+}
+
 /// The stored basis's value type, `f16` or `f32`.
 pub fn basis_dtype(model: &TensorTexture) -> &'static str {
-    if model.basis.values().value_bytes() == 2 {
-        "f16"
-    } else {
-        "f32"
-    }
+    dtype_name(basis_precision(model))
 }
 
 /// The model's fit error as RMS in model units (peak 1.0) over all its samples.
