@@ -2,9 +2,9 @@
 //!
 //! TensorTextures (Vasilescu & Terzopoulos 2004) learns from rectified photographs of a surface under many view
 //! and light directions. This crate manufactures such data without a gantry: a periodic heightfield with real
-//! mesostructure (embossed coins on a basket weave, or rows of corn kernels) and per-texel albedo and gloss, ray-cast
-//! under an orthographic camera with shadow rays, so the images show the effects the model has to capture —
-//! parallax, self-occlusion, cast shadows, and spatially varying highlights.
+//! mesostructure (embossed coins on a basket weave, rows of corn kernels, or glossy lacquered tiles) and per-texel
+//! albedo and gloss, ray-cast under an orthographic camera with shadow rays, so the images show the effects the
+//! model has to capture — parallax, self-occlusion, cast shadows, and spatially varying highlights.
 //!
 //! - [`Synth`]: the surface, built once from [`SynthOptions`]; [`Synth::render`] gives one rectified sample image
 //!   and [`Synth::tensor`] the whole data tensor D (illum × view, eq. 5 of the paper) in memory.
@@ -20,7 +20,7 @@
 //! (identity up to 0.8, then approaching 1) and the sRGB transfer curve ([`tt_io::write::srgb_encode`]).
 //! [`Radiance::Linear`] (what EXR files hold) is the linear radiance itself, unclipped, with the specular lobe at
 //! twice its display gain: a white Lambertian texel facing the light is 1, and the glossy presets' specular peaks
-//! reach several times that (about 6 for coins, 3 for corn).
+//! reach several times that (about 6 for coins, 3 for corn, and about 25 for the much sharper lacquer).
 //!
 //! ```
 //! use tt_core::Direction;
@@ -85,8 +85,8 @@ pub const MAX_RES: usize = 8192;
 /// Everything that can go wrong in this crate; file errors name the file (and line, for direction files).
 #[derive(Debug, Error)]
 pub enum SynthError {
-    /// A preset name that is not `coins` or `corn`.
-    #[error("unknown preset {name:?} (expected coins or corn)")]
+    /// A preset name that is not `coins`, `corn` or `lacquer`.
+    #[error("unknown preset {name:?} (expected coins, corn or lacquer)")]
     UnknownPreset {
         /// The name given.
         name: String,

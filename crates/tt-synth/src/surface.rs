@@ -20,20 +20,25 @@ pub enum Preset {
     /// An ear of corn: staggered rows of rounded, slightly glossy yellow kernels with per-kernel colour variation
     /// over a dark cob. Heights up to ≈ 0.065.
     Corn,
+    /// Glossy lacquered (enamelled) tiles: an 8 × 8 grid of rounded, slightly domed tiles in saturated dark glaze
+    /// colours under a white clear coat with sharp highlights (Blinn–Phong exponent 350–450, against at most 120
+    /// for coins), set in thin dark grout. Heights up to ≈ 0.035.
+    Lacquer,
 }
 
 impl Preset {
-    /// The preset's lower-case name (`coins`, `corn`), as accepted by [`FromStr`].
+    /// The preset's lower-case name (`coins`, `corn`, `lacquer`), as accepted by [`FromStr`].
     pub fn name(self) -> &'static str {
         match self {
             Self::Coins => "coins",
             Self::Corn => "corn",
+            Self::Lacquer => "lacquer",
         }
     }
 
     /// All presets.
-    pub fn all() -> [Preset; 2] {
-        [Self::Coins, Self::Corn]
+    pub fn all() -> [Preset; 3] {
+        [Self::Coins, Self::Corn, Self::Lacquer]
     }
 }
 
@@ -49,6 +54,7 @@ impl FromStr for Preset {
         match s.trim().to_ascii_lowercase().as_str() {
             "coins" => Ok(Self::Coins),
             "corn" => Ok(Self::Corn),
+            "lacquer" => Ok(Self::Lacquer),
             _ => Err(SynthError::UnknownPreset { name: s.to_string() }),
         }
     }
@@ -174,10 +180,7 @@ impl Surface {
     /// Generates a preset at `n × n` texels.
     pub(crate) fn generate(preset: Preset, n: usize, seed: u64) -> Self {
         use rayon::prelude::*;
-        let gen: Box<dyn Fn(f64, f64) -> (f64, Material) + Sync> = match preset {
-            Preset::Coins => Box::new(coins(seed)),
-            Preset::Corn => Box::new(corn(seed)),
-        };
+        let gen = generator(preset, seed);
         let samples: Vec<(f64, Material)> = (0..n * n)
             .into_par_iter()
             .map(|k| {
@@ -188,6 +191,15 @@ impl Surface {
         let height: Vec<f32> = samples.iter().map(|s| s.0 as f32).collect();
         let mats: Vec<Material> = samples.iter().map(|s| s.1).collect();
         Self::from_fields(n, height, &mats)
+    }
+}
+
+/// A preset's generator: texture point (x, y) to (height, material), period 1 in both coordinates.
+fn generator(preset: Preset, seed: u64) -> Box<dyn Fn(f64, f64) -> (f64, Material) + Sync> {
+    match preset {
+        Preset::Coins => Box::new(coins(seed)),
+        Preset::Corn => Box::new(corn(seed)),
+        Preset::Lacquer => Box::new(lacquer(seed)),
     }
 }
 
@@ -408,6 +420,65 @@ fn corn(seed: u64) -> impl Fn(f64, f64) -> (f64, Material) + Sync {
     }
 }
 
+/// Lacquered tiles: `TILES × TILES` rounded, domed tiles with per-tile glaze, level and tilt, in grout.
+fn lacquer(seed: u64) -> impl Fn(f64, f64) -> (f64, Material) + Sync {
+    // Tiles per side.
+    const TILES: f64 = 8.0;
+    // Tile-local sizes in tile widths: grout half-width, rounded corner and edge radii.
+    const GROUT: f64 = 0.05;
+    const CORNER: f64 = 0.10;
+    const BEVEL: f64 = 0.08;
+    // Heights in texture widths: the tile body above the grout, the dome on top.
+    const BODY: f64 = 0.020;
+    const DOME: f64 = 0.010;
+    // Saturated, dark-ish glazes (linear albedo), so the white highlight stands out.
+    const GLAZES: [[f64; 3]; 8] = [
+        [0.42, 0.04, 0.03],  // cinnabar red
+        [0.03, 0.08, 0.40],  // cobalt
+        [0.02, 0.26, 0.10],  // emerald
+        [0.45, 0.22, 0.02],  // amber
+        [0.22, 0.04, 0.26],  // aubergine
+        [0.02, 0.22, 0.26],  // teal
+        [0.30, 0.02, 0.10],  // oxblood
+        [0.03, 0.03, 0.035], // black lacquer
+    ];
+    let half = 0.5 - GROUT; // half-size of a tile's top
+    move |x: f64, y: f64| {
+        let (u, v) = (x * TILES, y * TILES);
+        let (iu, iv) = (u.floor(), v.floor());
+        let (fu, fv) = (u - iu - 0.5, v - iv - 0.5);
+        let (ti, tj) = ((iu as i64).rem_euclid(TILES as i64), (iv as i64).rem_euclid(TILES as i64));
+        // Signed distance to the rounded square, negative inside (tile widths).
+        let (qx, qy) = (fu.abs() - (half - CORNER), fv.abs() - (half - CORNER));
+        let outside = (qx.max(0.0).powi(2) + qy.max(0.0).powi(2)).sqrt();
+        let depth = CORNER - outside - qx.max(qy).min(0.0);
+        if depth <= 0.0 {
+            // Grout: dark, matte, slightly sandy.
+            let n = fbm(seed ^ 0x6A0, 32, x, y);
+            let g = 0.05 + 0.03 * n;
+            let kd = [g, g, 1.05 * g];
+            return (0.0015 * n, Material { kd, ks: [0.03; 3], shininess: 10.0 });
+        }
+        let jit = |k: u64| lattice_val(seed ^ k, ti, tj);
+        // Quarter-round edge, then a pillow dome; each tile sits slightly higher or lower and a little tilted.
+        let t = (depth / BEVEL).min(1.0);
+        let edge = (1.0 - (1.0 - t).powi(2)).sqrt();
+        let pillow = ((1.0 - (fu / half).powi(2)) * (1.0 - (fv / half).powi(2))).max(0.0);
+        let tilt = 0.02 * ((jit(0x1A1) - 0.5) * fu + (jit(0x1A2) - 0.5) * fv) / TILES;
+        let level = 0.004 * (jit(0x1A3) - 0.5);
+        let h = edge * (BODY + level + DOME * (0.8 + 0.4 * jit(0x1A4)) * pillow + tilt);
+        let pick = (jit(0x1A5) * GLAZES.len() as f64) as usize;
+        let glaze = GLAZES.get(pick).copied().unwrap_or(GLAZES[0]);
+        // Slight mottle in the glaze, darker where it thins over the edge.
+        let s = (0.85 + 0.3 * jit(0x1A6)) * (0.92 + 0.16 * fbm(seed ^ 0x1A7, 16, x, y)) * (0.8 + 0.2 * t);
+        let kd = glaze.map(|c| (c * s).min(1.0));
+        // A white clear coat: strong, sharp specular.
+        let ks = [0.70 + 0.10 * jit(0x1A8); 3];
+        let shininess = 350.0 + 100.0 * jit(0x1A9);
+        (h, Material { kd, ks, shininess })
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -416,13 +487,23 @@ mod tests {
     fn presets_have_large_relief_and_tile() {
         for p in Preset::all() {
             let s = Surface::generate(p, 64, 1);
-            assert!(s.hmax > 0.05 && s.hmax < 0.1, "{p}: hmax {}", s.hmax);
+            // Lacquer tiles are low relief; coins and corn high.
+            let (lo, hi) = if p == Preset::Lacquer { (0.025, 0.04) } else { (0.05, 0.1) };
+            assert!(s.hmax > lo && s.hmax < hi, "{p}: hmax {}", s.hmax);
             assert_eq!(s.hmin, 0.0);
             assert!(s.height.iter().all(|h| h.is_finite() && *h >= 0.0));
-            // Periodic: the generator at x and x + 1 agree.
-            let gen = coins(1);
-            let (a, b) = (gen(0.03, 0.4).0, gen(1.03, -0.6).0);
-            assert!((a - b).abs() < 1e-9);
+            // Periodic: the generator at x and x + 1 agree (the lacquer's materials too).
+            let gen = generator(p, 1);
+            for (x, y) in [(0.03, 0.4), (0.5, 0.999), (0.0, 0.0)] {
+                let (a, b) = (gen(x, y), gen(x + 1.0, y - 2.0));
+                assert!((a.0 - b.0).abs() < 1e-9, "{p} at ({x}, {y})");
+                if p == Preset::Lacquer {
+                    let (ma, mb) = (a.1, b.1);
+                    let same =
+                        ma.kd.iter().chain(&ma.ks).zip(mb.kd.iter().chain(&mb.ks)).all(|(c, d)| (c - d).abs() < 1e-9);
+                    assert!(same && ma.shininess == mb.shininess, "{p} at ({x}, {y})");
+                }
+            }
             for t in &s.apad {
                 let n = t[A_N] * t[A_N] + t[A_N + 1] * t[A_N + 1] + t[A_N + 2] * t[A_N + 2];
                 assert!((n - 1.0).abs() < 1e-4 && t[A_AO] > 0.0 && t[A_AO] <= 1.0);
@@ -431,10 +512,36 @@ mod tests {
     }
 
     #[test]
+    fn lacquer_is_the_sharpest_and_deterministic() {
+        let shine = |p: Preset| -> (f32, f32) {
+            let s = Surface::generate(p, 64, 3);
+            s.apad.iter().map(|t| t[A_SHINE]).fold((f32::INFINITY, 0.0), |(a, b), x| (a.min(x), b.max(x)))
+        };
+        let (coins_max, corn_max) = (shine(Preset::Coins).1, shine(Preset::Corn).1);
+        // The tile tops (most texels; grout and its blend excluded) are all far sharper than any other texel.
+        let s = Surface::generate(Preset::Lacquer, 64, 3);
+        let tops: Vec<f32> = s.apad.iter().map(|t| t[A_SHINE]).filter(|&x| x > 200.0).collect();
+        assert!(tops.len() > s.apad.len() * 3 / 4, "{} of {}", tops.len(), s.apad.len());
+        let lo = tops.iter().copied().fold(f32::INFINITY, f32::min);
+        assert!(lo >= 350.0 && lo > 2.5 * coins_max.max(corn_max), "lacquer {lo}, coins {coins_max}, corn {corn_max}");
+        // White specular of 0.7–0.8 on the tops.
+        assert!(s.apad.iter().filter(|t| t[A_SHINE] > 200.0).all(|t| t[A_KS] == t[A_KS + 2] && t[A_KS] >= 0.69));
+        // Deterministic for a seed, different for another.
+        let again = Surface::generate(Preset::Lacquer, 64, 3);
+        assert_eq!(s.height, again.height);
+        assert_ne!(s.height, Surface::generate(Preset::Lacquer, 64, 4).height);
+    }
+
+    #[test]
     fn preset_names_parse() {
         assert_eq!("Coins".parse::<Preset>().unwrap(), Preset::Coins);
         assert_eq!(" corn ".parse::<Preset>().unwrap(), Preset::Corn);
+        assert_eq!("LACQUER".parse::<Preset>().unwrap(), Preset::Lacquer);
+        for p in Preset::all() {
+            assert_eq!(p.name().parse::<Preset>().unwrap(), p);
+        }
         let e = "wood".parse::<Preset>().unwrap_err();
         assert!(e.to_string().contains("wood"));
+        assert!(e.to_string().contains("expected coins, corn or lacquer"), "{e}");
     }
 }

@@ -167,6 +167,32 @@ fn tensor_layout_matches_single_renders() {
     assert!(Synth::new(SynthOptions { res: 2, ..Default::default() }).is_err());
 }
 
+/// The brightest 1 % of texels under mirror geometry (view θ = 20°, light opposite at 20°: the half vector is the
+/// normal of flat texels), and their mean linear radiance there over that with the light 10° further off.
+fn mirror_falloff(preset: Preset) -> (f64, f64) {
+    let s = synth(preset, 64);
+    let grey_lin = |img: Vec<f32>| -> Vec<f32> { img.chunks_exact(3).map(|p| (p[0] + p[1] + p[2]) / 3.0).collect() };
+    let view = deg(20.0, 0.0);
+    let at = grey_lin(s.render_as(view, deg(20.0, 180.0), Radiance::Linear));
+    let off = grey_lin(s.render_as(view, deg(30.0, 180.0), Radiance::Linear));
+    let mut idx: Vec<usize> = (0..at.len()).collect();
+    idx.sort_by(|&i, &j| at[j].total_cmp(&at[i]));
+    let top = &idx[..at.len() / 100];
+    let sum = |img: &[f32]| top.iter().map(|&i| f64::from(img[i])).sum::<f64>();
+    (sum(&at) / top.len() as f64, sum(&at) / sum(&off))
+}
+
+#[test]
+fn lacquer_highlights_are_sharp() {
+    // The lacquer's flat tile tops flash at the mirror direction and fall off within 10° of the light; the coins'
+    // and corn's broader lobes keep most of their peak.
+    let (peak, lacquer) = mirror_falloff(Preset::Lacquer);
+    let (coins_peak, coins) = mirror_falloff(Preset::Coins);
+    let (_, corn) = mirror_falloff(Preset::Corn);
+    assert!(peak > 10.0 && peak > 2.0 * coins_peak, "lacquer peak {peak}, coins {coins_peak}");
+    assert!(lacquer > 4.0 && lacquer > 3.0 * coins.max(corn), "falloff lacquer {lacquer}, coins {coins}, corn {corn}");
+}
+
 fn read_manifest(dir: &Path) -> Vec<Vec<String>> {
     let text = std::fs::read_to_string(dir.join("manifest.csv")).unwrap();
     let mut lines = text.lines();

@@ -18,6 +18,8 @@ pub enum PresetArg {
     Coins,
     /// An ear of corn: rows of glossy kernels over a dark cob.
     Corn,
+    /// Glossy lacquered tiles in dark glaze colours, with sharp white highlights, in thin dark grout.
+    Lacquer,
 }
 
 /// `--format`: the image format.
@@ -132,6 +134,7 @@ pub fn run(a: &SynthArgs, bars: &Bars) -> Result<()> {
         preset: match a.preset {
             PresetArg::Coins => Preset::Coins,
             PresetArg::Corn => Preset::Corn,
+            PresetArg::Lacquer => Preset::Lacquer,
         },
         out: a.out.clone(),
         res: a.res,
