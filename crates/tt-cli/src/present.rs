@@ -26,6 +26,7 @@ fn interp_word(i: Interp) -> &'static str {
         Interp::Barycentric => "barycentric",
         Interp::Auto => "auto",
         Interp::PositiveThinPlate => "tps-positive",
+        Interp::HalfVector => "halfvector",
     }
 }
 

@@ -76,8 +76,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                     print!(" {p:.2} ({rel:.4}) |");
                 }
                 let at = |i: Interp| interps.iter().position(|&x| x == i).map(|k| psnr[k]).unwrap_or(f64::NAN);
-                let (v, l) = Renderer::new(model, Interp::Auto)?.resolve(Interp::Auto);
-                println!(" {:+.2} | {} / {} |", at(Interp::default()) - at(Interp::Barycentric), v.name(), l.name());
+                let chosen = Renderer::new(model, Interp::Auto)?.resolve(Interp::Auto);
+                println!(" {:+.2} | {chosen} |", at(Interp::default()) - at(Interp::Barycentric));
             }
         }
     }

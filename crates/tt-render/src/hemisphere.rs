@@ -93,12 +93,22 @@ pub enum Interp {
     /// The thin-plate cardinal functions with their negative lobes cut off and the rest renormalised to sum 1:
     /// a convex blend (weights ≥ 0) that is still exact at the samples.
     PositiveThinPlate,
+    /// The joint (view, light) interpolant over the sampled pairs in half-vector space ([`crate::joint`]), its
+    /// parameters chosen by cross-validation on the model ([`crate::choose`]). Not separable: resolved by
+    /// [`crate::Renderer`]; a bare [`Hemisphere`] lookup, which sees one mode only, uses the thin plate.
+    HalfVector,
 }
 
 impl Interp {
     /// Every interpolant, in the order of the docs' tables.
-    pub const ALL: &'static [Interp] =
-        &[Interp::Barycentric, Interp::NaturalNeighbor, Interp::ThinPlate, Interp::PositiveThinPlate, Interp::Auto];
+    pub const ALL: &'static [Interp] = &[
+        Interp::Barycentric,
+        Interp::NaturalNeighbor,
+        Interp::ThinPlate,
+        Interp::PositiveThinPlate,
+        Interp::HalfVector,
+        Interp::Auto,
+    ];
 
     /// The interpolants [`Interp::Auto`] chooses from.
     pub const AUTO_CANDIDATES: &'static [Interp] = &[Interp::Barycentric, Interp::NaturalNeighbor, Interp::ThinPlate];
@@ -110,6 +120,7 @@ impl Interp {
             Interp::NaturalNeighbor => "natural",
             Interp::ThinPlate => "tps",
             Interp::PositiveThinPlate => "tps-positive",
+            Interp::HalfVector => "halfvector",
             Interp::Auto => "auto",
         }
     }
@@ -131,11 +142,12 @@ impl FromStr for Interp {
             "natural" | "nn" | "sibson" | "natural-neighbor" | "natural-neighbour" => Ok(Interp::NaturalNeighbor),
             "rbf" | "tps" | "thinplate" | "thin-plate" => Ok(Interp::ThinPlate),
             "tps-positive" | "tps+" => Ok(Interp::PositiveThinPlate),
+            "halfvector" | "half-vector" | "joint" => Ok(Interp::HalfVector),
             "auto" | "loo" => Ok(Interp::Auto),
             _ => Err(RenderError::UnknownName {
                 what: "interpolant",
                 value: s.to_string(),
-                expected: "auto, barycentric, natural, rbf, tps, tps-positive",
+                expected: "auto, barycentric, halfvector, natural, rbf, tps, tps-positive",
             }),
         }
     }
@@ -354,7 +366,9 @@ pub struct Hemisphere {
     tri: DelaunayTriangulation<Sample>,
     /// Convex-hull edges as pairs of sample indices.
     hull: Vec<(usize, usize)>,
-    tps: Tps,
+    /// The thin-plate system; `None` only in the leave-one-out hemispheres of [`Hemisphere::loo_weights`], which
+    /// are used for the triangulation alone.
+    tps: Option<Tps>,
 }
 
 impl std::fmt::Debug for Hemisphere {
@@ -374,6 +388,11 @@ impl Hemisphere {
     /// `[0°, 90°)`, two coinciding directions, or directions that are collinear after projection (all on one
     /// vertical great circle, say).
     pub fn new(directions: &[Direction]) -> Result<Self, HemisphereError> {
+        Self::build(directions, true)
+    }
+
+    /// [`Hemisphere::new`], with the thin-plate system only when `with_tps`.
+    fn build(directions: &[Direction], with_tps: bool) -> Result<Self, HemisphereError> {
         let n = directions.len();
         if n < 3 {
             return Err(HemisphereError::TooFew { count: n });
@@ -419,7 +438,7 @@ impl Hemisphere {
             return Err(HemisphereError::Collinear { count: n });
         }
         let hull = tri.convex_hull().map(|e| (e.from().data().index, e.to().data().index)).collect();
-        let tps = Tps::new(&units)?;
+        let tps = if with_tps { Some(Tps::new(&units)?) } else { None };
         Ok(Self { directions: directions.to_vec(), points, tri, hull, tps })
     }
 
@@ -518,6 +537,19 @@ impl Hemisphere {
         }
     }
 
+    /// The unit vector of a query after the clamping rules of the module docs, moved onto the nearest point of the
+    /// convex hull when it lies outside (the point the barycentric lookup interpolates at).
+    pub fn clamp_to_hull(&self, d: Direction, hint: &mut Hint) -> [f64; 3] {
+        let u = clamped_unit(d);
+        let q = stereographic(u);
+        match self.locate(q, hint) {
+            PositionInTriangulation::OutsideOfConvexHull(_) | PositionInTriangulation::NoTriangulation => {
+                inverse_stereographic(self.nearest_hull_point(q).3)
+            }
+            _ => u,
+        }
+    }
+
     /// The paper's barycentric weights of a query direction (see the module docs for clamping and outside-hull
     /// queries): up to 3 `(index, weight)` pairs, weights ≥ 0 summing to 1.
     pub fn barycentric(&self, d: Direction) -> Weights {
@@ -573,7 +605,7 @@ impl Hemisphere {
                     }
                 }
             }
-            Interp::Auto => self.weights_with_hint(d, Interp::ThinPlate, hint),
+            Interp::Auto | Interp::HalfVector => self.weights_with_hint(d, Interp::ThinPlate, hint),
             Interp::PositiveThinPlate => positive_part(self.weights_with_hint(d, Interp::ThinPlate, hint)),
             Interp::ThinPlate => {
                 let u = clamped_unit(d);
@@ -587,13 +619,46 @@ impl Hemisphere {
                         } else if t >= 1.0 {
                             Weights(vec![(b, 1.0)])
                         } else {
-                            self.tps.weights(inverse_stereographic(p))
+                            self.tps_weights(inverse_stereographic(p), hint)
                         }
                     }
-                    _ => self.tps.weights(u),
+                    _ => self.tps_weights(u, hint),
                 }
             }
         }
+    }
+
+    /// The thin-plate weights at u (the barycentric ones for a hemisphere built without the system).
+    fn tps_weights(&self, u: [f64; 3], hint: &mut Hint) -> Weights {
+        match &self.tps {
+            Some(t) => t.weights(u),
+            None => self.barycentric_with_hint(Direction::from_vector(u).unwrap_or(Direction::new_unchecked(0.0, 0.0)), hint),
+        }
+    }
+
+    /// The weights with which `interp` on the hemisphere of the *other* samples predicts sample i (indices into
+    /// this hemisphere's samples; `None` when the others cannot be triangulated). The thin plate's come from this
+    /// hemisphere's own system by Rippa's identity — the interpolant of the others at x_i is
+    /// Σ_{j≠i} −(A⁻¹)_ij / (A⁻¹)_ii · f_j — so no system is solved again; the others triangulate the rest.
+    pub fn loo_weights(&self, i: usize, interp: Interp) -> Option<Weights> {
+        let n = self.directions.len();
+        if i >= n {
+            return None;
+        }
+        if let (Interp::ThinPlate, Some(tps)) = (interp, &self.tps) {
+            let m = n + tps.poly.len();
+            let row = &tps.inv[i * m..i * m + n];
+            let d = row[i];
+            if d != 0.0 && d.is_finite() {
+                return Some(Weights((0..n).filter(|&j| j != i).map(|j| (j, -row[j] / d)).collect()));
+            }
+        }
+        let rest: Vec<Direction> =
+            self.directions.iter().enumerate().filter(|&(j, _)| j != i).map(|(_, &d)| d).collect();
+        let needs_tps = matches!(interp, Interp::ThinPlate | Interp::PositiveThinPlate | Interp::Auto | Interp::HalfVector);
+        let h = Hemisphere::build(&rest, needs_tps).ok()?;
+        let w = h.weights(self.directions[i], interp);
+        Some(Weights(w.0.into_iter().map(|(j, x)| (if j < i { j } else { j + 1 }, x)).collect()))
     }
 
     /// The leave-one-out error of `interp` on `mode` (whose directions must be this hemisphere's): for each
@@ -612,15 +677,11 @@ impl Hemisphere {
         let mut total = 0.0;
         let mut pred = vec![0.0f64; rank];
         for i in (0..n).filter(|i| !hull.contains(i)) {
-            let rest: Vec<Direction> =
-                self.directions.iter().enumerate().filter(|&(j, _)| j != i).map(|(_, &d)| d).collect();
-            let Ok(h) = Hemisphere::new(&rest) else { continue };
-            let w = h.weights(self.directions[i], interp);
+            let Some(w) = self.loo_weights(i, interp) else { continue };
             pred.iter_mut().for_each(|p| *p = 0.0);
             for &(j, wj) in w.entries() {
-                let row = if j < i { j } else { j + 1 };
                 for (r, p) in pred.iter_mut().enumerate() {
-                    *p += wj * mode.u[(row, r)];
+                    *p += wj * mode.u[(j, r)];
                 }
             }
             for (r, p) in pred.iter().enumerate() {
@@ -735,7 +796,7 @@ mod tests {
     fn tps_cardinal_functions_are_exact_at_samples() {
         let h = Hemisphere::new(&rings()).unwrap();
         for (i, d) in rings().iter().enumerate() {
-            let w = h.tps.weights(d.to_unit());
+            let w = h.tps.as_ref().unwrap().weights(d.to_unit());
             for &(j, wj) in w.entries() {
                 let want = if i == j { 1.0 } else { 0.0 };
                 assert!((wj - want).abs() < 1e-9, "sample {i}, weight {j}: {wj}");
@@ -743,7 +804,7 @@ mod tests {
         }
         // Off-sample the weights still reproduce constants and linear functions.
         let q = deg(40.0, 77.0).to_unit();
-        let w = h.tps.weights(q);
+        let w = h.tps.as_ref().unwrap().weights(q);
         assert!((w.sum() - 1.0).abs() < 1e-9);
         let units: Vec<[f64; 3]> = rings().iter().map(|d| d.to_unit()).collect();
         for c in 0..3 {
@@ -757,7 +818,7 @@ mod tests {
         // Six lights on one ring: z is constant on the samples, the polynomial term drops it, constants stay.
         let d: Vec<Direction> = (0..6).map(|k| deg(45.0, 60.0 * k as f64)).collect();
         let h = Hemisphere::new(&d).unwrap();
-        assert_eq!(h.tps.poly.len(), 3);
+        assert_eq!(h.tps.as_ref().unwrap().poly.len(), 3);
         for q in [deg(0.0, 0.0), deg(20.0, 10.0), deg(44.0, 200.0)] {
             let w = h.weights(q, Interp::ThinPlate);
             assert!((w.sum() - 1.0).abs() < 1e-9);

@@ -58,13 +58,18 @@
 #![forbid(unsafe_code)]
 
 pub mod animation;
+pub mod choose;
 pub mod error;
 pub mod hemisphere;
+pub mod joint;
+mod kdtree;
 pub mod render;
 pub mod surface;
 
 pub use animation::{orbit, sweep};
 pub use error::{HemisphereError, RenderError, Result};
+pub use choose::Resolved;
 pub use hemisphere::{Hemisphere, Hint, Interp, Weights};
+pub use joint::{JointParams, Kernel, PairSpace};
 pub use render::Renderer;
 pub use surface::{render_surface, RenderImage, Surface, SurfaceRender};

@@ -3,17 +3,19 @@
 //! coefficient vectors by the product of the light and view weights.
 
 use std::borrow::Cow;
-use std::sync::Arc;
+use std::sync::{Arc, OnceLock};
 
 use nalgebra::DMatrix;
-use tt_core::contract::{contract_weights, kron};
+use tt_core::contract::contract_weights;
 use tt_core::mode::{ILLUM, VIEW};
 
 use tt_core::model::Storage;
 use tt_core::{Basis, BasisValues, Direction, FactorMode, TensorTexture};
 
+use crate::choose::{score, Resolved, Scores, Setting, JOINT_CANDIDATES};
 use crate::error::{RenderError, Result};
 use crate::hemisphere::{representation_into, Hemisphere, Hint, Interp, Weights};
+use crate::joint::{JointScratch, PairSpace};
 
 /// How the model's modes give the contraction weights of a (view, light) pair.
 #[derive(Debug, Clone)]
@@ -38,11 +40,23 @@ pub struct Renderer<'a> {
     view_mode: Cow<'a, FactorMode>,
     light_hemi: Hemisphere,
     view_hemi: Hemisphere,
-    /// What [`Interp::Auto`] stands for on the light and view modes ([`Hemisphere::choose`]).
-    auto_light: Interp,
-    auto_view: Interp,
+    /// What [`Interp::Auto`] and [`Interp::HalfVector`] stand for, cross-validated on first use.
+    choice: OnceLock<Choice>,
     /// Called after each window of texels is rendered (see [`Renderer::with_window_release`]).
     release: Option<Release>,
+}
+
+/// The cross-validated choices of a model ([`crate::choose`]).
+#[derive(Debug, Clone)]
+struct Choice {
+    /// [`Interp::Auto`]'s choice.
+    auto: Resolved,
+    /// [`Interp::HalfVector`]'s choice (always [`Resolved::Joint`]).
+    joint: Resolved,
+    /// The pairs embedded with the joint choice's parameters.
+    space: Arc<PairSpace>,
+    /// Every candidate's cross-validation error.
+    scores: Vec<(Resolved, f64)>,
 }
 
 /// A callback taking a window of texels `t0..t1` whose basis values were read.
@@ -146,29 +160,6 @@ fn layout(model: &TensorTexture) -> Result<(Layout, Cow<'_, FactorMode>, Cow<'_,
     Ok((Layout::Pair { illum, view }, Cow::Borrowed(&model.modes[illum]), Cow::Borrowed(&model.modes[view])))
 }
 
-/// Σ_il Σ_iv w_l(il) · w_v(iv) · C[il·ls + iv·vs, :] accumulated in f64 (a single pair of weights 1 reproduces the
-/// row bit for bit), into `out` (the joint mode's rank).
-fn blend_joint(layout: &Layout, wv: &Weights, wl: &Weights, acc: &mut [f64], out: &mut [f32]) {
-    let Layout::Joint { light_stride, view_stride, rank, rows } = layout else { return };
-    let samples = rows.len() / (*rank).max(1);
-    acc.iter_mut().for_each(|a| *a = 0.0);
-    for &(il, a) in wl.entries() {
-        for &(iv, b) in wv.entries() {
-            let w = a * b;
-            let r = il * light_stride + iv * view_stride;
-            if w == 0.0 || r >= samples {
-                continue;
-            }
-            for (x, &c) in acc.iter_mut().zip(&rows[r * rank..(r + 1) * rank]) {
-                *x += w * c;
-            }
-        }
-    }
-    for (o, &a) in out.iter_mut().zip(acc.iter()) {
-        *o = a as f32;
-    }
-}
-
 impl<'a> Renderer<'a> {
     /// Validates the model, finds the modes named `illum` and `view` (two factor modes, or one joint mode merging
     /// them: a PCA model) and triangulates their sampled directions.
@@ -181,9 +172,7 @@ impl<'a> Renderer<'a> {
         let (layout, illum_mode, view_mode) = layout(model)?;
         let light_hemi = hemisphere(&illum_mode)?;
         let view_hemi = hemisphere(&view_mode)?;
-        let auto_light = light_hemi.choose(&illum_mode);
-        let auto_view = view_hemi.choose(&view_mode);
-        Ok(Self {
+        let r = Self {
             model,
             interp,
             layout,
@@ -191,10 +180,101 @@ impl<'a> Renderer<'a> {
             view_mode,
             light_hemi,
             view_hemi,
-            auto_light,
-            auto_view,
+            choice: OnceLock::new(),
             release: None,
+        };
+        // Resolve the renderer's own interpolant now, outside any parallel render.
+        r.resolve(interp);
+        Ok(r)
+    }
+
+    /// A renderer whose [`Interp::Auto`] stands for `resolved` instead of the cross-validated choice (to render
+    /// with a given separable pair of interpolants or given joint parameters); its interpolant is `Auto`.
+    pub fn with_resolved(model: &'a TensorTexture, resolved: Resolved) -> Result<Self> {
+        let r = Self::new(model, Interp::Barycentric)?;
+        let params = match resolved {
+            Resolved::Joint(p) => p,
+            Resolved::Separable { .. } => JOINT_CANDIDATES[0],
+        };
+        let space = Arc::new(r.pair_space(params));
+        let choice = Choice { auto: resolved, joint: Resolved::Joint(params), space, scores: Vec::new() };
+        Ok(Self { interp: Interp::Auto, choice: OnceLock::from(choice), ..r })
+    }
+
+    fn pair_space(&self, params: crate::JointParams) -> PairSpace {
+        let units = |m: &FactorMode| m.directions.iter().map(|d| d.to_unit()).collect::<Vec<_>>();
+        PairSpace::new(params, &units(&self.illum_mode), &units(&self.view_mode))
+    }
+
+    /// The cross-validated choices, computed on first use: the separable candidates are the per-mode leave-one-out
+    /// choice ([`Hemisphere::choose`]) and the paper's barycentric blend, the joint ones [`JOINT_CANDIDATES`].
+    fn choice(&self) -> &Choice {
+        self.choice.get_or_init(|| {
+            let sep = Resolved::Separable {
+                view: self.view_hemi.choose(&self.view_mode),
+                light: self.light_hemi.choose(&self.illum_mode),
+            };
+            let mut candidates = vec![sep];
+            let bary = Resolved::Separable { view: Interp::Barycentric, light: Interp::Barycentric };
+            if bary != sep {
+                candidates.push(bary);
+            }
+            candidates.extend(JOINT_CANDIDATES.iter().map(|&p| Resolved::Joint(p)));
+            let scores = Scores { scores: self.cross_validate(&candidates) };
+            let auto = scores.best(|_| true).unwrap_or(sep);
+            let joint = scores
+                .best(|r| matches!(r, Resolved::Joint(_)))
+                .unwrap_or(Resolved::Joint(JOINT_CANDIDATES[0]));
+            let Resolved::Joint(params) = joint else { unreachable!("filtered to joint candidates") };
+            let space = Arc::new(self.pair_space(params));
+            Choice { auto, joint, space, scores: scores.scores }
         })
+    }
+
+    /// Every candidate the `auto` rule scored, with its cross-validation error ([`crate::choose`]), in the order
+    /// tried; the least wins.
+    pub fn scores(&self) -> &[(Resolved, f64)] {
+        &self.choice().scores
+    }
+
+    /// The cross-validation error of each of `candidates` on this model (the rule of [`crate::choose`]), in order.
+    pub fn cross_validate(&self, candidates: &[Resolved]) -> Vec<(Resolved, f64)> {
+        let setting = Setting {
+            model: self.model,
+            illum: &self.illum_mode,
+            view: &self.view_mode,
+            light_hemi: &self.light_hemi,
+            view_hemi: &self.view_hemi,
+            light_first: match self.layout {
+                Layout::Pair { illum, view } => Some(illum < view),
+                Layout::Joint { .. } => None,
+            },
+            pair_weights: |p: usize, w: &mut [f64]| self.pair_contraction_f64(p, w),
+        };
+        score(&setting, candidates).scores
+    }
+
+    /// The contraction weights of sampled pair p = i · n_view + j in f64: Û_illum[i] ⊗ Û_view[j] in the model's
+    /// mode order, or the PCA coefficient row of (i, j).
+    fn pair_contraction_f64(&self, p: usize, w: &mut [f64]) {
+        let nv = self.view_mode.directions.len();
+        let (i, j) = (p / nv, p % nv);
+        match &self.layout {
+            Layout::Joint { light_stride, view_stride, rank, rows } => {
+                let r = i * light_stride + j * view_stride;
+                w.copy_from_slice(&rows[r * rank..(r + 1) * rank]);
+            }
+            Layout::Pair { illum, view } => {
+                let (ul, uv) = (&self.illum_mode.u, &self.view_mode.u);
+                let (rl, rv) = (ul.ncols(), uv.ncols());
+                for a in 0..rl {
+                    for b in 0..rv {
+                        let at = if illum < view { a * rv + b } else { b * rl + a };
+                        w[at] = ul[(i, a)] * uv[(j, b)];
+                    }
+                }
+            }
+        }
     }
 
     /// Renders planes window by window (about 32 MiB of basis each), calling `release(t0, t1)` after each window of
@@ -220,12 +300,13 @@ impl<'a> Renderer<'a> {
         self.interp
     }
 
-    /// The interpolants used on the (view, light) modes for `interp`: [`Interp::Auto`] resolved per mode by
-    /// leave-one-out cross-validation, any other interpolant as it is.
-    pub fn resolve(&self, interp: Interp) -> (Interp, Interp) {
+    /// What `interp` stands for on this model: [`Interp::Auto`] and [`Interp::HalfVector`] as cross-validated
+    /// ([`crate::choose`]), any other interpolant separable on both modes.
+    pub fn resolve(&self, interp: Interp) -> Resolved {
         match interp {
-            Interp::Auto => (self.auto_view, self.auto_light),
-            i => (i, i),
+            Interp::Auto => self.choice().auto,
+            Interp::HalfVector => self.choice().joint,
+            i => Resolved::Separable { view: i, light: i },
         }
     }
 
@@ -250,34 +331,77 @@ impl<'a> Renderer<'a> {
         &self.view_hemi
     }
 
-    /// The interpolation weights of a (view, light) pair: `(view weights, light weights)`.
-    pub fn lookup(&self, view: Direction, light: Direction, interp: Interp) -> (Weights, Weights) {
-        let (iv, il) = self.resolve(interp);
-        (self.view_hemi.weights(view, iv), self.light_hemi.weights(light, il))
+    /// The separable interpolation weights of a (view, light) pair, `(view weights, light weights)`; `None` when
+    /// `interp` resolves to the joint interpolant, whose weights are over pairs ([`Renderer::pair_weights`]).
+    pub fn lookup(&self, view: Direction, light: Direction, interp: Interp) -> Option<(Weights, Weights)> {
+        match self.resolve(interp) {
+            Resolved::Separable { view: iv, light: il } => {
+                Some((self.view_hemi.weights(view, iv), self.light_hemi.weights(light, il)))
+            }
+            Resolved::Joint(_) => None,
+        }
+    }
+
+    /// The interpolation weights of a (view, light) pair over the sampled pairs p = i · n_view + j (light i, view
+    /// j), sorted by p: the products w_l(i) · w_v(j) for a separable interpolant, the joint weights otherwise.
+    pub fn pair_weights(&self, view: Direction, light: Direction, interp: Interp) -> Weights {
+        let mut s = self.scratch();
+        self.pair_weights_into(view, light, self.resolve(interp), &mut s);
+        Weights(s.pairs)
+    }
+
+    fn pair_weights_into(&self, view: Direction, light: Direction, resolved: Resolved, s: &mut Scratch) {
+        s.pairs.clear();
+        match resolved {
+            Resolved::Separable { view: iv, light: il } => {
+                let wv = self.view_hemi.weights_with_hint(view, iv, &mut s.view_hint);
+                let wl = self.light_hemi.weights_with_hint(light, il, &mut s.light_hint);
+                let nv = self.view_hemi.len();
+                for &(i, a) in wl.entries() {
+                    for &(j, b) in wv.entries() {
+                        s.pairs.push((i * nv + j, a * b));
+                    }
+                }
+                s.pairs.sort_unstable_by_key(|&(p, _)| p);
+            }
+            Resolved::Joint(_) => {
+                let v = self.view_hemi.clamp_to_hull(view, &mut s.view_hint);
+                let l = self.light_hemi.clamp_to_hull(light, &mut s.light_hint);
+                let space = &self.choice().space;
+                space.weights_into(v, l, &mut s.joint, &mut s.pairs);
+            }
+        }
     }
 
     /// The representation vectors `(v, l)` of a (view, light) pair (rows of Û_view and Û_illum blended with the
-    /// interpolation weights, paper §4). A PCA model has no separate vectors: it gives its joint coefficient
-    /// vector ([`Renderer::contraction_weights`]) and an empty one.
+    /// interpolation weights, paper §4). A PCA model, or the joint interpolant, has no separate vectors: it gives
+    /// the contraction weights ([`Renderer::contraction_weights`]) and an empty vector.
     pub fn coefficients(&self, view: Direction, light: Direction, interp: Interp) -> (Vec<f32>, Vec<f32>) {
-        let (wv, wl) = self.lookup(view, light, interp);
-        if let Layout::Joint { rank, .. } = self.layout {
-            let mut c = vec![0.0f32; rank];
-            blend_joint(&self.layout, &wv, &wl, &mut vec![0.0; rank], &mut c);
-            return (c, Vec::new());
+        let resolved = self.resolve(interp);
+        match (resolved, &self.layout) {
+            (Resolved::Separable { view: iv, light: il }, Layout::Pair { .. }) => {
+                let wv = self.view_hemi.weights(view, iv);
+                let wl = self.light_hemi.weights(light, il);
+                (
+                    self.view_hemi.representation(self.view_mode(), &wv),
+                    self.light_hemi.representation(self.illum_mode(), &wl),
+                )
+            }
+            _ => {
+                let mut s = self.scratch();
+                self.weights_into(view, light, interp, &mut s);
+                (s.w, Vec::new())
+            }
         }
-        (self.view_hemi.representation(self.view_mode(), &wv), self.light_hemi.representation(self.illum_mode(), &wl))
     }
 
-    /// The contraction weights of eq. (8) for a (view, light) pair: w = l ⊗ v in the model's mode order; for a PCA
-    /// model the product-weight blend Σ_il Σ_iv w_l(il) · w_v(iv) · C[row(il, iv)] of its coefficient vectors.
+    /// The contraction weights of eq. (8) for a (view, light) pair, in the model's mode order: w = l ⊗ v for a
+    /// separable interpolant, W = Σ_ij w_ij Û_illum[i] ⊗ Û_view[j] for the joint one; for a PCA model the blend
+    /// Σ_ij w_ij C[row(i, j)] of its coefficient vectors.
     pub fn contraction_weights(&self, view: Direction, light: Direction, interp: Interp) -> Vec<f32> {
-        let (v, l) = self.coefficients(view, light, interp);
-        match self.layout {
-            Layout::Joint { .. } => v,
-            Layout::Pair { illum, view } if illum < view => kron(&[&l, &v]),
-            Layout::Pair { .. } => kron(&[&v, &l]),
-        }
+        let mut s = self.scratch();
+        self.weights_into(view, light, interp, &mut s);
+        s.w
     }
 
     /// Eq. (8): the planar texture (`width · height · channels` values, the input images' layout) seen from `view`
@@ -315,12 +439,10 @@ impl<'a> Renderer<'a> {
 
     /// Per-row scratch state for many lookups in a row (curved surfaces): hints plus representation buffers.
     pub(crate) fn scratch(&self) -> Scratch {
-        let (ri, rv, p) = match self.layout {
-            Layout::Pair { .. } => {
-                let (ri, rv) = (self.illum_mode().rank(), self.view_mode().rank());
-                (ri, rv, ri * rv)
-            }
-            Layout::Joint { rank, .. } => (0, 0, rank),
+        let (ri, rv) = (self.illum_mode().rank(), self.view_mode().rank());
+        let p = match self.layout {
+            Layout::Pair { .. } => ri * rv,
+            Layout::Joint { rank, .. } => rank,
         };
         Scratch {
             view_hint: Hint::default(),
@@ -329,28 +451,107 @@ impl<'a> Renderer<'a> {
             v: vec![0.0; rv],
             w: vec![0.0; p],
             texel: vec![0.0; p],
-            acc: vec![0.0; if ri == 0 { p } else { 0 }],
+            acc: vec![0.0; p],
+            y: vec![0.0; rv.max(ri)],
+            pairs: Vec::new(),
+            joint: JointScratch::default(),
         }
     }
 
     /// Fills `s.w` with the eq. (8) weights of a (view, light) pair, reusing the hints of `s`.
     pub(crate) fn weights_into(&self, view: Direction, light: Direction, interp: Interp, s: &mut Scratch) {
-        let (iv, il) = self.resolve(interp);
-        let wv = self.view_hemi.weights_with_hint(view, iv, &mut s.view_hint);
-        let wl = self.light_hemi.weights_with_hint(light, il, &mut s.light_hint);
-        if let Layout::Joint { .. } = self.layout {
-            blend_joint(&self.layout, &wv, &wl, &mut s.acc, &mut s.w);
-            return;
-        }
-        representation_into(self.view_mode(), &wv, &mut s.v);
-        representation_into(self.illum_mode(), &wl, &mut s.l);
-        let light_first = matches!(self.layout, Layout::Pair { illum, view } if illum < view);
-        let (first, second) = if light_first { (&s.l, &s.v) } else { (&s.v, &s.l) };
-        let n2 = second.len();
-        for (a, &x) in first.iter().enumerate() {
-            for (b, &y) in second.iter().enumerate() {
-                s.w[a * n2 + b] = x * y;
+        let resolved = self.resolve(interp);
+        match (&self.layout, resolved) {
+            (&Layout::Pair { illum, view: iv }, Resolved::Separable { view: vi, light: li }) => {
+                let wv = self.view_hemi.weights_with_hint(view, vi, &mut s.view_hint);
+                let wl = self.light_hemi.weights_with_hint(light, li, &mut s.light_hint);
+                representation_into(self.view_mode(), &wv, &mut s.v);
+                representation_into(self.illum_mode(), &wl, &mut s.l);
+                outer(if illum < iv { (&s.l, &s.v) } else { (&s.v, &s.l) }, &mut s.w);
             }
+            (&Layout::Pair { illum, view: iv }, Resolved::Joint(_)) => {
+                self.pair_weights_into(view, light, resolved, s);
+                self.joint_contraction(illum < iv, s);
+            }
+            (Layout::Joint { light_stride, view_stride, rank, rows }, _) => {
+                self.pair_weights_into(view, light, resolved, s);
+                let nv = self.view_hemi.len();
+                let samples = rows.len() / (*rank).max(1);
+                s.acc.iter_mut().for_each(|a| *a = 0.0);
+                // Σ_ij w_ij C[row(i, j)] in f64, from the first term (a single weight 1 gives the row bit for bit).
+                let mut first = true;
+                for &(p, w) in &s.pairs {
+                    let r = (p / nv) * light_stride + (p % nv) * view_stride;
+                    if w == 0.0 || r >= samples {
+                        continue;
+                    }
+                    for (x, &c) in s.acc.iter_mut().zip(&rows[r * rank..(r + 1) * rank]) {
+                        *x = if first { w * c } else { *x + w * c };
+                    }
+                    first = false;
+                }
+                for (o, &a) in s.w.iter_mut().zip(&s.acc) {
+                    *o = a as f32;
+                }
+            }
+        }
+    }
+
+    /// W = Σ_ij w_ij Û_illum[i] ⊗ Û_view[j] from `s.pairs` into `s.w` (model order: light first when
+    /// `light_first`), as Σ_i Û_illum[i] ⊗ (Σ_j w_ij Û_view[j]) in f64. A single pair of weight 1 takes the
+    /// separable path, so a sampled pair renders bit for bit as with any other interpolant.
+    fn joint_contraction(&self, light_first: bool, s: &mut Scratch) {
+        let (ul, uv) = (&self.illum_mode.u, &self.view_mode.u);
+        let (rl, rv) = (ul.ncols(), uv.ncols());
+        let nv = self.view_hemi.len();
+        if let [(p, w)] = s.pairs[..] {
+            if w == 1.0 {
+                let (i, j) = (p / nv, p % nv);
+                s.l.iter_mut().enumerate().for_each(|(a, x)| *x = ul[(i, a)] as f32);
+                s.v.iter_mut().enumerate().for_each(|(b, x)| *x = uv[(j, b)] as f32);
+                outer(if light_first { (&s.l, &s.v) } else { (&s.v, &s.l) }, &mut s.w);
+                return;
+            }
+        }
+        s.acc.iter_mut().for_each(|a| *a = 0.0);
+        let y = &mut s.y[..rv];
+        let mut k = 0;
+        while k < s.pairs.len() {
+            let i = s.pairs[k].0 / nv;
+            y.iter_mut().for_each(|x| *x = 0.0);
+            while k < s.pairs.len() && s.pairs[k].0 / nv == i {
+                let (p, w) = s.pairs[k];
+                let j = p % nv;
+                for (b, x) in y.iter_mut().enumerate() {
+                    *x += w * uv[(j, b)];
+                }
+                k += 1;
+            }
+            for a in 0..rl {
+                let c = ul[(i, a)];
+                if light_first {
+                    for (x, &yb) in s.acc[a * rv..(a + 1) * rv].iter_mut().zip(y.iter()) {
+                        *x += c * yb;
+                    }
+                } else {
+                    for (b, &yb) in y.iter().enumerate() {
+                        s.acc[b * rl + a] += c * yb;
+                    }
+                }
+            }
+        }
+        for (o, &a) in s.w.iter_mut().zip(&s.acc) {
+            *o = a as f32;
+        }
+    }
+}
+
+/// `out = first ⊗ second` (row-major, the second varying fastest), in f32.
+fn outer((first, second): (&Vec<f32>, &Vec<f32>), out: &mut [f32]) {
+    let n2 = second.len();
+    for (a, &x) in first.iter().enumerate() {
+        for (b, &y) in second.iter().enumerate() {
+            out[a * n2 + b] = x * y;
         }
     }
 }
@@ -363,6 +564,11 @@ pub(crate) struct Scratch {
     pub(crate) v: Vec<f32>,
     pub(crate) w: Vec<f32>,
     pub(crate) texel: Vec<f32>,
-    /// The f64 accumulator of a PCA model's blend.
+    /// The f64 accumulator of a joint or PCA blend.
     pub(crate) acc: Vec<f64>,
+    /// Σ_j w_ij Û_view[j] of one light i.
+    pub(crate) y: Vec<f64>,
+    /// Weights over sampled pairs.
+    pub(crate) pairs: Vec<(usize, f64)>,
+    pub(crate) joint: JointScratch,
 }

@@ -359,6 +359,8 @@ impl Renderer<'_> {
         let view_w = opts.view.to_unit();
         let light_w = opts.light.to_unit();
         let basis = &model.basis;
+        // Cross-validate (on first use) before the rows run in parallel.
+        self.resolve(opts.interp);
         data.par_chunks_mut(opts.width * oc).enumerate().for_each(|(row, out_row)| {
             let mut s: Scratch = self.scratch();
             for (col, px) in out_row.chunks_exact_mut(oc).enumerate() {

@@ -10,7 +10,7 @@
 //!   eigenvectors V ([`Pca::weights`]).
 //!
 //! At a novel direction, TensorTextures blends the mode rows (paper §4) and PCA blends the sampled coefficient
-//! vectors ([`pca_coefficients`]) with the same barycentric hemisphere weights.
+//! vectors ([`pca_coefficients`]) with the same interpolation weights over the sampled pairs.
 
 use std::path::{Path, PathBuf};
 
@@ -38,10 +38,10 @@ use crate::{ILLUM, VIEW};
 /// all of them when there are fewer): the RMS column is exact over every sample, from the spectra.
 pub const TRAINING_SUBSET: usize = 64;
 
-/// The default interpolation of both methods at held-out directions: barycentric, so that the TensorTextures figures
-/// are those of `tt render --interp barycentric` on the compressed model, and PCA's coefficients get the same 3 × 3
-/// blend.
-pub const HELDOUT_INTERP: Interp = Interp::Barycentric;
+/// The default interpolation of both methods at held-out directions: `tt render`'s default ([`Interp::Auto`],
+/// cross-validated on the input model), so that the TensorTextures figures are those of `tt render` on the input
+/// model truncated to each rank pair, and PCA's coefficients get the same weights over the sampled pairs.
+pub const HELDOUT_INTERP: Interp = Interp::Auto;
 
 /// The compared methods.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -142,30 +142,29 @@ pub fn pca_bytes(texels: usize, samples: usize, k: usize, value_bytes: usize) ->
     (texels * k * value_bytes + samples * k * 8) as u64
 }
 
-/// PCA's coefficient vector at a novel (view, light) pair: the sampled coefficient vectors blended with the product
-/// of the light and view hemisphere weights,
+/// PCA's coefficient vector at a novel (view, light) pair: the sampled coefficient vectors blended with the
+/// interpolation weights over the sampled pairs,
 ///
-/// c(ω_v, ω_l) = Σ_i Σ_j w_l(i) · w_v(j) · C\[s(i, j), :\],
+/// c(ω_v, ω_l) = Σ_ij w_ij · C\[s(i, j), :\],
 ///
-/// the joint-mode counterpart of the paper's §4 blend of mode rows. `coefficients` is C, row-major
-/// `[samples, k]`; `sample(i, j)` is the row of light sample `i` seen from view sample `j`; `light` and `view` are
-/// the hemisphere weights (`tt_render::Hemisphere::weights`, the same interpolant as the TensorTexture's). Rows
-/// out of range are skipped.
+/// the joint-mode counterpart of the paper's §4 blend of mode rows (w_ij = w_l(i) · w_v(j) for a separable
+/// interpolant). `coefficients` is C, row-major `[samples, k]`; `sample(i, j)` is the row of light sample `i` seen
+/// from view sample `j`; `pairs` are the weights over pairs p = i · n_view + j
+/// (`tt_render::Renderer::pair_weights`, the same interpolant as the TensorTexture's). Rows out of range are
+/// skipped.
 pub fn pca_coefficients(
     coefficients: &[f32],
     k: usize,
     sample: impl Fn(usize, usize) -> usize,
-    light: &Weights,
-    view: &Weights,
+    n_view: usize,
+    pairs: &Weights,
 ) -> Vec<f32> {
     let mut acc = vec![0f64; k];
-    for &(i, wl) in light.entries() {
-        for &(j, wv) in view.entries() {
-            let s = sample(i, j);
-            if let Some(row) = coefficients.get(s * k..(s + 1) * k) {
-                for (a, &c) in acc.iter_mut().zip(row) {
-                    *a += wl * wv * f64::from(c);
-                }
+    for &(p, w) in pairs.entries() {
+        let s = sample(p / n_view.max(1), p % n_view.max(1));
+        if let Some(row) = coefficients.get(s * k..(s + 1) * k) {
+            for (a, &c) in acc.iter_mut().zip(row) {
+                *a += w * f64::from(c);
             }
         }
     }
@@ -175,6 +174,16 @@ pub fn pca_coefficients(
 /// The projector Û Ûᵀ of a mode's truncation.
 fn projector(u: &DMatrix<f64>) -> DMatrix<f64> {
     u * u.transpose()
+}
+
+/// `P₀ W P₁` for contraction weights W (`p0.nrows() × p1.nrows()`, row-major: the model's mode order) and the
+/// symmetric projectors of the two modes: the weights of the rank-truncated model (HOOI factors are orthonormal, so
+/// the truncated model renders Σ_ij w_ij (P₀ u_i) ⊗ (P₁ u_j) = P₀ W P₁).
+fn project_weights(w: &[f32], p0: &DMatrix<f64>, p1: &DMatrix<f64>) -> Vec<f32> {
+    let (r0, r1) = (p0.nrows(), p1.nrows());
+    let w = DMatrix::from_fn(r0, r1, |a, b| f64::from(w[a * r1 + b]));
+    let out = p0 * w * p1;
+    (0..r0).flat_map(|a| (0..r1).map(move |b| (a, b))).map(|ab| out[ab] as f32).collect()
 }
 
 /// `row · P` for a representation row and a symmetric projector.
@@ -262,8 +271,9 @@ struct Inputs<'a> {
     rows: Vec<Vec<Vec<f32>>>,
     /// The training subset: flat sample index and the input's image there (stored encoding).
     training: Vec<(usize, Vec<f32>)>,
-    /// Held-out references with their (view, light) weights and TensorTextures representation rows (model order).
-    heldout: Vec<(Reference, Weights, Weights, [Vec<f32>; 2])>,
+    /// Held-out references with their interpolation weights over sampled pairs (p = light · n_view + view) and
+    /// the full-rank TensorTextures contraction weights W (model order).
+    heldout: Vec<(Reference, Weights, Vec<f32>)>,
 }
 
 impl Inputs<'_> {
@@ -319,6 +329,7 @@ pub fn fig8_table(
     let req = (compressed.modes[il].rank(), compressed.modes[vw].rank());
     let value_bytes = compressed.basis.values().value_bytes();
     let samples: Vec<usize> = input.modes.iter().map(|m| m.samples()).collect();
+    let nv_samples = input.modes[vw].samples();
     let src = Source::Basis(&input.basis);
     let svd = nmode_svd(src)?;
     let rows: Vec<Vec<Vec<f32>>> =
@@ -331,10 +342,9 @@ pub fn fig8_table(
     if let Some(dir) = heldout {
         let r = Renderer::new(input, interp)?;
         for h in read_heldout(dir, input)? {
-            let (wv, wl) = r.lookup(h.view, h.light, interp);
-            let (v, l) = r.coefficients(h.view, h.light, interp);
-            let reps = if il < vw { [l, v] } else { [v, l] };
-            inputs.heldout.push((h, wl, wv, reps));
+            let pairs = r.pair_weights(h.view, h.light, interp);
+            let w = r.contraction_weights(h.view, h.light, interp);
+            inputs.heldout.push((h, pairs, w));
         }
     }
     let mut out = Vec::new();
@@ -365,10 +375,10 @@ pub fn fig8_table(
             progress.message(&format!("held-out images at {k} basis vectors"));
             let coefficients = pca_sample_coefficients(&inputs, pca, kp);
             let vk = pca.vectors.columns(0, kp);
-            for (h, wl, wv, reps) in &inputs.heldout {
-                let w = kron(&[&project(&reps[0], &proj[0]), &project(&reps[1], &proj[1])]);
+            for (h, pairs, w_full) in &inputs.heldout {
+                let w = project_weights(w_full, &proj[0], &proj[1]);
                 tt_held.add(&h.values, inputs.render(&w)?);
-                let c = pca_coefficients(&coefficients, kp, |i, j| inputs.sample(i, j), wl, wv);
+                let c = pca_coefficients(&coefficients, kp, |i, j| inputs.sample(i, j), nv_samples, pairs);
                 let c = nalgebra::DVector::from_iterator(kp, c.iter().map(|&x| f64::from(x)));
                 let w: Vec<f32> = (vk * c).iter().map(|&x| x as f32).collect();
                 pca_held.add(&h.values, inputs.render(&w)?);
@@ -411,10 +421,11 @@ fn pca_sample_coefficients(inputs: &Inputs<'_>, pca: &Pca, k: usize) -> Vec<f32>
     let mut c = vec![0f32; n * k];
     let vk = pca.vectors.columns(0, k);
     let mut done = vec![false; n];
-    for (_, wl, wv, _) in &inputs.heldout {
-        for &(i, _) in wl.entries() {
-            for &(j, _) in wv.entries() {
-                let s = inputs.sample(i, j);
+    let nv = inputs.input.modes[mode_indices(inputs.input).1].samples().max(1);
+    for (_, pairs, _) in &inputs.heldout {
+        for &(p, _) in pairs.entries() {
+            {
+                let s = inputs.sample(p / nv, p % nv);
                 if s >= n || done[s] {
                     continue;
                 }
@@ -762,16 +773,16 @@ mod tests {
             }
         }
         // At a sampled pair (one weight of 1 in each mode) the blend is that sample's row.
-        let one = |i| Weights(vec![(i, 1.0)]);
-        assert_eq!(pca_coefficients(&c, k, sample, &one(5), &one(7)), c[sample(5, 7) * k..][..k].to_vec());
+        let one = Weights(vec![(5 * nv + 7, 1.0)]);
+        assert_eq!(pca_coefficients(&c, k, sample, nv, &one), c[sample(5, 7) * k..][..k].to_vec());
         // At a novel pair: by linearity the blend of the rows V_kᵀ x_s with w_l(i) w_v(j) is V_kᵀ (l ⊗ v), the
         // coefficients of the blended TensorTextures representation: an independent route through Pca::weights.
         let r = Renderer::new(&m, Interp::Barycentric).unwrap();
         let (view, light) =
             (Direction::from_degrees(23.0, 41.0).unwrap(), Direction::from_degrees(52.0, 200.0).unwrap());
-        let (wv, wl) = r.lookup(view, light, Interp::Barycentric);
-        assert!(wv.entries().len() == 3 && wl.entries().len() == 3);
-        let got = pca_coefficients(&c, k, sample, &wl, &wv);
+        let pairs = r.pair_weights(view, light, Interp::Barycentric);
+        assert_eq!(pairs.entries().len(), 9);
+        let got = pca_coefficients(&c, k, sample, nv, &pairs);
         let w = r.contraction_weights(view, light, Interp::Barycentric);
         let want = pca.weights(&w, k).unwrap(); // V_k V_kᵀ (l ⊗ v)
         let got_w: Vec<f64> = (0..w.len()).map(|p| (0..k).map(|q| vk[(p, q)] * f64::from(got[q])).sum()).collect();

@@ -148,9 +148,12 @@ pub fn job_error(e: ReportError) -> anyhow::Error {
 /// `--interp`: the hemisphere interpolation.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum InterpArg {
-    /// Per factor mode, the one of barycentric, natural and tps with the least leave-one-out error on the model's
-    /// own coefficients (the default).
+    /// The default: among the separable blends and the joint `halfvector` one, the one with the least
+    /// cross-validation error on the model's own reconstructions at held-out (light, view) pairs.
     Auto,
+    /// The joint (view, light) interpolant over the sampled pairs in half-vector space (highlights move with h).
+    #[value(alias = "half-vector", alias = "joint")]
+    Halfvector,
     /// Thin-plate-spline RBF.
     #[value(alias = "tps", alias = "thinplate", alias = "thin-plate")]
     Rbf,
@@ -170,6 +173,7 @@ pub fn interp(arg: Option<InterpArg>) -> Interp {
     match arg {
         None => Interp::default(),
         Some(InterpArg::Auto) => Interp::Auto,
+        Some(InterpArg::Halfvector) => Interp::HalfVector,
         Some(InterpArg::Rbf) => Interp::ThinPlate,
         Some(InterpArg::PositiveTps) => Interp::PositiveThinPlate,
         Some(InterpArg::Natural) => Interp::NaturalNeighbor,

@@ -57,9 +57,10 @@ pub struct RenderArgs {
     /// Texture repeats over the surface.
     #[arg(long, default_value_t = 1.0)]
     pub tile: f64,
-    /// Hemisphere interpolation: auto (default: per mode, the one of barycentric, natural and tps with the least
-    /// leave-one-out error on the model's coefficients), barycentric (the paper's), natural, tps (thin-plate
-    /// spline), tps-positive.
+    /// Interpolation at novel directions: auto (default: the one of the separable blends and halfvector with the
+    /// least cross-validation error on the model's own reconstructions), halfvector (joint over sampled (view,
+    /// light) pairs in half-vector space), barycentric (the paper's), natural, tps (thin-plate spline),
+    /// tps-positive.
     #[arg(long, value_enum, ignore_case = true)]
     pub interp: Option<InterpArg>,
     /// Write N frames with the light orbiting in φ (at the --light θ), plus an animated GIF.

@@ -1,0 +1,164 @@
+//! A static k-d tree over points of R^D for k-nearest-neighbour queries (the joint interpolant's sampled pairs).
+//!
+//! Built once by median splits along the axis of largest spread; the points are kept in tree order in one array,
+//! so a node is a range of it and needs no pointers. A query keeps the k best candidates in a sorted array (k is
+//! small: tens) and visits the far side of a split only when the split plane is closer than the k-th best.
+
+/// A k-d tree over `D`-dimensional points, each carrying its original index.
+#[derive(Debug, Clone)]
+pub(crate) struct KdTree<const D: usize> {
+    /// The points in tree order.
+    points: Vec<[f64; D]>,
+    /// The original index of each point in tree order.
+    index: Vec<usize>,
+    /// Per node of the implicit tree over `points[lo..hi]` (median at `(lo + hi) / 2`): the split axis.
+    axis: Vec<u8>,
+}
+
+/// Leaves hold at most this many points and are scanned linearly.
+const LEAF: usize = 8;
+
+fn dist2<const D: usize>(a: &[f64; D], b: &[f64; D]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum()
+}
+
+impl<const D: usize> KdTree<D> {
+    /// Builds the tree over `points` (their positions in the slice are the indices queries return).
+    pub(crate) fn new(points: &[[f64; D]]) -> Self {
+        let n = points.len();
+        let mut order: Vec<usize> = (0..n).collect();
+        let mut axis = vec![0u8; n];
+        Self::build(points, &mut order, 0, &mut axis);
+        let points = order.iter().map(|&i| points[i]).collect();
+        Self { points, index: order, axis }
+    }
+
+    /// Splits `order` (a node's range, starting at `offset` of the tree array) at its median along the axis of
+    /// largest spread, and recurses into both halves.
+    fn build(points: &[[f64; D]], order: &mut [usize], offset: usize, axis: &mut [u8]) {
+        if order.len() <= LEAF {
+            return;
+        }
+        let mut best = (0usize, -1.0f64);
+        for a in 0..D {
+            let (lo, hi) = order
+                .iter()
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &i| (lo.min(points[i][a]), hi.max(points[i][a])));
+            if hi - lo > best.1 {
+                best = (a, hi - lo);
+            }
+        }
+        let a = best.0;
+        let mid = order.len() / 2;
+        order.select_nth_unstable_by(mid, |&i, &j| points[i][a].total_cmp(&points[j][a]));
+        axis[offset + mid] = a as u8;
+        let (left, right) = order.split_at_mut(mid);
+        Self::build(points, left, offset, axis);
+        Self::build(points, &mut right[1..], offset + mid + 1, axis);
+    }
+
+    /// The `best.len()` nearest points to `q` among those `keep` accepts, as `(squared distance, index)` sorted
+    /// by distance (ties by index), written into `best`; returns how many were found (fewer than `best.len()` only
+    /// when fewer points are accepted).
+    pub(crate) fn nearest(&self, q: &[f64; D], keep: &impl Fn(usize) -> bool, best: &mut [(f64, usize)]) -> usize {
+        let mut found = 0usize;
+        if !best.is_empty() {
+            self.search(q, keep, 0, self.points.len(), best, &mut found);
+        }
+        found
+    }
+
+    fn offer(best: &mut [(f64, usize)], found: &mut usize, cand: (f64, usize)) {
+        let k = best.len();
+        if *found == k && !lt(cand, best[k - 1]) {
+            return;
+        }
+        let mut at = (*found).min(k - 1);
+        while at > 0 && lt(cand, best[at - 1]) {
+            best[at] = best[at - 1];
+            at -= 1;
+        }
+        best[at] = cand;
+        *found = (*found + 1).min(k);
+    }
+
+    fn search(
+        &self,
+        q: &[f64; D],
+        keep: &impl Fn(usize) -> bool,
+        lo: usize,
+        hi: usize,
+        best: &mut [(f64, usize)],
+        found: &mut usize,
+    ) {
+        if hi - lo <= LEAF {
+            for t in lo..hi {
+                let i = self.index[t];
+                if keep(i) {
+                    Self::offer(best, found, (dist2(q, &self.points[t]), i));
+                }
+            }
+            return;
+        }
+        let mid = (lo + hi) / 2;
+        let a = self.axis[mid] as usize;
+        let delta = q[a] - self.points[mid][a];
+        let (near, far) = if delta < 0.0 { ((lo, mid), (mid + 1, hi)) } else { ((mid + 1, hi), (lo, mid)) };
+        self.search(q, keep, near.0, near.1, best, found);
+        let i = self.index[mid];
+        if keep(i) {
+            Self::offer(best, found, (dist2(q, &self.points[mid]), i));
+        }
+        if *found < best.len() || delta * delta <= best[best.len() - 1].0 {
+            self.search(q, keep, far.0, far.1, best, found);
+        }
+    }
+}
+
+/// Order by distance, then index (so results are deterministic under ties).
+fn lt(a: (f64, usize), b: (f64, usize)) -> bool {
+    a.0 < b.0 || (a.0 == b.0 && a.1 < b.1)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn points(n: usize, seed: u64) -> Vec<[f64; 4]> {
+        let mut s = seed | 1;
+        let mut next = || {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            (s >> 11) as f64 / (1u64 << 53) as f64
+        };
+        (0..n).map(|_| [next(), next(), next() * 0.1, next() * 3.0]).collect()
+    }
+
+    #[test]
+    fn nearest_matches_a_brute_force_scan() {
+        let pts = points(500, 7);
+        let tree = KdTree::new(&pts);
+        for (qi, q) in points(50, 99).iter().enumerate() {
+            for k in [1usize, 5, 17] {
+                let keep = |i: usize| i % 3 != qi % 3;
+                let mut want: Vec<(f64, usize)> =
+                    (0..pts.len()).filter(|&i| keep(i)).map(|i| (dist2(q, &pts[i]), i)).collect();
+                want.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+                want.truncate(k);
+                let mut got = vec![(0.0, 0); k];
+                assert_eq!(tree.nearest(q, &keep, &mut got), k);
+                assert_eq!(got, want, "query {qi}, k = {k}");
+            }
+        }
+    }
+
+    #[test]
+    fn fewer_points_than_asked() {
+        let pts = points(5, 3);
+        let tree = KdTree::new(&pts);
+        let mut got = vec![(0.0, 0); 8];
+        assert_eq!(tree.nearest(&[0.5; 4], &|i| i != 2, &mut got), 4);
+        assert!(got[..4].iter().all(|&(_, i)| i != 2));
+    }
+}
