@@ -1,6 +1,8 @@
 //! Rendering throughput: the planar render (eq. 8) in GB/s of basis read next to a plain parallel read of the same
 //! bytes, and the curved-surface render (eq. 9) in pixels per second, for a 256² RGB model at ranks 27 × 61 (the
-//! paper's Bonn ranks; 1.3 GB of f32 basis), in f32 and f16.
+//! paper's Bonn ranks; 1.3 GB of f32 basis), in f32 and f16. Then the interpolants at novel directions: 512² plane
+//! and sphere renders with a separable blend (barycentric, thin plate) against the joint `halfvector` one, and the
+//! interpolant set-up (`Renderer::new` with `auto`, cross-validation included) for 81 × 81 and 151 × 151 models.
 
 mod support;
 
@@ -10,8 +12,10 @@ use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Through
 use nalgebra::DMatrix;
 use rayon::prelude::*;
 use tt_core::mode::{ILLUM, VIEW};
+use tt_core::Direction;
 use tt_core::{Basis, BasisValues, FactorMode, FitStats, ImageFormat, TensorTexture, ValueEncoding};
-use tt_render::{Renderer, Surface, SurfaceRender};
+use tt_render::choose::JOINT_CANDIDATES;
+use tt_render::{Interp, Renderer, Resolved, Surface, SurfaceRender};
 
 const RES: usize = 256;
 const RI: usize = 27;
@@ -32,14 +36,18 @@ fn values(n: usize) -> Vec<f32> {
 }
 
 fn mode(name: &str, rank: usize) -> FactorMode {
-    let dirs = tt_synth::bonn_directions();
+    mode_on(name, rank, tt_synth::bonn_directions())
+}
+
+/// A mode of `rank` orthonormal columns over `dirs`, with falling singular values (as fitted modes have).
+fn mode_on(name: &str, rank: usize, dirs: Vec<Direction>) -> FactorMode {
     let n = dirs.len();
     let q = DMatrix::<f64>::from_fn(n, rank, |i, j| ((i * 7 + j * 13) % 17) as f64 - 8.0).qr().q();
     FactorMode {
         name: name.into(),
         directions: dirs,
         u: q.columns(0, rank).into_owned(),
-        sigma: vec![1.0; n],
+        sigma: (0..rank).map(|r| 1.0 / (1.0 + r as f64)).collect(),
         merges: vec![],
     }
 }
@@ -85,5 +93,61 @@ fn benches(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(render_benches, benches);
+/// 151 directions on θ rings of 12° (UBO2014's count), each ring rotated so that no azimuth repeats.
+fn ubo2014_directions() -> Vec<Direction> {
+    let mut out = Vec::new();
+    for (t, count) in [(0u32, 1u32), (12, 8), (24, 16), (36, 22), (48, 28), (60, 34), (72, 42)] {
+        for k in 0..count {
+            let phi = f64::from(k) * 360.0 / f64::from(count) + f64::from(t) / 4.0;
+            out.push(Direction::new_unchecked(f64::from(t).to_radians(), phi.to_radians()));
+        }
+    }
+    out
+}
+
+fn interpolants(c: &mut Criterion) {
+    let m = model();
+    let view = Direction::from_degrees(37.0, 23.0).expect("valid");
+    let light = Direction::from_degrees(52.0, 211.0).expect("valid");
+    let joint = Resolved::Joint(JOINT_CANDIDATES[1]);
+    let mut g = c.benchmark_group("interp");
+    g.sample_size(10).measurement_time(std::time::Duration::from_secs(6));
+    for surface in [Surface::Plane, Surface::Sphere] {
+        let mut opts = SurfaceRender::new(surface, view, light, 512, 512);
+        opts.interp = Interp::Auto;
+        for (name, resolved) in [
+            ("barycentric", Resolved::Separable { view: Interp::Barycentric, light: Interp::Barycentric }),
+            ("tps", Resolved::Separable { view: Interp::ThinPlate, light: Interp::ThinPlate }),
+            ("halfvector", joint),
+        ] {
+            let r = Renderer::with_resolved(&m, resolved).expect("valid model");
+            g.bench_with_input(BenchmarkId::new(format!("{surface}_512"), name), &opts, |b, o| {
+                b.iter(|| r.render_surface(o).expect("render"))
+            });
+        }
+    }
+    // The set-up: triangulations, leave-one-out and cross-validation, and the chosen pair space.
+    let small = |dirs: Vec<Direction>, ri: usize, rv: usize| {
+        let texels = 64 * 64 * 3;
+        let basis = Basis::from_f32(texels, vec![ri, rv], values(texels * ri * rv)).expect("valid basis");
+        let format =
+            ImageFormat { width: 64, height: 64, channels: 3, encoding: ValueEncoding::Unorm8, linearized: false };
+        let modes = vec![mode_on(ILLUM, ri, dirs.clone()), mode_on(VIEW, rv, dirs)];
+        TensorTexture { format, modes, basis, stats: FitStats::default() }
+    };
+    for (name, model) in [
+        ("auto_81x81", small(tt_synth::bonn_directions(), 27, 61)),
+        ("auto_151x151", small(ubo2014_directions(), 32, 64)),
+    ] {
+        g.bench_function(BenchmarkId::new("setup", name), |b| {
+            b.iter(|| {
+                let r = Renderer::new(&model, Interp::Auto).expect("valid model");
+                r.resolve(Interp::Auto)
+            })
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(render_benches, benches, interpolants);
 criterion_main!(render_benches);

@@ -35,18 +35,16 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             img
         })
         .collect();
-    let format = ImageFormat { width: res, height: res, channels: 3, encoding: ValueEncoding::Float, linearized: false };
+    let format =
+        ImageFormat { width: res, height: res, channels: 3, encoding: ValueEncoding::Float, linearized: false };
     let mut model = fit(&d, &[ILLUM, VIEW], &FitOptions::default())?
         .into_model(format, vec![(ILLUM.into(), lights.clone()), (VIEW.into(), views.clone())])?;
     if compressed {
         model = compress(&model, &Ranks::from([(ILLUM, 11), (VIEW, 37)]), &HooiOptions::default(), &|_| {})?;
     }
     let base = Renderer::new(&model, Interp::Barycentric)?;
-    let mut cands = vec![
-        base.resolve(Interp::Barycentric),
-        base.resolve(Interp::ThinPlate),
-        base.resolve(Interp::NaturalNeighbor),
-    ];
+    let mut cands =
+        vec![base.resolve(Interp::Barycentric), base.resolve(Interp::ThinPlate), base.resolve(Interp::NaturalNeighbor)];
     for &i in Interp::AUTO_CANDIDATES {
         eprintln!(
             "  per-mode loo {i}: view {:.6e} light {:.6e}",

@@ -229,15 +229,16 @@ pub(crate) fn score<F: Fn(usize, &mut [f64]) + Sync>(set: &Setting<'_, F>, candi
             Resolved::Joint(_) => None,
         })
         .collect();
-    let loo_table = |hemi: &Hemisphere, need: &[usize], interps: Vec<Interp>| -> Vec<(Interp, usize, Option<Weights>)> {
-        let mut jobs: Vec<(Interp, usize)> = Vec::new();
-        for interp in interps {
-            if !jobs.iter().any(|&(i, _)| i == interp) {
-                jobs.extend(need.iter().map(|&k| (interp, k)));
+    let loo_table =
+        |hemi: &Hemisphere, need: &[usize], interps: Vec<Interp>| -> Vec<(Interp, usize, Option<Weights>)> {
+            let mut jobs: Vec<(Interp, usize)> = Vec::new();
+            for interp in interps {
+                if !jobs.iter().any(|&(i, _)| i == interp) {
+                    jobs.extend(need.iter().map(|&k| (interp, k)));
+                }
             }
-        }
-        jobs.par_iter().map(|&(interp, k)| (interp, k, hemi.loo_weights(k, interp))).collect()
-    };
+            jobs.par_iter().map(|&(interp, k)| (interp, k, hemi.loo_weights(k, interp))).collect()
+        };
     let light_loo = loo_table(set.light_hemi, &need_l, separable.iter().map(|&(_, l)| l).collect());
     let view_loo = loo_table(set.view_hemi, &need_v, separable.iter().map(|&(v, _)| v).collect());
     if !separable.is_empty() {

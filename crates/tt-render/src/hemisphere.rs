@@ -632,7 +632,8 @@ impl Hemisphere {
     fn tps_weights(&self, u: [f64; 3], hint: &mut Hint) -> Weights {
         match &self.tps {
             Some(t) => t.weights(u),
-            None => self.barycentric_with_hint(Direction::from_vector(u).unwrap_or(Direction::new_unchecked(0.0, 0.0)), hint),
+            None => self
+                .barycentric_with_hint(Direction::from_vector(u).unwrap_or(Direction::new_unchecked(0.0, 0.0)), hint),
         }
     }
 
@@ -655,7 +656,8 @@ impl Hemisphere {
         }
         let rest: Vec<Direction> =
             self.directions.iter().enumerate().filter(|&(j, _)| j != i).map(|(_, &d)| d).collect();
-        let needs_tps = matches!(interp, Interp::ThinPlate | Interp::PositiveThinPlate | Interp::Auto | Interp::HalfVector);
+        let needs_tps =
+            matches!(interp, Interp::ThinPlate | Interp::PositiveThinPlate | Interp::Auto | Interp::HalfVector);
         let h = Hemisphere::build(&rest, needs_tps).ok()?;
         let w = h.weights(self.directions[i], interp);
         Some(Weights(w.0.into_iter().map(|(j, x)| (if j < i { j } else { j + 1 }, x)).collect()))

@@ -171,7 +171,13 @@ fn local_system(points: &[[f64; DIM]], idx: &[usize], params: &JointParams) -> (
 }
 
 /// The right-hand side `[φ(|x − e_j|); p(x)]` of a query.
-fn local_rhs(points: &[[f64; DIM]], idx: &[usize], poly: &[[f64; DIM + 1]], kernel: Kernel, x: &[f64; DIM]) -> Vec<f64> {
+fn local_rhs(
+    points: &[[f64; DIM]],
+    idx: &[usize],
+    poly: &[[f64; DIM + 1]],
+    kernel: Kernel,
+    x: &[f64; DIM],
+) -> Vec<f64> {
     let mut b = Vec::with_capacity(idx.len() + poly.len());
     b.extend(idx.iter().map(|&j| kernel.phi(dist(x, &points[j]))));
     b.extend(poly.iter().map(|c| poly_eval(c, x)));
@@ -221,19 +227,29 @@ impl Node {
         }
     }
 
-    /// Pushes `(pair, scale · a_j(x))` for every cardinal function a_j of the node.
-    fn eval(&self, points: &[[f64; DIM]], x: &[f64; DIM], kernel: Kernel, scale: f64, out: &mut Vec<(usize, f64)>) {
+    /// Pushes `(pair, scale · a_j(x))` for every cardinal function a_j of the node (`b`: scratch).
+    fn eval(
+        &self,
+        points: &[[f64; DIM]],
+        x: &[f64; DIM],
+        kernel: Kernel,
+        scale: f64,
+        b: &mut Vec<f64>,
+        out: &mut Vec<(usize, f64)>,
+    ) {
         let (m, q) = (self.pairs.len(), self.poly.len());
-        let b = local_rhs(points, &self.pairs, &self.poly, kernel, x);
-        for (k, &j) in self.pairs.iter().enumerate() {
-            let row = &self.rows[k * (m + q)..(k + 1) * (m + q)];
-            let a: f64 = row.iter().zip(&b).map(|(c, d)| c * d).sum();
+        b.clear();
+        b.extend(self.pairs.iter().map(|&j| kernel.phi(dist(x, &points[j]))));
+        b.extend(self.poly.iter().map(|c| poly_eval(c, x)));
+        for (row, &j) in self.rows.chunks_exact(m + q).zip(&self.pairs) {
+            let a: f64 = row.iter().zip(b.iter()).map(|(c, d)| c * d).sum();
             out.push((j, scale * a));
         }
     }
 }
 
-/// Σ_s ψ_s a_s(x) / Σ_s ψ_s over the blended nodes (see the module docs), merged by pair index into `out` (sorted).
+/// The terms of Σ_s ψ_s a_s(x) / Σ_s ψ_s over the blended nodes (see the module docs) into `out`, a pair possibly
+/// repeated (callers merge them).
 /// `nearest` holds the k + 1 nearest nodes as (squared distance, pair); `push(s, scale, out)` pushes node s's
 /// cardinal functions at x, scaled.
 fn blend(
@@ -266,6 +282,10 @@ fn blend(
             push(s, ps / total, out);
         }
     }
+}
+
+/// Sorts `out` by pair and adds the weights of repeated pairs.
+fn merge_sorted(out: &mut Vec<(usize, f64)>) {
     out.sort_unstable_by_key(|&(j, _)| j);
     let mut merged = 0usize;
     for t in 0..out.len() {
@@ -346,15 +366,38 @@ impl PairSpace {
     }
 
     /// [`PairSpace::weights`] into `out` (sorted by pair), reusing `scratch`.
-    pub fn weights_into(&self, view: [f64; 3], light: [f64; 3], scratch: &mut JointScratch, out: &mut Vec<(usize, f64)>) {
+    pub fn weights_into(
+        &self,
+        view: [f64; 3],
+        light: [f64; 3],
+        scratch: &mut JointScratch,
+        out: &mut Vec<(usize, f64)>,
+    ) {
         let x = embed(&self.params, view, light);
         scratch.best.resize(self.params.blend.max(2) + 1, (0.0, 0));
         let found = self.tree.nearest(&x, &|_| true, &mut scratch.best);
+        let JointScratch { best, raw, dense, seen, rhs } = scratch;
         let mut push = |s: usize, scale: f64, out: &mut Vec<(usize, f64)>| {
             let node = self.nodes[s].get_or_init(|| self.fit_node(s, &|_| true));
-            node.eval(&self.points, &x, self.params.kernel, scale, out);
+            node.eval(&self.points, &x, self.params.kernel, scale, rhs, out);
         };
-        blend(&scratch.best[..found], &mut push, out);
+        blend(&best[..found], &mut push, raw);
+        // Merge repeated pairs through a dense accumulator over the pairs (cheaper than sorting every term).
+        dense.resize(self.points.len(), 0.0);
+        seen.resize(self.points.len(), false);
+        out.clear();
+        for &(p, w) in raw.iter() {
+            if !seen[p] {
+                seen[p] = true;
+                out.push((p, 0.0));
+            }
+            dense[p] += w;
+        }
+        out.sort_unstable_by_key(|&(p, _)| p);
+        for e in out.iter_mut() {
+            e.1 = std::mem::take(&mut dense[e.0]);
+            seen[e.0] = false;
+        }
     }
 
     /// The weights the interpolant built on the pairs `keep` accepts gives a query (cross-validation: a held-out
@@ -376,6 +419,7 @@ impl PairSpace {
             push_cardinals_at(&self.points, s, &idx, &self.params, &x, scale, out);
         };
         blend(&best[..found], &mut push, out);
+        merge_sorted(out);
     }
 }
 
@@ -383,4 +427,12 @@ impl PairSpace {
 #[derive(Debug, Clone, Default)]
 pub struct JointScratch {
     best: Vec<(f64, usize)>,
+    /// The blend's terms before repeated pairs are merged.
+    raw: Vec<(usize, f64)>,
+    /// Per pair, its merged weight while merging (zero between calls).
+    dense: Vec<f64>,
+    /// Per pair, whether it has a term in the current merge (false between calls).
+    seen: Vec<bool>,
+    /// A local interpolant's right-hand side.
+    rhs: Vec<f64>,
 }

@@ -39,13 +39,17 @@ impl<const D: usize> KdTree<D> {
         if order.len() <= LEAF {
             return;
         }
+        let (mut lo, mut hi) = ([f64::INFINITY; D], [f64::NEG_INFINITY; D]);
+        for &i in order.iter() {
+            for ((l, h), &x) in lo.iter_mut().zip(hi.iter_mut()).zip(&points[i]) {
+                *l = l.min(x);
+                *h = h.max(x);
+            }
+        }
         let mut best = (0usize, -1.0f64);
-        for a in 0..D {
-            let (lo, hi) = order
-                .iter()
-                .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &i| (lo.min(points[i][a]), hi.max(points[i][a])));
-            if hi - lo > best.1 {
-                best = (a, hi - lo);
+        for (a, (l, h)) in lo.iter().zip(&hi).enumerate() {
+            if h - l > best.1 {
+                best = (a, h - l);
             }
         }
         let a = best.0;

@@ -67,8 +67,8 @@ pub mod render;
 pub mod surface;
 
 pub use animation::{orbit, sweep};
-pub use error::{HemisphereError, RenderError, Result};
 pub use choose::Resolved;
+pub use error::{HemisphereError, RenderError, Result};
 pub use hemisphere::{Hemisphere, Hint, Interp, Weights};
 pub use joint::{JointParams, Kernel, PairSpace};
 pub use render::Renderer;

@@ -42,6 +42,10 @@ pub struct Renderer<'a> {
     view_hemi: Hemisphere,
     /// What [`Interp::Auto`] and [`Interp::HalfVector`] stand for, cross-validated on first use.
     choice: OnceLock<Choice>,
+    /// For a two-mode model, the mode matrices in the model's mode order, row-major (the joint blend's W).
+    mode_rows: [Vec<f64>; 2],
+    /// Their ranks.
+    mode_ranks: [usize; 2],
     /// Called after each window of texels is rendered (see [`Renderer::with_window_release`]).
     release: Option<Release>,
 }
@@ -181,8 +185,19 @@ impl<'a> Renderer<'a> {
             light_hemi,
             view_hemi,
             choice: OnceLock::new(),
+            mode_rows: [Vec::new(), Vec::new()],
+            mode_ranks: [0, 0],
             release: None,
         };
+        let mut r = r;
+        if let Layout::Pair { .. } = r.layout {
+            let row_major = |u: &DMatrix<f64>| {
+                (0..u.nrows()).flat_map(|i| (0..u.ncols()).map(move |a| (i, a))).map(|ia| u[ia]).collect::<Vec<_>>()
+            };
+            let m = &r.model.modes;
+            r.mode_rows = [row_major(&m[0].u), row_major(&m[1].u)];
+            r.mode_ranks = [m[0].rank(), m[1].rank()];
+        }
         // Resolve the renderer's own interpolant now, outside any parallel render.
         r.resolve(interp);
         Ok(r)
@@ -222,9 +237,8 @@ impl<'a> Renderer<'a> {
             candidates.extend(JOINT_CANDIDATES.iter().map(|&p| Resolved::Joint(p)));
             let scores = Scores { scores: self.cross_validate(&candidates) };
             let auto = scores.best(|_| true).unwrap_or(sep);
-            let joint = scores
-                .best(|r| matches!(r, Resolved::Joint(_)))
-                .unwrap_or(Resolved::Joint(JOINT_CANDIDATES[0]));
+            let joint =
+                scores.best(|r| matches!(r, Resolved::Joint(_))).unwrap_or(Resolved::Joint(JOINT_CANDIDATES[0]));
             let Resolved::Joint(params) = joint else { unreachable!("filtered to joint candidates") };
             let space = Arc::new(self.pair_space(params));
             Choice { auto, joint, space, scores: scores.scores }
@@ -454,6 +468,9 @@ impl<'a> Renderer<'a> {
             acc: vec![0.0; p],
             y: vec![0.0; rv.max(ri)],
             pairs: Vec::new(),
+            y32: vec![0.0; rv.max(ri)],
+            grouped: Vec::new(),
+            mark: Vec::new(),
             joint: JointScratch::default(),
         }
     }
@@ -498,11 +515,11 @@ impl<'a> Renderer<'a> {
     }
 
     /// W = Σ_ij w_ij Û_illum[i] ⊗ Û_view[j] from `s.pairs` into `s.w` (model order: light first when
-    /// `light_first`), as Σ_i Û_illum[i] ⊗ (Σ_j w_ij Û_view[j]) in f64. A single pair of weight 1 takes the
-    /// separable path, so a sampled pair renders bit for bit as with any other interpolant.
+    /// `light_first`). The pairs are grouped by whichever mode has fewer distinct samples among them, so the work
+    /// is (groups × R_illum·R_view) plus (pairs × the other rank) instead of (pairs × R_illum·R_view). A single pair
+    /// of weight 1 takes the separable path, so a sampled pair renders bit for bit as with any other interpolant.
     fn joint_contraction(&self, light_first: bool, s: &mut Scratch) {
         let (ul, uv) = (&self.illum_mode.u, &self.view_mode.u);
-        let (rl, rv) = (ul.ncols(), uv.ncols());
         let nv = self.view_hemi.len();
         if let [(p, w)] = s.pairs[..] {
             if w == 1.0 {
@@ -513,35 +530,74 @@ impl<'a> Renderer<'a> {
                 return;
             }
         }
-        s.acc.iter_mut().for_each(|a| *a = 0.0);
-        let y = &mut s.y[..rv];
+        // (first, second) sample of each pair in the model's mode order, with the mode matrices' rows.
+        let (rows, r1, r2) = (&self.mode_rows, self.mode_ranks[0], self.mode_ranks[1]);
+        let split = |p: usize| if light_first { (p / nv, p % nv) } else { (p % nv, p / nv) };
+        let distinct = |key: &dyn Fn(usize) -> usize, mark: &mut Vec<bool>| {
+            let mut n = 0;
+            for &(p, _) in &s.pairs {
+                let k = key(p);
+                if k >= mark.len() {
+                    mark.resize(k + 1, false);
+                }
+                n += usize::from(!std::mem::replace(&mut mark[k], true));
+            }
+            for &(p, _) in &s.pairs {
+                mark[key(p)] = false;
+            }
+            n
+        };
+        let n_first = distinct(&|p| split(p).0, &mut s.mark);
+        let n_second = distinct(&|p| split(p).1, &mut s.mark);
+        let by_first = n_first <= n_second;
+        s.grouped.clear();
+        s.grouped.extend(s.pairs.iter().map(|&(p, w)| {
+            let (f, g) = split(p);
+            if by_first {
+                (f, g, w)
+            } else {
+                (g, f, w)
+            }
+        }));
+        s.grouped.sort_unstable_by_key(|&(key, other, _)| (key, other));
+        s.w.iter_mut().for_each(|x| *x = 0.0);
+        let (first_rows, second_rows) = (&rows[0], &rows[1]);
         let mut k = 0;
-        while k < s.pairs.len() {
-            let i = s.pairs[k].0 / nv;
+        while k < s.grouped.len() {
+            let key = s.grouped[k].0;
+            // y = Σ w · (row of the other mode), over this group.
+            let ry = if by_first { r2 } else { r1 };
+            let y = &mut s.y[..ry];
             y.iter_mut().for_each(|x| *x = 0.0);
-            while k < s.pairs.len() && s.pairs[k].0 / nv == i {
-                let (p, w) = s.pairs[k];
-                let j = p % nv;
-                for (b, x) in y.iter_mut().enumerate() {
-                    *x += w * uv[(j, b)];
+            while k < s.grouped.len() && s.grouped[k].0 == key {
+                let (_, other, w) = s.grouped[k];
+                let row = if by_first { &second_rows[other * r2..][..r2] } else { &first_rows[other * r1..][..r1] };
+                for (x, &u) in y.iter_mut().zip(row) {
+                    *x += w * u;
                 }
                 k += 1;
             }
-            for a in 0..rl {
-                let c = ul[(i, a)];
-                if light_first {
-                    for (x, &yb) in s.acc[a * rv..(a + 1) * rv].iter_mut().zip(y.iter()) {
+            if by_first {
+                // W[a, :] += F[key, a] · y.
+                let y32 = &mut s.y32[..r2];
+                y32.iter_mut().zip(y.iter()).for_each(|(o, &x)| *o = x as f32);
+                for (a, &f) in first_rows[key * r1..][..r1].iter().enumerate() {
+                    let c = f as f32;
+                    for (x, &yb) in s.w[a * r2..(a + 1) * r2].iter_mut().zip(y32.iter()) {
                         *x += c * yb;
                     }
-                } else {
-                    for (b, &yb) in y.iter().enumerate() {
-                        s.acc[b * rl + a] += c * yb;
+                }
+            } else {
+                // W[a, :] += y[a] · S[key, :].
+                let srow = &mut s.y32[..r2];
+                srow.iter_mut().zip(&second_rows[key * r2..][..r2]).for_each(|(o, &x)| *o = x as f32);
+                for (a, &ya) in y.iter().enumerate() {
+                    let c = ya as f32;
+                    for (x, &sb) in s.w[a * r2..(a + 1) * r2].iter_mut().zip(srow.iter()) {
+                        *x += c * sb;
                     }
                 }
             }
-        }
-        for (o, &a) in s.w.iter_mut().zip(&s.acc) {
-            *o = a as f32;
         }
     }
 }
@@ -570,5 +626,11 @@ pub(crate) struct Scratch {
     pub(crate) y: Vec<f64>,
     /// Weights over sampled pairs.
     pub(crate) pairs: Vec<(usize, f64)>,
+    /// An f32 row while W is assembled.
+    pub(crate) y32: Vec<f32>,
+    /// The pairs as (group sample, other sample, weight) while W is assembled.
+    pub(crate) grouped: Vec<(usize, usize, f64)>,
+    /// Per sample, a mark while distinct samples are counted.
+    pub(crate) mark: Vec<bool>,
     pub(crate) joint: JointScratch,
 }

@@ -363,6 +363,9 @@ impl Renderer<'_> {
         self.resolve(opts.interp);
         data.par_chunks_mut(opts.width * oc).enumerate().for_each(|(row, out_row)| {
             let mut s: Scratch = self.scratch();
+            // The local directions of the previous lit pixel: a plane's are the same everywhere, so its weights are
+            // looked up once per row.
+            let mut last: Option<(V3, V3)> = None;
             for (col, px) in out_row.chunks_exact_mut(oc).enumerate() {
                 let (o, d) = pixel_ray_with(&cam, half, opts.width, opts.height, col, row);
                 let Some(sp) = intersect(opts.surface, o, d) else {
@@ -378,7 +381,10 @@ impl Renderer<'_> {
                 let (Some(vd), Some(ld)) = (Direction::from_vector(v_loc), Direction::from_vector(l_loc)) else {
                     continue;
                 };
-                self.weights_into(vd, ld, opts.interp, &mut s);
+                if last != Some((v_loc, l_loc)) {
+                    self.weights_into(vd, ld, opts.interp, &mut s);
+                    last = Some((v_loc, l_loc));
+                }
                 let taps = bilinear_taps(sp.u * opts.tile, sp.v * opts.tile, tw, th);
                 for (ch, value) in px[..tc].iter_mut().enumerate() {
                     let mut acc = 0.0f64;

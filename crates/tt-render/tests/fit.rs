@@ -30,7 +30,7 @@ fn full_rank_fit_reproduces_samples_and_blends_images() {
     // Barycentric at a novel pair: the blend of the neighbouring images with the lookup's own weights.
     let r = Renderer::new(&m, Interp::Barycentric).unwrap();
     let (view, light) = (deg(40.0, 200.0), deg(45.0, 300.0));
-    let (wv, wl) = r.lookup(view, light, Interp::Barycentric);
+    let (wv, wl) = r.lookup(view, light, Interp::Barycentric).unwrap();
     let mut blend = vec![0f64; d.texels()];
     for &(a, ba) in wl.entries() {
         for &(v, bb) in wv.entries() {

@@ -90,7 +90,7 @@ fn novel_direction_is_the_projected_blend() {
     for interp in [Interp::Barycentric, Interp::ThinPlate] {
         let r = Renderer::new(&m, interp).unwrap();
         for &(view, light) in &pairs {
-            let (wv, wl) = r.lookup(view, light, interp);
+            let (wv, wl) = r.lookup(view, light, interp).unwrap();
             // The blend of the sampled images with the product weights…
             let mut blend = nalgebra::DVector::zeros(d.texels());
             for &(a, ba) in wl.entries() {

@@ -46,7 +46,7 @@ fn novel_direction_is_the_barycentric_blend_of_neighbouring_images() {
     let cases =
         [(deg(12.0, 40.0), deg(20.0, 100.0)), (deg(40.0, 200.0), deg(45.0, 300.0)), (deg(50.0, 17.0), deg(8.0, 250.0))];
     for (view, light) in cases {
-        let (wv, wl) = r.lookup(view, light, Interp::Barycentric);
+        let (wv, wl) = r.lookup(view, light, Interp::Barycentric).unwrap();
         let bv = independent_weights(&wv, &vs, view);
         let bl = independent_weights(&wl, &ls, light);
         for (w, b) in [(&wv, &bv), (&wl, &bl)] {

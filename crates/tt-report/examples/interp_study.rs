@@ -1,19 +1,21 @@
-//! Held-out accuracy of the hemisphere interpolants on `tt synth` data: for each preset (coins, corn), each kind of
-//! data (8-bit sRGB as in PNG files, linear HDR radiance rounded to half floats as in EXR files) and each rank
-//! (full, 11 × 37), a model is fitted to the paper's 37 views × 21 lights and rendered at the 20 held-out pairs
-//! `tt synth --heldout 20` writes, with every interpolant. Prints one markdown table (PSNR with peak 1.0, and the
-//! relative RMS error ‖d − d̂‖/‖d‖), the table of docs/interpolation.md.
+//! Held-out accuracy of the interpolants at novel (view, light) pairs on `tt synth` data: for each preset (coins,
+//! corn, lacquer), each kind of data (8-bit sRGB as in PNG files, linear HDR radiance rounded to half floats as in
+//! EXR files) and each rank (full, 11 × 37), a model is fitted to the paper's 37 views × 21 lights and rendered at
+//! the held-out pairs `tt synth --heldout N` writes, with every interpolant, and with today's separable per-mode
+//! leave-one-out choice (`sep-loo`). Prints one markdown table — PSNR (peak 1.0), relative RMS ‖d − d̂‖/‖d‖ and
+//! mean ꟻLIP of the displayed images — the table of docs/interpolation.md.
 //!
 //! ```text
-//! cargo run --release -p tt-render --example interp_study [-- RES [HELDOUT]]
+//! cargo run --release -p tt-report --example interp_study [-- RES [HELDOUT]]
 //! ```
 
 use half::f16;
 use tt_core::fit::{compress, fit, FitOptions};
 use tt_core::hooi::HooiOptions;
 use tt_core::mode::{ILLUM, VIEW};
-use tt_core::{ImageFormat, Ranks, TensorTexture, ValueEncoding};
-use tt_render::{Interp, Renderer};
+use tt_core::{ImageFormat, Ranks, ValueEncoding};
+use tt_render::{Interp, Renderer, Resolved};
+use tt_report::metrics::{mean, perceptual};
 use tt_synth::{heldout_pairs, paper_directions, Preset, Radiance, Synth, SynthOptions, DEFAULT_SEED};
 
 /// The stored values of a file format: 8-bit quantisation of display values, or half-float rounding.
@@ -26,23 +28,46 @@ fn store(values: &mut [f32], radiance: Radiance) {
     }
 }
 
+/// A column of the table: a named interpolant, or today's separable per-mode choice.
+#[derive(Clone, Copy)]
+enum Column {
+    Interp(Interp),
+    SeparableLoo,
+}
+
+impl Column {
+    fn name(self) -> &'static str {
+        match self {
+            Column::Interp(i) => i.name(),
+            Column::SeparableLoo => "sep-loo",
+        }
+    }
+}
+
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().collect();
     let res: usize = args.get(1).map(|s| s.parse()).transpose()?.unwrap_or(128);
     let count: usize = args.get(2).map(|s| s.parse()).transpose()?.unwrap_or(20);
-    let interps = Interp::ALL;
+    let columns = [
+        Column::Interp(Interp::Barycentric),
+        Column::Interp(Interp::NaturalNeighbor),
+        Column::Interp(Interp::ThinPlate),
+        Column::SeparableLoo,
+        Column::Interp(Interp::HalfVector),
+        Column::Interp(Interp::Auto),
+    ];
     let (views, lights) = paper_directions();
     print!("| preset | data | ranks |");
-    for i in interps {
-        print!(" {} |", i.name());
+    for c in columns {
+        print!(" {} |", c.name());
     }
-    println!(" default − barycentric | auto: view / light |");
+    println!(" auto − barycentric | auto − sep-loo | auto chose |");
     print!("|---|---|---|");
-    for _ in interps {
+    for _ in columns {
         print!("---|");
     }
-    println!("---|---|");
-    for preset in [Preset::Coins, Preset::Corn] {
+    println!("---|---|---|");
+    for preset in Preset::all() {
         let synth = Synth::new(SynthOptions { preset, res, seed: DEFAULT_SEED })?;
         let held = heldout_pairs(DEFAULT_SEED, &views, &lights, count);
         for (radiance, data) in [(Radiance::Display, "sRGB 8-bit"), (Radiance::Linear, "linear half EXR")] {
@@ -69,30 +94,38 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             let small = compress(&full, &Ranks::from([(ILLUM, 11), (VIEW, 37)]), &HooiOptions::default(), &|_| {})?;
             for (model, ranks) in [(&full, "full"), (&small, "11 × 37")] {
                 print!("| {} | {data} | {ranks} |", preset.name());
+                let base = Renderer::new(model, Interp::Auto)?;
+                let sep_loo = Resolved::Separable {
+                    view: base.view_hemisphere().choose(base.view_mode()),
+                    light: base.light_hemisphere().choose(base.illum_mode()),
+                };
                 let mut psnr = Vec::new();
-                for &interp in interps {
-                    let (p, rel) = score(model, interp, &held, &refs)?;
+                for c in columns {
+                    let r = match c {
+                        Column::Interp(i) => Renderer::new(model, i)?,
+                        Column::SeparableLoo => Renderer::with_resolved(model, sep_loo)?,
+                    };
+                    let (p, rel, flip) = score(&r, &held, &refs, &format)?;
                     psnr.push(p);
-                    print!(" {p:.2} ({rel:.4}) |");
+                    print!(" {p:.2} ({rel:.4}, {flip:.4}) |");
                 }
-                let at = |i: Interp| interps.iter().position(|&x| x == i).map(|k| psnr[k]).unwrap_or(f64::NAN);
-                let chosen = Renderer::new(model, Interp::Auto)?.resolve(Interp::Auto);
-                println!(" {:+.2} | {chosen} |", at(Interp::default()) - at(Interp::Barycentric));
+                let (bary, sep, auto) = (psnr[0], psnr[3], psnr[5]);
+                println!(" {:+.2} | {:+.2} | {} |", auto - bary, auto - sep, base.resolve(Interp::Auto));
             }
         }
     }
     Ok(())
 }
 
-/// PSNR (peak 1.0) and relative RMS error over the held-out renders.
+/// PSNR (peak 1.0), relative RMS error and mean ꟻLIP over the held-out renders.
 fn score(
-    model: &TensorTexture,
-    interp: Interp,
+    r: &Renderer<'_>,
     held: &[(tt_core::Direction, tt_core::Direction)],
     refs: &[Vec<f32>],
-) -> Result<(f64, f64), Box<dyn std::error::Error>> {
-    let r = Renderer::new(model, interp)?;
+    format: &ImageFormat,
+) -> Result<(f64, f64, f64), Box<dyn std::error::Error>> {
     let (mut se, mut ss, mut n) = (0f64, 0f64, 0usize);
+    let mut flips = Vec::new();
     for (&(v, l), reference) in held.iter().zip(refs) {
         let out = r.render_plane(v, l)?;
         for (&x, &y) in out.iter().zip(reference) {
@@ -100,7 +133,8 @@ fn score(
             ss += f64::from(y).powi(2);
         }
         n += out.len();
+        flips.push(perceptual(reference, &out, format).flip);
     }
     let rms = (se / n as f64).sqrt();
-    Ok((-20.0 * rms.log10(), (se / ss).sqrt()))
+    Ok((-20.0 * rms.log10(), (se / ss).sqrt(), mean(flips)))
 }
