@@ -1,4 +1,11 @@
-//! Scratch probe: held-out PSNR against cross-validation error for separable and joint candidates.
+//! Held-out PSNR against the `auto` rule's cross-validation error, candidate by candidate, on one `tt synth` set:
+//! how well the rule ranks the separable blends and joint parameter sets. Joint candidates are given in `CANDS`
+//! as `α,β,m,k,kernel,linear` separated by `;` (kernel `r`, `tps` or `cubic`; linear `1` adds linear terms);
+//! `NOCV=1` skips the cross-validation.
+//!
+//! ```text
+//! CANDS="0.75,0.5,48,6,r,0;1,0,48,6,r,0" cargo run --release -p tt-render --example joint_probe -- 64 coins hdr [small]
+//! ```
 use half::f16;
 use tt_core::fit::{compress, fit, FitOptions};
 use tt_core::hooi::HooiOptions;
