@@ -1,5 +1,6 @@
-//! The model laid out for the GPU: the basis as half-float RGBA array-texture layers, the default interpolant baked
-//! onto a hemisphere grid, and the choice of ranks that fit the browser's limits.
+//! The model laid out for the GPU: the basis as half-float RGBA array-texture layers, a separable interpolant baked
+//! onto a hemisphere grid per mode, what the interpolant stands for on the model, and the choice of ranks that fit
+//! the browser's limits.
 //!
 //! # Basis texture
 //! The basis T (texel-major, `T[t, r]` with `t = (row·W + col)·C + c` and r the flat index over the model's mode
@@ -9,23 +10,34 @@
 //! filtering: the same 4 wrapped taps and weights as `tt_render::surface::bilinear_taps`. Since eq. (9) is linear
 //! in T, filtering T and then contracting equals contracting the 4 texels and then blending them.
 //!
+//! # Interpolant
+//! The page shows the interpolant `tt render` uses for the model file ([`resolve`]: `Interp::Auto` resolved by
+//! cross-validation on that model), and a reduced or two-mode model viewed in its place is interpolated as that
+//! resolution says ([`Prepared::with_resolved`], `tt_render::Renderer::with_resolved`): its sampled directions are
+//! the same, so its pair weights are those of `tt render`, with its own mode matrices. A separable resolution has
+//! per-mode representation vectors (the direction grids below, and the plane's per-frame vectors); the joint one
+//! has only the contraction weights W of a (view, light) pair ([`Prepared::contraction_weights`]): the plane
+//! takes W per frame and curved surfaces a table of it ([`crate::table`]).
+//!
 //! # Direction grids
-//! The per-pixel representation vectors of a curved surface (eq. 9) come from an `N × N` grid over the square
-//! [−1, 1]² of the stereographic plane, `(x, y, z) ↦ (x, y)/(1 + z)` (the projection `tt_render::hemisphere` uses),
-//! one grid per factor mode: grid texel (i, j) (column i, row j from the bottom) holds the row of Û blended with
-//! the default interpolant's weights at the direction projecting to the texel centre. Points outside the unit disk
-//! project from below the horizon and take the clamped lookup of `tt_render::hemisphere::clamped_unit`, so the
-//! grid continues smoothly past the rim. Each mode's grid is `⌈R/4⌉` RGBA16F layers.
+//! For a separable interpolant, the per-pixel representation vectors of a curved surface (eq. 9) come from an
+//! `N × N` grid over the square [−1, 1]² of the stereographic plane, `(x, y, z) ↦ (x, y)/(1 + z)` (the projection
+//! `tt_render::hemisphere` uses), one grid per factor mode: grid texel (i, j) (column i, row j from the bottom)
+//! holds the row of Û blended with that mode's interpolant's weights at the direction projecting to the texel
+//! centre. Points outside the unit disk project from below the horizon and take the clamped lookup of
+//! `tt_render::hemisphere::clamped_unit`, so the grid continues smoothly past the rim. Each mode's grid is `⌈R/4⌉`
+//! RGBA16F layers. A joint interpolant has no grids.
 //!
 //! # PCA models
 //! A PCA model (one joint `illum*view` mode of rank K) has no per-mode rows to bake. It is laid out as its exact
 //! two-mode form ([`crate::pca`]): mode matrices U_l, U_v (orthonormal bases of its coefficient tensor's light and
 //! view unfoldings, ranks r_l × r_v) and basis T' = T ×_k Z with the core Z = C ×₁ U_lᵀ ×₂ U_vᵀ, in the layouts
-//! above (`illum` is mode 0, `view` mode 1). The basis texture then holds `C·⌈r_l·r_v/4⌉` layers, the grids hold
-//! U_lᵀ w_l(d) and U_vᵀ w_v(d), and the shader is the TensorTextures one; the interpolants are those
-//! `tt_render::Renderer` resolves on the PCA model's own unfoldings, so the page matches `tt render` of the PCA
-//! model. All K components stay in T'; over the browser's limits the ranks r_l × r_v are reduced (HOOI of the
-//! σ-weighted coefficient tensor, [`crate::pca::PcaFactors::new`]) instead.
+//! above (`illum` is mode 0, `view` mode 1). The basis texture then holds `C·⌈r_l·r_v/4⌉` layers, the grids of a
+//! separable interpolant hold U_lᵀ w_l(d) and U_vᵀ w_v(d) (a joint one's W is `Σ_ij w_ij U_l[i] ⊗ U_v[j]`), and the
+//! shader is the TensorTextures one; the interpolant is the one `tt_render::Renderer` resolves on the PCA model
+//! itself (on its unfoldings), so the page matches `tt render` of the PCA model. All K components stay in T'; over
+//! the browser's limits the ranks r_l × r_v are reduced (HOOI of the σ-weighted coefficient tensor,
+//! [`crate::pca::PcaFactors::new`]) instead.
 
 use std::sync::Arc;
 
@@ -35,10 +47,11 @@ use tt_core::hooi::HooiOptions;
 use tt_core::mode::{ILLUM, VIEW};
 use tt_core::{Direction, ImageFormat, Ranks, TensorTexture};
 use tt_render::hemisphere::inverse_stereographic;
-use tt_render::{Hemisphere, Interp, Renderer};
+use tt_render::{Hemisphere, Interp, Renderer, Resolved, Surface};
 
 use crate::error::{Result, ViewError};
 use crate::pca::PcaFactors;
+use crate::table::{table_size, Table};
 
 /// Texels per side of each mode's direction grid.
 pub const GRID_SIZE: usize = 128;
@@ -130,8 +143,7 @@ pub struct PcaView {
     pub rel_error: f64,
 }
 
-/// A model ready to serve: its basis and direction grids in the GPU layout, and the hemispheres for per-frame
-/// plane coefficients.
+/// A model ready to serve: its basis and direction grids in the GPU layout, and what its interpolant stands for.
 #[derive(Debug)]
 pub struct Prepared {
     /// The model viewed: the original, its HOOI reduction, or the two-mode form of a PCA model ([`crate::pca`]).
@@ -145,20 +157,35 @@ pub struct Prepared {
     /// For a PCA model: its factorisation at the viewed ranks.
     pub pca: Option<PcaView>,
     hemispheres: Vec<Hemisphere>,
-    /// Per mode, what `tt render`'s default interpolant stands for ([`Interp::Auto`] is resolved per mode by
-    /// [`Hemisphere::choose`], as `tt_render::Renderer` does; for a PCA model, the Renderer's own resolution on
-    /// the PCA's unfoldings).
+    /// What the interpolant stands for, resolved on the model the viewer was started with (as `tt render`
+    /// resolves it on that model file) and carried to the viewed model, which has the same sampled directions.
+    resolved: Resolved,
+    /// Per mode (model order), the interpolant of a separable `resolved`; empty for a joint one.
     interps: Vec<Interp>,
 }
 
+/// What `interp` stands for on `model` (`tt_render::Renderer::resolve`: [`Interp::Auto`] cross-validated on the
+/// model, for a PCA model on its own unfoldings), exactly as `tt render` resolves it.
+pub fn resolve(model: &TensorTexture, interp: Interp) -> Result<Resolved> {
+    let r = Renderer::new(model, interp).map_err(|e| ViewError::Model { detail: e.to_string() })?;
+    Ok(r.resolve(interp))
+}
+
 impl Prepared {
+    /// [`Prepared::with_resolved`] with the default interpolant resolved on `model` ([`resolve`]).
+    pub fn new(model: Arc<TensorTexture>, ranks: &[usize]) -> Result<Self> {
+        let resolved = resolve(&model, Interp::default())?;
+        Self::with_resolved(model, ranks, resolved)
+    }
+
     /// Checks the model (two modes named `illum` and `view`, or a PCA model whose joint mode merges them;
     /// triangulable directions) and, when `ranks` differ from [`view_ranks`], reduces it: a TensorTextures model
-    /// with `tt_core::fit::compress` (HOOI), a PCA model's coefficients with HOOI ([`PcaFactors::new`]).
-    pub fn new(model: Arc<TensorTexture>, ranks: &[usize]) -> Result<Self> {
+    /// with `tt_core::fit::compress` (HOOI), a PCA model's coefficients with HOOI ([`PcaFactors::new`]). The viewed
+    /// model is interpolated as `resolved` says (what an interpolant stands for on `model`, [`resolve`]).
+    pub fn with_resolved(model: Arc<TensorTexture>, ranks: &[usize], resolved: Resolved) -> Result<Self> {
         model.validate()?;
         if model.is_pca() {
-            return Self::new_pca(&model, ranks);
+            return Self::new_pca(&model, ranks, resolved);
         }
         let find = |name: &'static str| {
             model.mode_index(name).ok_or_else(|| ViewError::Model {
@@ -182,23 +209,11 @@ impl Prepared {
             let reduced = compress(&model, &named, &HooiOptions::default(), &|_| {})?;
             (Arc::new(reduced), Some(model.basis.ranks().to_vec()))
         };
-        let hemispheres = Self::hemispheres(&model)?;
-        let interps = hemispheres
-            .iter()
-            .zip(&model.modes)
-            .map(|(h, m)| match Interp::default() {
-                Interp::Auto => h.choose(m),
-                i => i,
-            })
-            .collect();
-        Ok(Self { model, reduced_from, illum, view, pca: None, hemispheres, interps })
+        Self::finish(model, reduced_from, [illum, view], None, resolved)
     }
 
-    /// The PCA case of [`Prepared::new`]: the two-mode form (illum, view) at `ranks`, with the interpolants
-    /// `tt_render::Renderer` resolves for the PCA model.
-    fn new_pca(pca: &TensorTexture, ranks: &[usize]) -> Result<Self> {
-        let r = Renderer::new(pca, Interp::default()).map_err(|e| ViewError::Model { detail: e.to_string() })?;
-        let (view_interp, light_interp) = r.resolve(Interp::default());
+    /// The PCA case of [`Prepared::with_resolved`]: the two-mode form (illum, view) at `ranks`.
+    fn new_pca(pca: &TensorTexture, ranks: &[usize], resolved: Resolved) -> Result<Self> {
         let &[rl, rv] = ranks else {
             return Err(ViewError::Model {
                 detail: format!("ranks {ranks:?} for a PCA model (it needs 2: illum, view)"),
@@ -208,48 +223,95 @@ impl Prepared {
         let full = factors.full_ranks.to_vec();
         let model = Arc::new(factors.model(pca)?);
         let reduced_from = (model.basis.ranks() != full.as_slice()).then_some(full);
-        let hemispheres = Self::hemispheres(&model)?;
-        Ok(Self {
-            model,
-            reduced_from,
-            illum: 0,
-            view: 1,
-            pca: Some(PcaView { factors, rel_error: pca.stats.rel_error() }),
-            hemispheres,
-            interps: vec![light_interp, view_interp],
-        })
+        let view = PcaView { factors, rel_error: pca.stats.rel_error() };
+        Self::finish(model, reduced_from, [0, 1], Some(view), resolved)
     }
 
-    fn hemispheres(model: &TensorTexture) -> Result<Vec<Hemisphere>> {
-        model
+    /// Both constructors' common end: the hemispheres, the per-mode interpolants, and a check that the viewed model
+    /// renders.
+    fn finish(
+        model: Arc<TensorTexture>,
+        reduced_from: Option<Vec<usize>>,
+        [illum, view]: [usize; 2],
+        pca: Option<PcaView>,
+        resolved: Resolved,
+    ) -> Result<Self> {
+        let hemispheres = model
             .modes
             .iter()
             .map(|m| {
                 Hemisphere::new(&m.directions)
                     .map_err(|e| ViewError::Model { detail: format!("mode `{}`: {e}", m.name) })
             })
-            .collect()
+            .collect::<Result<Vec<_>>>()?;
+        let interps = match resolved {
+            Resolved::Separable { view: iv, light: il } => {
+                (0..model.modes.len()).map(|m| if m == illum { il } else { iv }).collect()
+            }
+            Resolved::Joint(_) => Vec::new(),
+        };
+        let p = Self { model, reduced_from, illum, view, pca, hemispheres, resolved, interps };
+        // Checks that the viewed model renders (modes, directions) before it is served.
+        p.renderer()?;
+        Ok(p)
     }
 
-    /// The interpolants used per mode (model order), as `tt render` resolves its default.
-    pub fn interps(&self) -> &[Interp] {
-        &self.interps
+    /// What the interpolant stands for on the viewed model (the same at every viewed ranks of one source model).
+    pub fn resolved(&self) -> Resolved {
+        self.resolved
     }
 
-    /// For a PCA model, its joint coefficient vector at a (view, light) pair, `c = Z ×₁ l ×₂ v` from the viewed
-    /// representation vectors ([`crate::pca`]); `None` for a TensorTextures model.
-    pub fn joint_coefficients(&self, view: Direction, light: Direction) -> Option<Vec<f32>> {
-        let f = &self.pca.as_ref()?.factors;
-        let wide = |v: Vec<f32>| v.into_iter().map(f64::from).collect::<Vec<_>>();
-        let l = wide(self.coefficients(self.illum, light));
-        let v = wide(self.coefficients(self.view, view));
-        Some(f.coefficients(&l, &v).into_iter().map(|x| x as f32).collect())
+    /// True when the interpolant is joint: no per-mode vectors or grids; the plane takes W per frame
+    /// ([`Prepared::contraction_weights`]), curved surfaces a table of it ([`Prepared::table`]).
+    pub fn is_joint(&self) -> bool {
+        matches!(self.resolved, Resolved::Joint(_))
     }
 
-    /// The representation vector (blended row of Û, paper §4) of mode `mode` at `d` with the default interpolant.
-    pub fn coefficients(&self, mode: usize, d: Direction) -> Vec<f32> {
-        let h = &self.hemispheres[mode];
-        h.representation(&self.model.modes[mode], &h.weights(d, self.interps[mode]))
+    /// The interpolants used per mode (model order) when they are separable; `None` for a joint interpolant.
+    pub fn interps(&self) -> Option<&[Interp]> {
+        (!self.is_joint()).then_some(&self.interps[..])
+    }
+
+    /// A renderer of the viewed model whose `Interp::Auto` (its interpolant) stands for [`Prepared::resolved`]
+    /// (`tt_render::Renderer::with_resolved`: the same pair weights as the source model's, with the viewed model's
+    /// own mode matrices). Cheap: the joint interpolant's local fits are made as queries need them.
+    pub fn renderer(&self) -> Result<Renderer<'_>> {
+        Renderer::with_resolved(&self.model, self.resolved).map_err(|e| ViewError::Model { detail: e.to_string() })
+    }
+
+    /// The eq. (8) contraction weights W of a (view, light) pair in the viewed model's mode order: l ⊗ v for a
+    /// separable interpolant, `Σ_ij w_ij Û_illum[i] ⊗ Û_view[j]` for the joint one.
+    pub fn contraction_weights(&self, view: Direction, light: Direction) -> Result<Vec<f32>> {
+        let r = self.renderer()?;
+        Ok(r.contraction_weights(view, light, r.interp()))
+    }
+
+    /// W of every point of a curved `surface` seen from world `view` under world `light`, tabled at
+    /// [`table_size`] ([`crate::table`]); errors for the plane.
+    pub fn table(&self, surface: Surface, view: Direction, light: Direction) -> Result<Table> {
+        self.table_with(&self.renderer()?, surface, view, light)
+    }
+
+    /// [`Prepared::table`] with a renderer of [`Prepared::renderer`] kept across frames (its joint interpolant's
+    /// local fits are made once).
+    pub fn table_with(&self, r: &Renderer<'_>, surface: Surface, view: Direction, light: Direction) -> Result<Table> {
+        let size = table_size(surface, self.model.basis.per_texel())
+            .ok_or_else(|| ViewError::Model { detail: format!("no table for the {surface}") })?;
+        Table::new(r, surface, view, light, size)
+    }
+
+    /// For a PCA model, its joint coefficient vector `c = Σ_ab Z[a, b] W_ab` from contraction weights W of the
+    /// viewed model ([`Prepared::contraction_weights`], [`crate::pca`]); `None` for a TensorTextures model.
+    pub fn joint_coefficients(&self, weights: &[f32]) -> Option<Vec<f32>> {
+        let w: Vec<f64> = weights.iter().map(|&x| f64::from(x)).collect();
+        Some(self.pca.as_ref()?.factors.coefficients_from_weights(&w).into_iter().map(|x| x as f32).collect())
+    }
+
+    /// The representation vector (blended row of Û, paper §4) of mode `mode` at `d` with a separable interpolant;
+    /// `None` for a joint one, which has no per-mode vectors.
+    pub fn coefficients(&self, mode: usize, d: Direction) -> Option<Vec<f32>> {
+        let (h, &interp) = (&self.hemispheres[mode], self.interps.get(mode)?);
+        Some(h.representation(&self.model.modes[mode], &h.weights(d, interp)))
     }
 
     /// The basis in the layout of the module docs, as little-endian half floats.
@@ -276,8 +338,11 @@ impl Prepared {
     }
 
     /// The direction grid of each mode (model order), concatenated: `⌈R/4⌉` layers of `N × N` RGBA half floats,
-    /// grid row 0 at y = −1 of the stereographic plane.
-    pub fn grids_f16(&self) -> Vec<u8> {
+    /// grid row 0 at y = −1 of the stereographic plane; `None` for a joint interpolant (no per-mode vectors).
+    pub fn grids_f16(&self) -> Option<Vec<u8>> {
+        if self.is_joint() {
+            return None;
+        }
         let n = GRID_SIZE;
         let mut out = Vec::new();
         for (m, mode) in self.model.modes.iter().enumerate() {
@@ -290,7 +355,7 @@ impl Prepared {
                     let u = inverse_stereographic(p);
                     // Below the horizon (outside the unit disk) the lookup clamps θ, as for any query.
                     let d = Direction::from_vector(u).unwrap_or_else(|| Direction::new_unchecked(0.0, 0.0));
-                    let c = self.coefficients(m, d);
+                    let c = self.coefficients(m, d).unwrap_or_default();
                     for (k, &x) in c.iter().enumerate() {
                         let at = 2 * ((k / 4) * n * n * 4 + (j * n + i) * 4 + k % 4);
                         grid[at..at + 2].copy_from_slice(&f16::from_f32(x).to_le_bytes());
@@ -299,6 +364,6 @@ impl Prepared {
             }
             out.extend_from_slice(&grid);
         }
-        out
+        Some(out)
     }
 }

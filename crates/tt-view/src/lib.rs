@@ -2,11 +2,19 @@
 //!
 //! [`serve`] binds 127.0.0.1 (a free port unless one is given) and serves a WebGL2 page embedded in the binary
 //! together with the model it was started with. The page uploads the basis T as half-float array textures
-//! ([`layout`]) and evaluates eq. (8), `d = Σ_ij T[t, i, j] l_i v_j`, per pixel in a fragment shader, on the
-//! same scene as `tt render --surface` (`tt_render::surface`): an orthographic camera, a plane, sphere or
-//! cylinder, bilinear texel filtering, and eq. (9)'s per-pixel local directions on curved surfaces. The plane's
-//! representation vectors l, v come from the server per frame (the default interpolant of `tt_render`); curved
-//! surfaces sample that interpolant baked onto a fine grid of the stereographic plane.
+//! ([`layout`]) and evaluates eq. (8), `d = Σ_ij T[t, i, j] W_ij` (W = l ⊗ v for a separable interpolant), per
+//! pixel in a fragment shader, on the same scene as `tt render --surface` (`tt_render::surface`): an orthographic
+//! camera, a plane, sphere or cylinder, bilinear texel filtering, and eq. (9)'s per-pixel local directions on
+//! curved surfaces.
+//!
+//! The interpolant is `tt render`'s default, resolved on the model file as `tt_render::Renderer::resolve` resolves
+//! [`tt_render::Interp::Auto`] ([`layout::resolve`]; [`ViewOptions::interp`] picks another), and carried to the
+//! model the page views (a HOOI reduction, a PCA's two-mode form: the same sampled directions) with
+//! `tt_render::Renderer::with_resolved`. When it is separable, the plane's representation vectors l, v come from
+//! the server per frame and curved surfaces sample each mode's interpolant baked onto a fine grid of the
+//! stereographic plane ([`layout`]). When it is the joint (view, light) interpolant, which has no per-mode vectors,
+//! the plane's contraction weights W come from the server per frame, and curved surfaces sample a per-frame table
+//! of W over the surface's own (u, v), computed by the server for the current view and light ([`table`]).
 //!
 //! A model too large for the browser (texture layers, texture size, [`ViewOptions::max_basis_bytes`]) is reduced
 //! with `tt_core::fit::compress` (HOOI) to the largest ranks that fit, and the page says so.
@@ -46,9 +54,11 @@ pub mod error;
 pub mod layout;
 pub mod pca;
 pub mod server;
+pub mod table;
 
 pub use error::{Result, ViewError};
 pub use server::{serve, Server};
+use tt_render::Interp;
 
 /// How to serve the viewer.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -57,12 +67,14 @@ pub struct ViewOptions {
     pub port: Option<u16>,
     /// The most bytes of half-float basis sent to the browser; larger models are reduced (HOOI) to fit.
     pub max_basis_bytes: usize,
+    /// The interpolant shown, resolved on the model as `tt render --interp` resolves it ([`layout::resolve`]).
+    pub interp: Interp,
 }
 
 impl Default for ViewOptions {
-    /// A free port and a 512 MiB basis cap.
+    /// A free port, a 512 MiB basis cap and `tt render`'s default interpolant.
     fn default() -> Self {
-        Self { port: None, max_basis_bytes: 512 << 20 }
+        Self { port: None, max_basis_bytes: 512 << 20, interp: Interp::default() }
     }
 }
 

@@ -10,7 +10,10 @@
 //!
 //! exactly when r_l, r_v are the unfoldings' ranks (C = Z ×₁ U_l ×₂ U_v). This is eq. (8) of a two-mode model
 //! with mode matrices U_l, U_v: the PCA model is viewed as that model ([`PcaFactors::model`]), whose per-mode
-//! representation vectors U_lᵀ w_l, U_vᵀ w_v fill the usual direction grids. Per pixel the shader then does
+//! representation vectors U_lᵀ w_l, U_vᵀ w_v fill the usual direction grids. A joint interpolant's weights w_ij
+//! over the sampled pairs are no product, but the same holds with W = `Σ_ij w_ij U_l[i] ⊗ U_v[j]` (the eq. 8 weights
+//! of the two-mode form) in place of (U_lᵀ w_l) ⊗ (U_vᵀ w_v): `T' W = T Σ_ij w_ij C[il·n_v + iv] = T c`
+//! ([`PcaFactors::coefficients_from_weights`]). Per pixel the shader then does
 //! r_l·r_v multiply-adds per channel, as for a TensorTextures model of those ranks, instead of r_l·r_v·K for
 //! the coefficients plus K·C for a K-layer basis.
 //!
@@ -214,6 +217,21 @@ impl PcaFactors {
                 for (o, &z) in c.iter_mut().zip(&self.core[(i * rv + j) * k..(i * rv + j + 1) * k]) {
                     *o += w * z;
                 }
+            }
+        }
+        c
+    }
+
+    /// The joint coefficient vector `c = Σ_ab Z[a, b] W_ab` (K values) for contraction weights W of the two-mode
+    /// form (`r_l·r_v` values, illum first): [`PcaFactors::coefficients`] for W = a ⊗ b, and for a joint
+    /// interpolant's W = `Σ_ij w_ij U_l[i] ⊗ U_v[j]` the blend Σ_ij w_ij C[il·n_v + iv] of the PCA's sampled vectors
+    /// (exactly, at the full ranks).
+    pub fn coefficients_from_weights(&self, w: &[f64]) -> Vec<f64> {
+        let k = self.rank;
+        let mut c = vec![0.0f64; k];
+        for (ab, &x) in w.iter().enumerate().take(self.core.len() / k.max(1)) {
+            for (o, &z) in c.iter_mut().zip(&self.core[ab * k..(ab + 1) * k]) {
+                *o += x * z;
             }
         }
         c

@@ -3,27 +3,39 @@
 //! Routes (GET; anything else is 404):
 //! - `/`, `/index.html`, `/viewer.js`: the embedded page;
 //! - `/model.json?layers=L&size=S`: metadata for a browser whose `MAX_ARRAY_TEXTURE_LAYERS` is L and
-//!   `MAX_TEXTURE_SIZE` is S; the model is reduced (HOOI) to the largest ranks that fit when needed;
-//! - `/basis.bin?ranks=a,b`, `/grid.bin?ranks=a,b`: the basis and direction grids of a model announced by
-//!   `/model.json`, in the layout of [`crate::layout`];
-//! - `/coeffs?ranks=a,b&view=θ,φ&light=θ,φ`: the representation vectors of both modes at a (view, light) pair in
-//!   degrees, with the default interpolant (the plane's per-frame coefficients), as `modes`; for a PCA model also
-//!   its joint coefficient vector c (`joint`, [`crate::pca`]), `null` otherwise.
+//!   `MAX_TEXTURE_SIZE` is S; the model is reduced (HOOI) to the largest ranks that fit when needed. It names the
+//!   interpolant the page uses (`interp`: what [`crate::ViewOptions::interp`], by default `tt render`'s default,
+//!   resolves to on the model, `tt_render::Resolved`'s text; `interp_joint`: whether it is the joint one), the
+//!   per-mode interpolants of a separable one (`interps`, else `null`) and, for a joint one, the curved surfaces'
+//!   table sizes (`table`: `{"sphere": [N_λ, N_β], "cylinder": [N_λ, 1]}`, else `null`);
+//! - `/basis.bin?ranks=a,b`: the basis of a model announced by `/model.json`, in the layout of [`crate::layout`];
+//! - `/grid.bin?ranks=a,b`: its per-mode direction grids ([`crate::layout`]), for a separable interpolant only
+//!   (404 for a joint one);
+//! - `/coeffs?ranks=a,b&view=θ,φ&light=θ,φ`: the plane's per-frame weights at a (view, light) pair in degrees:
+//!   `modes`, the representation vectors of both modes for a separable interpolant (`null` for a joint one),
+//!   `weights`, eq. (8)'s contraction weights W in the viewed model's mode order (l ⊗ v, or the joint
+//!   interpolant's `Σ_ij w_ij Û_illum[i] ⊗ Û_view[j]`), and for a PCA model its joint coefficient vector c
+//!   (`joint`, [`crate::pca`]; `null` otherwise);
+//! - `/table.bin?ranks=a,b&surface=sphere|cylinder&view=θ,φ&light=θ,φ`: for a joint interpolant, W tabled over the
+//!   curved surface for that world view and light ([`crate::table`]), half floats; 404 for a separable one.
 //!
 //! A PCA model is served in its two-mode form ([`crate::pca`]): `/model.json` says `"kind": "pca"` and gives
-//! `pca.rank` (K), `pca.core_ranks` (the exact form's ranks), its relative error and that of any reduction.
+//! `pca.rank` (K), `pca.core_ranks` (the exact form's ranks), its relative error and that of any reduction. Its
+//! interpolant is resolved on the PCA model itself and carried to the two-mode form, which has the same sampled
+//! directions (`tt_render::Renderer::with_resolved`).
 
 use std::io::Cursor;
-use std::sync::{Arc, Mutex};
+use std::sync::{Arc, Mutex, OnceLock};
 use std::thread::JoinHandle;
 
 use serde_json::json;
 use tiny_http::{Header, Request, Response};
 use tt_core::{Direction, TensorTexture};
-use tt_render::{Interp, Renderer};
+use tt_render::{Renderer, Resolved, Surface};
 
 use crate::error::{Result, ViewError};
-use crate::layout::{basis_bytes, basis_layers, fit_ranks_from, view_ranks, Limits, Prepared, GRID_SIZE};
+use crate::layout::{basis_bytes, basis_layers, fit_ranks_from, resolve, view_ranks, Limits, Prepared, GRID_SIZE};
+use crate::table::table_size;
 use crate::ViewOptions;
 
 const INDEX_HTML: &str = include_str!("../web/index.html");
@@ -79,6 +91,8 @@ struct State {
     source: Arc<TensorTexture>,
     /// The ranks it is viewed at before any reduction ([`crate::layout::view_ranks`]).
     full: Vec<usize>,
+    /// What the interpolant stands for, resolved on `source` (and carried to every viewed model).
+    resolved: Resolved,
     /// The prepared models, by viewed ranks.
     prepared: Mutex<Vec<Arc<Prepared>>>,
     max_bytes: usize,
@@ -89,12 +103,12 @@ struct State {
 pub fn serve(model: TensorTexture, opts: &ViewOptions) -> Result<Server> {
     let source = Arc::new(model);
     let full = view_ranks(&source)?;
+    // Checks the modes and hemispheres, and resolves the interpolant as `tt render` does on this model file.
+    let resolved = resolve(&source, opts.interp)?;
     let mut prepared = Vec::new();
-    if source.is_pca() {
-        // Checks its modes and hemispheres now; its two-mode form is made for the ranks the browser can take.
-        Renderer::new(&source, Interp::default()).map_err(|e| ViewError::Model { detail: e.to_string() })?;
-    } else {
-        prepared.push(Arc::new(Prepared::new(Arc::clone(&source), &full)?));
+    if !source.is_pca() {
+        // A PCA model's two-mode form is made for the ranks the browser can take.
+        prepared.push(Arc::new(Prepared::with_resolved(Arc::clone(&source), &full, resolved)?));
     }
     let addr = format!("127.0.0.1:{}", opts.port.unwrap_or(0));
     let http =
@@ -105,13 +119,15 @@ pub fn serve(model: TensorTexture, opts: &ViewOptions) -> Result<Server> {
         .map(|a| a.port())
         .ok_or_else(|| ViewError::Bind { addr: addr.clone(), detail: "not an IP socket".into() })?;
     let http = Arc::new(http);
-    let state = State { source, full, prepared: Mutex::new(prepared), max_bytes: opts.max_basis_bytes };
+    let state = State { source, full, resolved, prepared: Mutex::new(prepared), max_bytes: opts.max_basis_bytes };
     let h = Arc::clone(&http);
     let thread = std::thread::Builder::new()
         .name("tt-view".into())
         .spawn(move || {
+            let (slots, renderers) = Renderers::slots();
+            let renderers = Renderers { slots: &slots, renderers: &renderers };
             for req in h.incoming_requests() {
-                handle(&state, req);
+                handle(&state, &renderers, req);
             }
         })
         .map_err(|e| ViewError::Bind { addr: addr.clone(), detail: format!("cannot start the server thread: {e}") })?;
@@ -136,12 +152,47 @@ fn text(status: u16, msg: &str) -> Reply {
     reply(status, "text/plain; charset=utf-8", msg.as_bytes().to_vec())
 }
 
-fn handle(state: &State, req: Request) {
+/// How many viewed models keep their renderer across requests (one per ranks a browser asked for; more are served
+/// with a fresh renderer per request).
+const RENDERER_SLOTS: usize = 8;
+
+/// Renderers of the viewed models kept across requests on the server thread, so that the joint interpolant's local
+/// fits (`tt_render::PairSpace`), made as queries need them, are made once and not per frame. A renderer borrows
+/// its model, so the models sit in append-only slots that live as long as the thread.
+struct Renderers<'a> {
+    slots: &'a [OnceLock<Arc<Prepared>>],
+    renderers: &'a [OnceLock<Renderer<'a>>],
+}
+
+impl<'a> Renderers<'a> {
+    /// Empty slots for the models and their renderers.
+    #[allow(clippy::type_complexity)]
+    fn slots() -> (Vec<OnceLock<Arc<Prepared>>>, Vec<OnceLock<Renderer<'a>>>) {
+        ((0..RENDERER_SLOTS).map(|_| OnceLock::new()).collect(), (0..RENDERER_SLOTS).map(|_| OnceLock::new()).collect())
+    }
+
+    /// `f` with the kept renderer of `p` (made on first use), or with a fresh one when the slots are full.
+    fn with<T>(&self, p: &Arc<Prepared>, f: impl FnOnce(&Renderer<'_>) -> Result<T>) -> Result<T> {
+        let slot = self.slots.iter().position(|s| s.get().is_none_or(|q| Arc::ptr_eq(q, p)));
+        let Some(k) = slot else { return f(&p.renderer()?) };
+        let kept = self.slots[k].get_or_init(|| Arc::clone(p));
+        if self.renderers[k].get().is_none() {
+            // The server thread is the only one here: nothing else sets the slot in between.
+            let _ = self.renderers[k].set(kept.renderer()?);
+        }
+        match self.renderers[k].get() {
+            Some(r) => f(r),
+            None => f(&p.renderer()?),
+        }
+    }
+}
+
+fn handle(state: &State, renderers: &Renderers<'_>, req: Request) {
     let url = req.url().to_string();
     let resp = if *req.method() != tiny_http::Method::Get {
         text(404, "not found")
     } else {
-        route(state, &url).unwrap_or_else(|e| match e {
+        route(state, renderers, &url).unwrap_or_else(|e| match e {
             ViewError::Request { .. } => text(400, &e.to_string()),
             ViewError::TooLarge { .. } | ViewError::Model { .. } => text(422, &e.to_string()),
             _ => text(500, &e.to_string()),
@@ -151,7 +202,7 @@ fn handle(state: &State, req: Request) {
     let _ = req.respond(resp);
 }
 
-fn route(state: &State, url: &str) -> Result<Reply> {
+fn route(state: &State, renderers: &Renderers<'_>, url: &str) -> Result<Reply> {
     let (path, query) = url.split_once('?').unwrap_or((url, ""));
     let q = Query::parse(query);
     Ok(match path {
@@ -163,21 +214,35 @@ fn route(state: &State, url: &str) -> Result<Reply> {
             let p = prepared_for(state, &limits)?;
             reply(200, "application/json", metadata(&p).to_string().into_bytes())
         }
-        "/basis.bin" | "/grid.bin" | "/coeffs" => {
+        "/basis.bin" | "/grid.bin" | "/coeffs" | "/table.bin" => {
             let ranks = q.list("ranks")?;
             let Some(p) = find_prepared(state, &ranks) else {
                 return Ok(text(404, "no model with these ranks (ask /model.json first)"));
             };
             match path {
                 "/basis.bin" => reply(200, "application/octet-stream", p.basis_f16()),
-                "/grid.bin" => reply(200, "application/octet-stream", p.grids_f16()),
+                "/grid.bin" => match p.grids_f16() {
+                    Some(g) => reply(200, "application/octet-stream", g),
+                    None => text(404, "no per-mode grids: the interpolant is joint (ask /table.bin)"),
+                },
+                "/table.bin" => {
+                    let surface = q.surface()?;
+                    if !p.is_joint() {
+                        return Ok(text(404, "no table: the interpolant is separable (ask /grid.bin)"));
+                    }
+                    let (view, light) = (q.direction("view")?, q.direction("light")?);
+                    let table = renderers.with(&p, |r| p.table_with(r, surface, view, light))?;
+                    reply(200, "application/octet-stream", table.to_spans_f16())
+                }
                 _ => {
                     let view = q.direction("view")?;
                     let light = q.direction("light")?;
-                    let modes: Vec<Vec<f32>> =
+                    let modes: Option<Vec<Vec<f32>>> =
                         (0..2).map(|m| p.coefficients(m, if m == p.illum { light } else { view })).collect();
-                    let joint = p.joint_coefficients(view, light);
-                    reply(200, "application/json", json!({ "modes": modes, "joint": joint }).to_string().into_bytes())
+                    let weights = renderers.with(&p, |r| Ok(r.contraction_weights(view, light, r.interp())))?;
+                    let joint = p.joint_coefficients(&weights);
+                    let body = json!({ "modes": modes, "weights": weights, "joint": joint });
+                    reply(200, "application/json", body.to_string().into_bytes())
                 }
             }
         }
@@ -195,7 +260,7 @@ fn prepared_for(state: &State, limits: &Limits) -> Result<Arc<Prepared>> {
     if let Some(p) = find_prepared(state, &ranks) {
         return Ok(p);
     }
-    let p = Arc::new(Prepared::new(Arc::clone(&state.source), &ranks)?);
+    let p = Arc::new(Prepared::with_resolved(Arc::clone(&state.source), &ranks, state.resolved)?);
     if let Ok(mut cache) = state.prepared.lock() {
         cache.push(Arc::clone(&p));
     }
@@ -236,7 +301,13 @@ fn metadata(p: &Prepared) -> serde_json::Value {
         "illum": p.illum,
         "view": p.view,
         "modes": modes,
-        "interps": p.interps().iter().map(|i| i.name()).collect::<Vec<_>>(),
+        "interp": p.resolved().to_string(),
+        "interp_joint": p.is_joint(),
+        "interps": p.interps().map(|i| i.iter().map(|i| i.name()).collect::<Vec<_>>()),
+        "table": p.is_joint().then(|| {
+            let size = |s: Surface| table_size(s, per);
+            json!({ "sphere": size(Surface::Sphere), "cylinder": size(Surface::Cylinder) })
+        }),
         "layers": basis_layers(f.channels, per),
         "groups": per.div_ceil(4),
         "basis_bytes": basis_bytes(f.width * f.height, f.channels, per),
@@ -274,6 +345,14 @@ impl<'a> Query<'a> {
         v.split(',')
             .map(|x| x.parse().map_err(|_| ViewError::Request { name, detail: format!("{v:?} is not a,b") }))
             .collect()
+    }
+
+    fn surface(&self) -> Result<Surface> {
+        let v = self.get("surface")?;
+        match v.parse() {
+            Ok(s @ (Surface::Sphere | Surface::Cylinder)) => Ok(s),
+            _ => Err(ViewError::Request { name: "surface", detail: format!("{v:?} is not sphere or cylinder") }),
+        }
     }
 
     fn direction(&self, name: &'static str) -> Result<Direction> {

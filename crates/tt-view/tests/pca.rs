@@ -1,7 +1,8 @@
 //! A PCA model's two-mode form ([`tt_view::pca`]): Z ×₁ (U_lᵀw_l) ×₂ (U_vᵀw_v) equals the direct product-weight
-//! blend Σ w_l(il) w_v(iv) C[il·n_v + iv] of the joint mode matrix for random weights; the viewer's per-mode
-//! vectors at novel directions give `tt_render::Renderer`'s joint coefficients; the basis T' = T ×_k Z renders
-//! what the PCA model renders; and a reduction reports the error it makes.
+//! blend Σ w_l(il) w_v(iv) C[il·n_v + iv] of the joint mode matrix for random weights; the viewer's weights W at
+//! novel directions (the joint interpolant's, and a separable pair's l ⊗ v) give `tt_render::Renderer`'s joint
+//! coefficients; the basis T' = T ×_k Z renders what the PCA model renders; and a reduction reports the error it
+//! makes.
 
 mod common;
 
@@ -10,7 +11,7 @@ use std::sync::Arc;
 use common::synth_pca;
 use tt_core::contract::{contract_weights, kron};
 use tt_core::{Direction, TensorTexture};
-use tt_render::{Interp, Renderer};
+use tt_render::{Interp, Renderer, Resolved};
 use tt_view::layout::Prepared;
 use tt_view::pca::PcaFactors;
 
@@ -72,37 +73,49 @@ fn the_factorisation_reproduces_the_joint_blend() {
 }
 
 #[test]
-fn per_mode_vectors_give_the_renderers_joint_coefficients() {
+fn the_two_mode_form_gives_the_renderers_joint_coefficients() {
     let pca = Arc::new(synth_pca(8, 40));
     let r = Renderer::new(&pca, Interp::default()).unwrap();
-    let p = Prepared::new(Arc::clone(&pca), &[21, 37]).unwrap();
-    assert!(p.reduced_from.is_none());
-    let (iv, il) = r.resolve(Interp::default());
-    assert_eq!(p.interps(), &[il, iv]);
-    let tt = Arc::clone(&p.model);
-    let mut out_tt = vec![0.0f32; tt.basis.texels()];
-    // Novel pairs between and off the sampled rings, one sampled pair, and a light near the horizon.
-    for (v, l) in [
-        ((20.0, 100.0), (45.0, 30.0)),
-        ((35.0, 250.0), (72.0, 313.0)),
-        ((30.0, 0.0), (60.0, 30.0)),
-        ((0.0, 0.0), (88.0, 123.0)),
-    ] {
-        let view = Direction::from_degrees(v.0, v.1).unwrap();
-        let light = Direction::from_degrees(l.0, l.1).unwrap();
-        let (c_ref, _) = r.coefficients(view, light, Interp::default());
-        let c = p.joint_coefficients(view, light).unwrap();
-        let wide = |x: &[f32]| x.iter().map(|&y| f64::from(y)).collect::<Vec<_>>();
-        let (d, m) = (max_abs_diff(&wide(&c), &wide(&c_ref)), max_abs(&wide(&c_ref)));
-        eprintln!("view {v:?} light {l:?}: max |Δc| = {d:.2e} of max |c| = {m:.3}");
-        assert!(d <= 1e-5 * m, "view {v:?} light {l:?}: {d} vs {m}");
-        // The two-mode form's plane (eq. 8 with l ⊗ v) is the PCA's render T c.
-        let w = kron(&[&p.coefficients(p.illum, light), &p.coefficients(p.view, view)]);
-        contract_weights(&tt.basis, &w, &mut out_tt).unwrap();
-        let want = r.render_plane(view, light).unwrap();
-        let (d, m) = (max_abs_diff(&wide(&out_tt), &wide(&want)), max_abs(&wide(&want)));
-        eprintln!("  plane: max |Δd| = {d:.2e} of max |d| = {m:.3}");
-        assert!(d <= 1e-5 * m, "view {v:?} light {l:?}: plane {d} vs {m}");
+    // The default resolves joint on this PCA (as `tt render` resolves it); a separable pair is carried over too.
+    let auto = r.resolve(Interp::default());
+    assert!(matches!(auto, Resolved::Joint(_)), "{auto}");
+    let separable = Resolved::Separable { view: Interp::NaturalNeighbor, light: Interp::ThinPlate };
+    for resolved in [auto, separable] {
+        let r = Renderer::with_resolved(&pca, resolved).unwrap();
+        let p = Prepared::with_resolved(Arc::clone(&pca), &[21, 37], resolved).unwrap();
+        assert!(p.reduced_from.is_none());
+        assert_eq!(p.resolved(), resolved);
+        assert_eq!(p.is_joint(), matches!(resolved, Resolved::Joint(_)));
+        let tt = Arc::clone(&p.model);
+        let mut out_tt = vec![0.0f32; tt.basis.texels()];
+        // Novel pairs between and off the sampled rings, one sampled pair, and a light near the horizon.
+        for (v, l) in [
+            ((20.0, 100.0), (45.0, 30.0)),
+            ((35.0, 250.0), (72.0, 313.0)),
+            ((30.0, 0.0), (60.0, 30.0)),
+            ((0.0, 0.0), (88.0, 123.0)),
+        ] {
+            let view = Direction::from_degrees(v.0, v.1).unwrap();
+            let light = Direction::from_degrees(l.0, l.1).unwrap();
+            let (c_ref, _) = r.coefficients(view, light, Interp::Auto);
+            let w = p.contraction_weights(view, light).unwrap();
+            let c = p.joint_coefficients(&w).unwrap();
+            let wide = |x: &[f32]| x.iter().map(|&y| f64::from(y)).collect::<Vec<_>>();
+            let (d, m) = (max_abs_diff(&wide(&c), &wide(&c_ref)), max_abs(&wide(&c_ref)));
+            eprintln!("{resolved}: view {v:?} light {l:?}: max |Δc| = {d:.2e} of max |c| = {m:.3}");
+            assert!(d <= 1e-5 * m, "view {v:?} light {l:?}: {d} vs {m}");
+            // The two-mode form's plane (eq. 8 with its W) is the PCA's render T c.
+            if let (Some(a), Some(b)) = (p.coefficients(p.illum, light), p.coefficients(p.view, view)) {
+                // Separable: W = l ⊗ v of the per-mode vectors.
+                let k = kron(&[&a, &b]);
+                assert!(max_abs_diff(&wide(&k), &wide(&w)) <= 1e-6 * max_abs(&wide(&w)));
+            }
+            contract_weights(&tt.basis, &w, &mut out_tt).unwrap();
+            let want = r.render_plane(view, light).unwrap();
+            let (d, m) = (max_abs_diff(&wide(&out_tt), &wide(&want)), max_abs(&wide(&want)));
+            eprintln!("  plane: max |Δd| = {d:.2e} of max |d| = {m:.3}");
+            assert!(d <= 1e-5 * m, "view {v:?} light {l:?}: plane {d} vs {m}");
+        }
     }
 }
 

@@ -1,5 +1,7 @@
-//! The server without a browser: it answers only on 127.0.0.1, serves only the page and its model, and reduces a
-//! model that exceeds the browser's limits with HOOI to the largest ranks that fit.
+//! The server without a browser: it answers only on 127.0.0.1, serves only the page and its model, reduces a
+//! model that exceeds the browser's limits with HOOI to the largest ranks that fit, and serves the weights of the
+//! interpolant `tt render` resolves on the model: per-mode vectors and grids when it is separable, W and tables of
+//! W when it is joint.
 
 mod common;
 
@@ -7,8 +9,9 @@ use std::io::{Read, Write};
 use std::net::TcpStream;
 
 use common::{synth_model, synth_pca};
+use serde_json::Value;
 use tt_core::Direction;
-use tt_render::{Interp, Renderer};
+use tt_render::{Interp, Renderer, Resolved};
 use tt_view::layout::{basis_layers, fit_ranks, Limits};
 use tt_view::{serve, ViewOptions};
 
@@ -23,6 +26,26 @@ fn get(url: &str, path: &str) -> (u16, Vec<u8>) {
     let head = String::from_utf8_lossy(&buf[..split]).into_owned();
     let status = head.split_whitespace().nth(1).unwrap().parse().unwrap();
     (status, buf[split + 4..].to_vec())
+}
+
+/// GET a JSON reply, asserting status 200.
+fn get_json(url: &str, path: &str) -> Value {
+    let (st, body) = get(url, path);
+    assert_eq!(st, 200, "{path}: {}", String::from_utf8_lossy(&body));
+    serde_json::from_slice(&body).unwrap()
+}
+
+fn floats(v: &Value) -> Vec<f64> {
+    v.as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect()
+}
+
+/// Asserts `a` equals `b` to `tol` of b's largest magnitude.
+fn assert_close(a: &[f64], b: &[f64], tol: f64, what: &str) {
+    assert_eq!(a.len(), b.len(), "{what}");
+    let m = b.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+    for (k, (x, y)) in a.iter().zip(b).enumerate() {
+        assert!((x - y).abs() <= tol * m, "{what}[{k}]: {x} vs {y} (max {m})");
+    }
 }
 
 #[test]
@@ -81,12 +104,25 @@ fn a_model_over_the_limits_is_reduced_to_the_largest_ranks_that_fit() {
     assert!(meta["layers"].as_u64().unwrap() <= 60);
     let q = format!("ranks={},{}", ranks[0], ranks[1]);
     assert_eq!(get(server.url(), &format!("/basis.bin?{q}")).1.len(), 64 * 60 * 8);
-    let (st, c) = get(server.url(), &format!("/coeffs?{q}&view=30,45&light=60,200"));
-    assert_eq!(st, 200);
-    let c: serde_json::Value = serde_json::from_slice(&c).unwrap();
-    assert_eq!(c["modes"][0].as_array().unwrap().len(), ranks[0]);
-    assert_eq!(c["modes"][1].as_array().unwrap().len(), ranks[1]);
+    // The default resolves joint on this model: W over the reduced ranks, no per-mode vectors.
+    assert_eq!(meta["interp_joint"], true);
+    let c = get_json(server.url(), &format!("/coeffs?{q}&view=30,45&light=60,200"));
+    assert!(c["modes"].is_null());
+    assert_eq!(c["weights"].as_array().unwrap().len(), p);
     assert_eq!(get(server.url(), &format!("/coeffs?{q}&view=30&light=60,200")).0, 400);
+    server.stop();
+
+    // A separable interpolant has per-mode vectors at the reduced ranks, and W = l ⊗ v.
+    let opts = ViewOptions { interp: Interp::NaturalNeighbor, ..ViewOptions::default() };
+    let server = serve(synth_model(8), &opts).unwrap();
+    let meta = get_json(server.url(), "/model.json?layers=60&size=4096");
+    assert_eq!(meta["ranks"], serde_json::json!(ranks));
+    assert_eq!(meta["interp_joint"], false);
+    let c = get_json(server.url(), &format!("/coeffs?{q}&view=30,45&light=60,200"));
+    let (a, b) = (floats(&c["modes"][0]), floats(&c["modes"][1]));
+    assert_eq!((a.len(), b.len()), (ranks[0], ranks[1]));
+    let kron: Vec<f64> = a.iter().flat_map(|x| b.iter().map(move |y| x * y)).collect();
+    assert_close(&floats(&c["weights"]), &kron, 1e-6, "W = l ⊗ v");
     server.stop();
 }
 
@@ -104,36 +140,34 @@ fn a_pca_model_is_served_in_its_two_mode_form() {
     assert!(meta["reduced_from"].is_null());
     assert_eq!(meta["modes"][0]["name"], "illum");
     assert_eq!(meta["modes"][1]["name"], "view");
-    // The interpolants are those `tt render` resolves for this PCA model.
+    // The interpolant is the one `tt render` resolves for this PCA model: joint, so no grids.
     let r = Renderer::new(&pca, Interp::default()).unwrap();
-    let (iv, il) = r.resolve(Interp::default());
-    assert_eq!(meta["interps"], serde_json::json!([il.name(), iv.name()]));
+    let resolved = r.resolve(Interp::default());
+    assert!(matches!(resolved, Resolved::Joint(_)), "{resolved}");
+    assert_eq!(meta["interp"], resolved.to_string());
+    assert_eq!(meta["interp_joint"], true);
+    assert!(meta["interps"].is_null());
+    assert_eq!(meta["table"]["sphere"], serde_json::json!(tt_view::table::SPHERE_TABLE));
+    assert_eq!(meta["table"]["cylinder"], serde_json::json!([tt_view::table::CYLINDER_TABLE, 1]));
+    assert_eq!(get(server.url(), "/grid.bin?ranks=21,37").0, 404);
     assert_eq!(get(server.url(), "/basis.bin?ranks=21,37").1.len(), 64 * 3 * (21 * 37usize).div_ceil(4) * 8);
-    // /coeffs: the joint vector c is the Renderer's blend.
+    // /coeffs: the joint vector c is the Renderer's blend, from W of the two-mode form.
     for (v, l) in [((30.0, 45.0), (60.0, 200.0)), ((0.0, 0.0), (80.0, 123.0))] {
         let q = format!("/coeffs?ranks=21,37&view={},{}&light={},{}", v.0, v.1, l.0, l.1);
-        let (st, body) = get(server.url(), &q);
-        assert_eq!(st, 200);
-        let c: serde_json::Value = serde_json::from_slice(&body).unwrap();
-        assert_eq!(c["modes"][0].as_array().unwrap().len(), 21);
-        assert_eq!(c["modes"][1].as_array().unwrap().len(), 37);
-        let joint: Vec<f64> = c["joint"].as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect();
+        let c = get_json(server.url(), &q);
+        assert!(c["modes"].is_null());
+        assert_eq!(c["weights"].as_array().unwrap().len(), 21 * 37);
         let view = Direction::from_degrees(v.0, v.1).unwrap();
         let light = Direction::from_degrees(l.0, l.1).unwrap();
         let (want, _) = r.coefficients(view, light, Interp::default());
-        assert_eq!(joint.len(), want.len());
-        let m = want.iter().fold(0.0f64, |m, &x| m.max(f64::from(x).abs()));
-        for (k, (&a, &b)) in joint.iter().zip(&want).enumerate() {
-            assert!((a - f64::from(b)).abs() <= 1e-5 * m, "{q}: c[{k}] = {a} vs the Renderer's {b}");
-        }
+        let want: Vec<f64> = want.into_iter().map(f64::from).collect();
+        assert_close(&floats(&c["joint"]), &want, 1e-5, &q);
     }
     // A TensorTextures model has no joint vector.
     let tt = serve(synth_model(8), &ViewOptions::default()).unwrap();
-    let (_, body) = get(tt.url(), "/model.json?layers=2048&size=16384");
-    let meta: serde_json::Value = serde_json::from_slice(&body).unwrap();
+    let meta = get_json(tt.url(), "/model.json?layers=2048&size=16384");
     assert_eq!(meta["kind"], "tensortextures");
-    let (_, body) = get(tt.url(), "/coeffs?ranks=21,37&view=30,45&light=60,200");
-    let c: serde_json::Value = serde_json::from_slice(&body).unwrap();
+    let c = get_json(tt.url(), "/coeffs?ranks=21,37&view=30,45&light=60,200");
     assert!(c["joint"].is_null());
     tt.stop();
 
@@ -150,5 +184,67 @@ fn a_pca_model_is_served_in_its_two_mode_form() {
     assert!(meta["rel_error"].as_f64().unwrap() >= meta["pca"]["rel_error"].as_f64().unwrap());
     let q = format!("ranks={},{}", ranks[0], ranks[1]);
     assert_eq!(get(server.url(), &format!("/basis.bin?{q}")).1.len(), 64 * 60 * 8);
+    server.stop();
+}
+
+#[test]
+fn the_default_interpolant_is_the_one_tt_render_resolves() {
+    let model = synth_model(8);
+    let r = Renderer::new(&model, Interp::default()).unwrap();
+    let resolved = r.resolve(Interp::default());
+    // On the synthetic coins the cross-validation picks the joint interpolant (the path under test here).
+    assert!(matches!(resolved, Resolved::Joint(_)), "{resolved}");
+    let server = serve(model.clone(), &ViewOptions::default()).unwrap();
+    let meta = get_json(server.url(), "/model.json?layers=2048&size=16384");
+    assert_eq!(meta["interp"], resolved.to_string());
+    assert_eq!(meta["interp_joint"], true);
+    assert_eq!(get(server.url(), "/grid.bin?ranks=21,37").0, 404);
+    // The plane's W is the Renderer's, in the model's order.
+    for (v, l) in [((30.0, 45.0), (60.0, 200.0)), ((0.0, 0.0), (80.0, 123.0)), ((30.0, 0.0), (60.0, 30.0))] {
+        let q = format!("/coeffs?ranks=21,37&view={},{}&light={},{}", v.0, v.1, l.0, l.1);
+        let c = get_json(server.url(), &q);
+        assert!(c["modes"].is_null() && c["joint"].is_null());
+        let view = Direction::from_degrees(v.0, v.1).unwrap();
+        let light = Direction::from_degrees(l.0, l.1).unwrap();
+        let want: Vec<f64> = r.contraction_weights(view, light, Interp::default()).into_iter().map(f64::from).collect();
+        assert_close(&floats(&c["weights"]), &want, 1e-6, &q);
+    }
+    // The tables: spans of computed entries, then their half floats layer by layer (tt_view::table).
+    let groups = (21 * 37usize).div_ceil(4);
+    for surface in ["sphere", "cylinder"] {
+        let (st, body) =
+            get(server.url(), &format!("/table.bin?ranks=21,37&surface={surface}&view=20,100&light=45,30"));
+        assert_eq!(st, 200, "{}", String::from_utf8_lossy(&body));
+        let word = |k: usize| u32::from_le_bytes(body[4 * k..4 * k + 4].try_into().unwrap()) as usize;
+        let spans = word(0);
+        let size = &meta["table"][surface];
+        let (nu, nv) = (size[0].as_u64().unwrap() as usize, size[1].as_u64().unwrap() as usize);
+        let mut texels = 0;
+        for s in 0..spans {
+            let (j, i0, len) = (word(1 + 3 * s), word(2 + 3 * s), word(3 + 3 * s));
+            assert!(j < nv && len > 0 && i0 + len <= nu, "{surface}: span {s} = {j}, {i0}, {len}");
+            texels += len;
+        }
+        assert!(texels > 0 && texels < nu * nv, "{surface}: {texels} of {nu}×{nv} entries");
+        assert_eq!(body.len(), 4 + 12 * spans + texels * groups * 8, "{surface}");
+    }
+    for bad in ["surface=plane&view=20,100&light=45,30", "surface=cone&view=20,100&light=45,30", "surface=sphere"] {
+        assert_eq!(get(server.url(), &format!("/table.bin?ranks=21,37&{bad}")).0, 400, "{bad}");
+    }
+    server.stop();
+
+    // A separable interpolant keeps the per-mode grids and has no tables.
+    let opts = ViewOptions { interp: Interp::ThinPlate, ..ViewOptions::default() };
+    let server = serve(model, &opts).unwrap();
+    let meta = get_json(server.url(), "/model.json?layers=2048&size=16384");
+    assert_eq!(meta["interp"], "tps");
+    assert_eq!(meta["interp_joint"], false);
+    assert_eq!(meta["interps"], serde_json::json!(["tps", "tps"]));
+    assert!(meta["table"].is_null());
+    let (st, grids) = get(server.url(), "/grid.bin?ranks=21,37");
+    assert_eq!(st, 200);
+    let n = tt_view::layout::GRID_SIZE;
+    assert_eq!(grids.len(), (21usize.div_ceil(4) + 37usize.div_ceil(4)) * n * n * 8);
+    assert_eq!(get(server.url(), "/table.bin?ranks=21,37&surface=sphere&view=20,100&light=45,30").0, 404);
     server.stop();
 }

@@ -1,6 +1,6 @@
 // tt view: the TensorTexture basis in half-float array textures, eq. (8)/(9) per pixel in a fragment shader.
 // The scene (camera, objects, UVs, tangent frames) is tt_render::surface's; see crates/tt-view/src/layout.rs for
-// the texture layouts.
+// the texture layouts and crates/tt-view/src/table.rs for the joint interpolant's table of weights.
 
 const $ = (id) => document.getElementById(id);
 const DEG = Math.PI / 180;
@@ -81,15 +81,24 @@ precision highp sampler2DArray;
 #define G ${m.groups}
 #define C ${m.channels}
 #define ILLUM_FIRST ${m.illum === 0 ? 1 : 0}
+#define JOINT ${m.interp_joint ? 1 : 0}
 const float PI = 3.14159265358979;
-uniform sampler2DArray uBasis, uGridA, uGridB;
+uniform sampler2DArray uBasis;
 uniform int uSurface;
 uniform vec3 uRight, uUp, uViewW, uLightW;
 uniform float uHalf, uTile, uGain;
 uniform vec2 uSize;
 uniform bool uLinearized;
+#if JOINT
+// The joint interpolant's eq. (8) weights W, G layers: the plane's one W (1 × 1 texels), or a curved surface's
+// table of W over its (u, v) before tiling, uTableRows rows (crates/tt-view/src/table.rs).
+uniform sampler2DArray uW;
+uniform float uTableRows;
+#else
+uniform sampler2DArray uGridA, uGridB;
 uniform vec4 uA[NA];
 uniform vec4 uB[NB];
+#endif
 out vec4 outColor;
 
 // tt_render::surface::intersect: the first front-facing hit, its UV and tangent frame.
@@ -141,6 +150,7 @@ vec2 gridCoord(vec3 u) {
   return (u.xy / (1.0 + u.z) + 1.0) * 0.5;
 }
 
+#if !JOINT
 vec4 A[NA];
 vec4 B[NB];
 
@@ -150,6 +160,7 @@ float weight(int k) {
   int j = k - (k / RB) * RB;
   return A[i >> 2][i & 3] * B[j >> 2][j & 3];
 }
+#endif
 
 float encode(float x) {
   x = clamp(x, 0.0, 1.0);
@@ -164,6 +175,10 @@ void main() {
   if (!intersect(o, -uViewW, uv, T, Bt, N)) { outColor = vec4(0); return; }
   vec3 l = vec3(dot(uLightW, T), dot(uLightW, Bt), dot(uLightW, N));
   if (!(l.z > 0.0)) { outColor = vec4(0, 0, 0, 1); return; }
+#if JOINT
+  // The table's coordinate of the surface point: λ wraps, β's rows include both poles.
+  vec2 wc = uSurface == 0 ? vec2(0.5) : vec2(uv.x * 0.5 + 0.25, (uv.y * (uTableRows - 1.0) + 0.5) / uTableRows);
+#else
   vec3 v = vec3(dot(uViewW, T), dot(uViewW, Bt), dot(uViewW, N));
   if (uSurface == 0) {
     for (int i = 0; i < NA; i++) A[i] = uA[i];
@@ -177,12 +192,17 @@ void main() {
     for (int i = 0; i < NA; i++) A[i] = texture(uGridA, vec3(ga, float(i)));
     for (int i = 0; i < NB; i++) B[i] = texture(uGridB, vec3(gb, float(i)));
   }
+#endif
   // Texture +y points up the image while texture row 0 is the top row: sample (u, -v), REPEAT-wrapped.
   vec2 st = vec2(uv.x, -uv.y) * uTile;
   vec4 acc = vec4(0);
   for (int g = 0; g < G; g++) {
+#if JOINT
+    vec4 w = texture(uW, vec3(wc, float(g)));
+#else
     int k = 4 * g;
     vec4 w = vec4(weight(k), weight(k + 1), weight(k + 2), weight(k + 3));
+#endif
     acc.r += dot(texture(uBasis, vec3(st, float(g))), w);
 #if C > 1
     acc.g += dot(texture(uBasis, vec3(st, float(G + g))), w);
@@ -230,13 +250,18 @@ const maxLayers = gl.getParameter(gl.MAX_ARRAY_TEXTURE_LAYERS);
 const maxSize = gl.getParameter(gl.MAX_TEXTURE_SIZE);
 const model = await get(`model.json?layers=${maxLayers}&size=${maxSize}`, "json");
 const ranksQ = "ranks=" + model.ranks.join(",");
-const [basisBuf, gridBuf] = await Promise.all([get("basis.bin?" + ranksQ), get("grid.bin?" + ranksQ)]);
+const joint = model.interp_joint;
+// A joint interpolant has no per-mode grids: its weights come per frame (W, or a table of W).
+const [basisBuf, gridBuf] = await Promise.all([get("basis.bin?" + ranksQ), joint ? null : get("grid.bin?" + ranksQ)]);
 
 const names = model.modes.map((m) => m.name);
 $("info").textContent =
   `${model.width}×${model.height}, ${model.channels} channel(s), ${model.encoding}` +
   `${model.linearized ? " (linearized)" : ""}\nranks ${names.map((n, i) => `${n} ${model.ranks[i]}`).join(", ")}` +
-  ` · ${(model.basis_bytes / 1048576).toFixed(1)} MiB of f16 basis in ${model.layers} layers`;
+  ` · ${(model.basis_bytes / 1048576).toFixed(1)} MiB of f16 basis in ${model.layers} layers` +
+  `\ninterpolant ${model.interp}` +
+  (joint ? ` (joint: W per frame on the plane, a table of W over (u, v) on the sphere ` +
+    `${model.table.sphere.join("×")} and the cylinder ${model.table.cylinder[0]})` : "");
 const pct = (x) => `${(100 * x).toFixed(2)}%`;
 if (model.kind === "pca") {
   // The PCA's coefficients in their exact two-mode form (crates/tt-view/src/pca.rs): illum × view ranks.
@@ -263,16 +288,37 @@ const U = (n) => gl.getUniformLocation(prog, n);
 
 gl.activeTexture(gl.TEXTURE0);
 arrayTexture(model.width, model.height, model.layers, new Uint16Array(basisBuf), gl.LINEAR, gl.REPEAT);
-const n = model.grid_size;
 const la = Math.ceil(model.ranks[0] / 4);
 const lb = Math.ceil(model.ranks[1] / 4);
-gl.activeTexture(gl.TEXTURE1);
-arrayTexture(n, n, la, new Uint16Array(gridBuf, 0, la * n * n * 4), gl.LINEAR, gl.CLAMP_TO_EDGE);
-gl.activeTexture(gl.TEXTURE2);
-arrayTexture(n, n, lb, new Uint16Array(gridBuf, la * n * n * 8, lb * n * n * 4), gl.LINEAR, gl.CLAMP_TO_EDGE);
+// The joint interpolant's W textures on unit 1: the plane's (f32, read exactly) and one table per curved surface
+// (f16, blended by LINEAR filtering), allocated once and written per frame.
+const wTextures = {};
+function wTexture(surface) {
+  if (wTextures[surface]) return wTextures[surface];
+  const t = gl.createTexture();
+  gl.activeTexture(gl.TEXTURE1);
+  gl.bindTexture(gl.TEXTURE_2D_ARRAY, t);
+  const [w, h] = surface === "plane" ? [1, 1] : model.table[surface];
+  gl.texStorage3D(gl.TEXTURE_2D_ARRAY, 1, surface === "plane" ? gl.RGBA32F : gl.RGBA16F, w, h, model.groups);
+  const filter = surface === "plane" ? gl.NEAREST : gl.LINEAR;
+  gl.texParameteri(gl.TEXTURE_2D_ARRAY, gl.TEXTURE_MIN_FILTER, filter);
+  gl.texParameteri(gl.TEXTURE_2D_ARRAY, gl.TEXTURE_MAG_FILTER, filter);
+  gl.texParameteri(gl.TEXTURE_2D_ARRAY, gl.TEXTURE_WRAP_S, gl.REPEAT);
+  gl.texParameteri(gl.TEXTURE_2D_ARRAY, gl.TEXTURE_WRAP_T, gl.CLAMP_TO_EDGE);
+  return (wTextures[surface] = t);
+}
+if (joint) {
+  gl.uniform1i(U("uW"), 1);
+} else {
+  const n = model.grid_size;
+  gl.activeTexture(gl.TEXTURE1);
+  arrayTexture(n, n, la, new Uint16Array(gridBuf, 0, la * n * n * 4), gl.LINEAR, gl.CLAMP_TO_EDGE);
+  gl.activeTexture(gl.TEXTURE2);
+  arrayTexture(n, n, lb, new Uint16Array(gridBuf, la * n * n * 8, lb * n * n * 4), gl.LINEAR, gl.CLAMP_TO_EDGE);
+  gl.uniform1i(U("uGridA"), 1);
+  gl.uniform1i(U("uGridB"), 2);
+}
 gl.uniform1i(U("uBasis"), 0);
-gl.uniform1i(U("uGridA"), 1);
-gl.uniform1i(U("uGridB"), 2);
 gl.uniform1i(U("uLinearized"), model.linearized ? 1 : 0);
 gl.bindVertexArray(gl.createVertexArray());
 
@@ -293,6 +339,54 @@ async function planeCoefficients() {
   return coeffs;
 }
 
+// The joint interpolant's weights of this frame into the surface's W texture: the plane's W from /coeffs, or the
+// computed entries of a curved surface's table from /table.bin (runs along λ, each one texSubImage3D; the entries
+// not sent are never sampled by a drawn pixel this frame, crates/tt-view/src/table.rs).
+let wKey = "";
+let wMs = 0;
+async function jointWeights() {
+  const dirs = `view=${state.view.join(",")}&light=${state.light.join(",")}`;
+  const key = `${state.surface}&${dirs}`;
+  if (key === wKey) return;
+  const t0 = performance.now();
+  const surface = state.surface;
+  const tex = wTexture(surface);
+  if (surface === "plane") {
+    const c = await get(`coeffs?${ranksQ}&${dirs}`, "json");
+    gl.activeTexture(gl.TEXTURE1);
+    gl.bindTexture(gl.TEXTURE_2D_ARRAY, tex);
+    const w = padded(c.weights, model.groups);
+    gl.texSubImage3D(gl.TEXTURE_2D_ARRAY, 0, 0, 0, 0, 1, 1, model.groups, gl.RGBA, gl.FLOAT, w);
+  } else {
+    const buf = await get(`table.bin?${ranksQ}&surface=${surface}&${dirs}`);
+    const head = new DataView(buf);
+    const spans = head.getUint32(0, true);
+    let at = 4 + 12 * spans;
+    gl.activeTexture(gl.TEXTURE1);
+    gl.bindTexture(gl.TEXTURE_2D_ARRAY, tex);
+    gl.pixelStorei(gl.UNPACK_ALIGNMENT, 1);
+    for (let s = 0; s < spans; s++) {
+      const [j, i0, len] = [0, 1, 2].map((k) => head.getUint32(4 + 12 * s + 4 * k, true));
+      const count = len * model.groups * 4;
+      gl.texSubImage3D(gl.TEXTURE_2D_ARRAY, 0, i0, j, 0, len, 1, model.groups, gl.RGBA, gl.HALF_FLOAT,
+        new Uint16Array(buf, at, count));
+      at += 2 * count;
+    }
+  }
+  wKey = key;
+  wMs = performance.now() - t0;
+}
+
+// What a frame needs from the server: the plane's representation vectors (separable), nothing (separable curved
+// surfaces: the grids), or the joint weights, written into their texture.
+async function frameData() {
+  if (joint) {
+    await jointWeights();
+    return null;
+  }
+  return state.surface === "plane" ? planeCoefficients() : null;
+}
+
 function draw(planeCoeffs) {
   const cam = cameraFrame(state.view);
   gl.uniform1i(U("uSurface"), SURFACES.indexOf(state.surface));
@@ -304,6 +398,11 @@ function draw(planeCoeffs) {
   gl.uniform1f(U("uTile"), state.tile);
   gl.uniform1f(U("uGain"), Math.pow(2, state.exposure));
   gl.uniform2f(U("uSize"), canvas.width, canvas.height);
+  if (joint) {
+    gl.activeTexture(gl.TEXTURE1);
+    gl.bindTexture(gl.TEXTURE_2D_ARRAY, wTexture(state.surface));
+    gl.uniform1f(U("uTableRows"), state.surface === "plane" ? 1 : model.table[state.surface][1]);
+  }
   if (planeCoeffs) {
     gl.uniform4fv(U("uA"), padded(planeCoeffs[0], la));
     gl.uniform4fv(U("uB"), padded(planeCoeffs[1], lb));
@@ -324,11 +423,12 @@ async function frame() {
   if (pending) { again = true; return; }
   pending = true;
   try {
-    const c = state.surface === "plane" ? await planeCoefficients() : null;
+    const c = await frameData();
     const t0 = performance.now();
     draw(c);
     sync();
-    $("timing").textContent = `frame ${(performance.now() - t0).toFixed(1)} ms (${canvas.width}×${canvas.height})`;
+    $("timing").textContent = `frame ${(performance.now() - t0).toFixed(1)} ms (${canvas.width}×${canvas.height})` +
+      (joint ? `, weights ${wMs.toFixed(1)} ms from the server` : "");
     showDirections();
     $("status").textContent = "ready";
   } finally {
@@ -390,7 +490,7 @@ await frame();
 // headless Chromium virtualises under --virtual-time-budget: the fps example times page loads instead).
 const bench = Number(params.get("bench")) || 0;
 if (bench > 0) {
-  const c = state.surface === "plane" ? await planeCoefficients() : null;
+  const c = await frameData();
   draw(c);
   sync();
   const t0 = performance.now();

@@ -127,3 +127,19 @@ pub fn psnr(shot: &image::RgbaImage, width: usize, height: usize, reference: &[f
     let mse = se / (width * height * 3) as f64;
     10.0 * (255.0f64 * 255.0 / mse.max(1e-12)).log10()
 }
+
+/// PSNR in dB (peak 1) and the largest absolute difference over the colour values (alpha skipped) of two float
+/// images with `channels` values per pixel, alpha last.
+pub fn float_error(a: &[f32], b: &[f32], channels: usize) -> (f64, f64) {
+    assert_eq!(a.len(), b.len());
+    let (mut se, mut max, mut n) = (0.0f64, 0.0f64, 0usize);
+    for (pa, pb) in a.chunks_exact(channels).zip(b.chunks_exact(channels)) {
+        for (&x, &y) in pa[..channels - 1].iter().zip(&pb[..channels - 1]) {
+            let d = f64::from(x) - f64::from(y);
+            se += d * d;
+            max = max.max(d.abs());
+            n += 1;
+        }
+    }
+    (10.0 * (1.0 / (se / n.max(1) as f64).max(1e-20)).log10(), max)
+}
