@@ -68,6 +68,8 @@ fn compress_report_heldout_has_the_new_columns_and_agrees_with_eval() {
         s(&report),
         "--heldout",
         s(&held),
+        "--interp",
+        "barycentric",
         "--json",
     ]);
     let c = json(&c);
@@ -84,7 +86,8 @@ fn compress_report_heldout_has_the_new_columns_and_agrees_with_eval() {
         assert!(num(r, "model_bytes") > 0.0 && num(r, "ssim") > 0.0 && num(r, "flip") >= 0.0, "{r}");
     }
     // The TensorTextures row at the requested ranks: its held-out figures are those of the compressed model
-    // rendered by `tt eval` (barycentric, the report's interpolation), through the renderer's own path.
+    // rendered by `tt eval` with the same interpolation (barycentric, given to both: the default `auto` is
+    // cross-validated on each command's own model), through the renderer's own path.
     let tt_row = rows.iter().find(|r| r["illum_rank"] == 5 && r["view_rank"] == 30).unwrap();
     let e = json(&ok(&["eval", s(&small), s(&held), "--json", "--interp", "barycentric"]));
     let h = &tt_row["heldout"];
