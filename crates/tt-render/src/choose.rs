@@ -77,9 +77,8 @@ fn texel_row(values: &BasisValues, t: usize, out: &mut [f32]) {
 
 impl Probe {
     /// The subsampled texel values of every pair: d̂_ij = Û_illum[i]ᵀ T_t Û_view[j] per texel value t for a
-    /// two-mode model (`light_first`: the basis order), else Σ_r T[t, r] w_p[r] with w_p from `pair_weights` (a
-    /// PCA model's coefficient rows).
-    fn new<F: Fn(usize, &mut [f64]) + Sync>(set: &Setting<'_, F>) -> Self {
+    /// two-mode model, T_t · C[row(i, j)] for a PCA model.
+    fn new(set: &Setting<'_>) -> Self {
         let model = set.model;
         let (nl, nv) = (set.illum.directions.len(), set.view.directions.len());
         let pairs = nl * nv;
@@ -95,8 +94,8 @@ impl Probe {
                 let mut row = vec![0f32; per];
                 texel_row(model.basis.values(), t, &mut row);
                 let mut col = vec![0f64; pairs];
-                match set.light_first {
-                    Some(light_first) => {
+                match set.pairs {
+                    PairImages::Modes { light_first } => {
                         let (ul, uv) = (&set.illum.u, &set.view.u);
                         let (rl, rv) = (ul.ncols(), uv.ncols());
                         let at = |a: usize, b: usize| if light_first { a * rv + b } else { b * rl + a };
@@ -113,11 +112,11 @@ impl Probe {
                             }
                         }
                     }
-                    None => {
-                        let mut w = vec![0f64; per];
+                    PairImages::Coefficients { rows, light_stride, view_stride } => {
                         for (p, c) in col.iter_mut().enumerate() {
-                            (set.pair_weights)(p, &mut w);
-                            *c = row.iter().zip(&w).map(|(&a, &b)| f64::from(a) * b).sum();
+                            let r = (p / nv) * light_stride + (p % nv) * view_stride;
+                            let w = &rows[r * per..(r + 1) * per];
+                            *c = row.iter().zip(w).map(|(&a, &b)| f64::from(a) * b).sum();
                         }
                     }
                 }
@@ -150,17 +149,24 @@ impl Probe {
     }
 }
 
+/// How the basis gives a sampled pair's image.
+#[derive(Clone, Copy)]
+pub(crate) enum PairImages<'a> {
+    /// A two-mode model: T ×₂ Û_illum[i] ×₃ Û_view[j], the basis holding the light mode first or second.
+    Modes { light_first: bool },
+    /// A PCA model: T · C[row], C row-major with the basis's rank per row, row = i · light_stride + j · view_stride.
+    Coefficients { rows: &'a [f64], light_stride: usize, view_stride: usize },
+}
+
 /// The inputs of the rule: the light and view modes (a PCA model's unfoldings), their hemispheres, and how a pair's
-/// contraction weights are formed.
-pub(crate) struct Setting<'a, F> {
+/// image is formed.
+pub(crate) struct Setting<'a> {
     pub model: &'a TensorTexture,
     pub illum: &'a FactorMode,
     pub view: &'a FactorMode,
     pub light_hemi: &'a Hemisphere,
     pub view_hemi: &'a Hemisphere,
-    /// For a two-mode model, whether the basis holds the light mode first; `None` for a PCA model.
-    pub light_first: Option<bool>,
-    pub pair_weights: F,
+    pub pairs: PairImages<'a>,
 }
 
 /// The scores of every candidate: `(candidate, error)` in the order tried.
@@ -198,7 +204,7 @@ fn find(table: &[(Interp, usize, Option<Weights>)], interp: Interp, k: usize) ->
 }
 
 /// Cross-validates `candidates` on the model (see the module docs).
-pub(crate) fn score<F: Fn(usize, &mut [f64]) + Sync>(set: &Setting<'_, F>, candidates: &[Resolved]) -> Scores {
+pub(crate) fn score(set: &Setting<'_>, candidates: &[Resolved]) -> Scores {
     let (nl, nv) = (set.illum.directions.len(), set.view.directions.len());
     let light_hull = set.light_hemi.hull_vertices();
     let view_hull = set.view_hemi.hull_vertices();

@@ -12,7 +12,7 @@ use tt_core::mode::{ILLUM, VIEW};
 use tt_core::model::Storage;
 use tt_core::{Basis, BasisValues, Direction, FactorMode, TensorTexture};
 
-use crate::choose::{score, Resolved, Scores, Setting, JOINT_CANDIDATES};
+use crate::choose::{score, PairImages, Resolved, Scores, Setting, JOINT_CANDIDATES};
 use crate::error::{RenderError, Result};
 use crate::hemisphere::{representation_into, Hemisphere, Hint, Interp, Weights};
 use crate::joint::{JointScratch, PairSpace};
@@ -176,6 +176,17 @@ impl<'a> Renderer<'a> {
         let (layout, illum_mode, view_mode) = layout(model)?;
         let light_hemi = hemisphere(&illum_mode)?;
         let view_hemi = hemisphere(&view_mode)?;
+        // The mode matrices row-major in the model's mode order, for the joint blend's W.
+        let (mode_rows, mode_ranks) = match layout {
+            Layout::Pair { .. } => {
+                let row_major = |u: &DMatrix<f64>| {
+                    (0..u.nrows()).flat_map(|i| (0..u.ncols()).map(move |a| (i, a))).map(|ia| u[ia]).collect()
+                };
+                let m = &model.modes;
+                ([row_major(&m[0].u), row_major(&m[1].u)], [m[0].rank(), m[1].rank()])
+            }
+            Layout::Joint { .. } => ([Vec::new(), Vec::new()], [0, 0]),
+        };
         let r = Self {
             model,
             interp,
@@ -185,19 +196,10 @@ impl<'a> Renderer<'a> {
             light_hemi,
             view_hemi,
             choice: OnceLock::new(),
-            mode_rows: [Vec::new(), Vec::new()],
-            mode_ranks: [0, 0],
+            mode_rows,
+            mode_ranks,
             release: None,
         };
-        let mut r = r;
-        if let Layout::Pair { .. } = r.layout {
-            let row_major = |u: &DMatrix<f64>| {
-                (0..u.nrows()).flat_map(|i| (0..u.ncols()).map(move |a| (i, a))).map(|ia| u[ia]).collect::<Vec<_>>()
-            };
-            let m = &r.model.modes;
-            r.mode_rows = [row_major(&m[0].u), row_major(&m[1].u)];
-            r.mode_ranks = [m[0].rank(), m[1].rank()];
-        }
         // Resolve the renderer's own interpolant now, outside any parallel render.
         r.resolve(interp);
         Ok(r)
@@ -237,11 +239,12 @@ impl<'a> Renderer<'a> {
             candidates.extend(JOINT_CANDIDATES.iter().map(|&p| Resolved::Joint(p)));
             let scores = Scores { scores: self.cross_validate(&candidates) };
             let auto = scores.best(|_| true).unwrap_or(sep);
-            let joint =
-                scores.best(|r| matches!(r, Resolved::Joint(_))).unwrap_or(Resolved::Joint(JOINT_CANDIDATES[0]));
-            let Resolved::Joint(params) = joint else { unreachable!("filtered to joint candidates") };
+            let params = match scores.best(|r| matches!(r, Resolved::Joint(_))) {
+                Some(Resolved::Joint(p)) => p,
+                _ => JOINT_CANDIDATES[0],
+            };
             let space = Arc::new(self.pair_space(params));
-            Choice { auto, joint, space, scores: scores.scores }
+            Choice { auto, joint: Resolved::Joint(params), space, scores: scores.scores }
         })
     }
 
@@ -259,36 +262,14 @@ impl<'a> Renderer<'a> {
             view: &self.view_mode,
             light_hemi: &self.light_hemi,
             view_hemi: &self.view_hemi,
-            light_first: match self.layout {
-                Layout::Pair { illum, view } => Some(illum < view),
-                Layout::Joint { .. } => None,
+            pairs: match &self.layout {
+                &Layout::Pair { illum, view } => PairImages::Modes { light_first: illum < view },
+                Layout::Joint { light_stride, view_stride, rows, .. } => {
+                    PairImages::Coefficients { rows, light_stride: *light_stride, view_stride: *view_stride }
+                }
             },
-            pair_weights: |p: usize, w: &mut [f64]| self.pair_contraction_f64(p, w),
         };
         score(&setting, candidates).scores
-    }
-
-    /// The contraction weights of sampled pair p = i · n_view + j in f64: Û_illum[i] ⊗ Û_view[j] in the model's
-    /// mode order, or the PCA coefficient row of (i, j).
-    fn pair_contraction_f64(&self, p: usize, w: &mut [f64]) {
-        let nv = self.view_mode.directions.len();
-        let (i, j) = (p / nv, p % nv);
-        match &self.layout {
-            Layout::Joint { light_stride, view_stride, rank, rows } => {
-                let r = i * light_stride + j * view_stride;
-                w.copy_from_slice(&rows[r * rank..(r + 1) * rank]);
-            }
-            Layout::Pair { illum, view } => {
-                let (ul, uv) = (&self.illum_mode.u, &self.view_mode.u);
-                let (rl, rv) = (ul.ncols(), uv.ncols());
-                for a in 0..rl {
-                    for b in 0..rv {
-                        let at = if illum < view { a * rv + b } else { b * rl + a };
-                        w[at] = ul[(i, a)] * uv[(j, b)];
-                    }
-                }
-            }
-        }
     }
 
     /// Renders planes window by window (about 32 MiB of basis each), calling `release(t0, t1)` after each window of

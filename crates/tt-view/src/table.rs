@@ -22,8 +22,7 @@
 //! texel (i, j) of layer g holds `W[4g .. 4g+4]` (zero past P) of entry (i, j), row j = 0 at β = −π/2 (the bottom
 //! of the texture). Each frame sends only the computed entries, as runs along λ ([`Table::spans`]), which the page
 //! writes into that texture and leaves the rest as it was ([`Table::to_spans_f16`] has the format). A frame computes
-//! and sends a fifth to a half of the entries (the visible and lit part, plus one cell: 19–46 % of the sphere's and
-//! 25–50 % of the cylinder's on the frames of `tests/table.rs`).
+//! and sends only the visible and lit part, plus one cell (docs/interpolation.md has the measured shares).
 //!
 //! # Resolution and error
 //! The sphere's table is [`SPHERE_TABLE`], the cylinder's [`CYLINDER_TABLE`], fewer entries when that would exceed
