@@ -25,6 +25,9 @@ pub fn tensortextures_basis(src: Source<'_>, u: &[DMatrix<f64>]) -> Result<Basis
 /// [`tensortextures_basis`] with explicit tuning (for benchmarks and probes).
 #[doc(hidden)]
 pub fn tensortextures_basis_tuned(src: Source<'_>, u: &[DMatrix<f64>], tuning: &Tuning) -> Result<Basis> {
+    if let Source::Factored(f) = src {
+        return f.basis(u);
+    }
     let plan = Plan::new(&src, u, tuning)?;
     let texels = src.texels();
     let mut storage =
@@ -56,11 +59,37 @@ pub fn tensortextures_basis_into(
     sink: &mut dyn BasisSink,
     max_bytes: usize,
 ) -> Result<()> {
-    let plan = Plan::new(&src, u, &Tuning::default())?;
-    let texels = src.texels();
+    // Each piece is filled in parallel, as the in-memory basis is (the same chunks, so the same values).
+    match src {
+        Source::Factored(f) => {
+            let rb = f.row_basis(u)?;
+            let p = rb.per_texel();
+            pieces_into(src.texels(), p, f.basis_chunk_texels(), sink, max_bytes, &|t0, buf| f.fill_basis(&rb, t0, buf))
+        }
+        _ => {
+            let plan = Plan::new(&src, u, &Tuning::default())?;
+            pieces_into(src.texels(), plan.p, plan.chunk, sink, max_bytes, &|t0, buf| {
+                plan.fill(&src, t0, buf);
+                src.check()
+            })
+        }
+    }
+}
+
+/// Hands a texel-major basis of `texels × p` values to `sink` in pieces of whole `chunk`s, at most about
+/// `max_bytes` held at a time (two pieces), `fill(t0, piece)` computing each piece while a writer thread hands the
+/// one before it to `sink`.
+fn pieces_into(
+    texels: usize,
+    p: usize,
+    chunk: usize,
+    sink: &mut dyn BasisSink,
+    max_bytes: usize,
+    fill: &dyn Fn(usize, &mut [f32]) -> Result<()>,
+) -> Result<()> {
     // Whole chunks per piece, so the chunk boundaries are those of the in-memory basis.
-    let per_piece = (max_bytes / 2 / (4 * plan.p * plan.chunk)).max(1) * plan.chunk;
-    let piece_len = per_piece.min(texels) * plan.p;
+    let per_piece = (max_bytes / 2 / (4 * p * chunk)).max(1) * chunk;
+    let piece_len = per_piece.min(texels) * p;
     // Computed pieces go to the writer, and their buffers come back to be filled again: two in all.
     let (to_writer, written) = std::sync::mpsc::sync_channel::<(usize, Vec<f32>)>(1);
     let (to_fill, spare) = std::sync::mpsc::channel::<Vec<f32>>();
@@ -93,9 +122,8 @@ pub fn tensortextures_basis_into(
                 }
             };
             let t1 = (t0 + per_piece).min(texels);
-            buf.truncate((t1 - t0) * plan.p);
-            plan.fill(&src, t0, &mut buf);
-            if let Err(e) = src.check() {
+            buf.truncate((t1 - t0) * p);
+            if let Err(e) = fill(t0, &mut buf) {
                 break Err(e);
             }
             if to_writer.send((t0, buf)).is_err() {

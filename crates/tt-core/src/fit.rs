@@ -205,7 +205,7 @@ pub fn decompose_source(
     if g.iter().any(|m| m.iter().any(|x| !x.is_finite())) {
         match src {
             Source::Data(d) => d.check_finite()?,
-            Source::Blocks(_) => {
+            Source::Blocks(_) | Source::Factored(_) => {
                 return Err(TtError::Invalid { arg: "source", detail: "the data holds NaN or Inf values".into() })
             }
             Source::Basis(_) => {}

@@ -184,6 +184,10 @@ pub(crate) fn stream_grams(
     proj: &[Projection],
     tuning: &Tuning,
 ) -> Vec<DMatrix<f64>> {
+    if let Source::Factored(f) = src {
+        // The whitened factors have exactly D's Grams, projected or not (crate::factored).
+        return stream_grams(Source::Data(f.whitened()), modes, proj, tuning);
+    }
     let dims = src.factor_dims();
     let mut pdims = dims.to_vec();
     for p in proj {
@@ -203,7 +207,7 @@ pub(crate) fn stream_grams(
     let whole_pieces = |c: usize| (c / piece).max(1) * piece;
     let own = match src {
         Source::Blocks(b) => b.chunk_floats(),
-        Source::Data(_) | Source::Basis(_) => None,
+        Source::Data(_) | Source::Basis(_) | Source::Factored(_) => None,
     };
     let chunk = match (tuning.hooi_chunk, tuning.gram_chunk) {
         (Some(c), _) if !proj.is_empty() => c.max(16),
@@ -212,7 +216,7 @@ pub(crate) fn stream_grams(
             (_, Some(floats)) => block::chunk_size(spt, floats),
             (Source::Basis(_), None) => block::chunk_size(spt, BASIS_CHUNK_FLOATS),
             _ if !proj.is_empty() => block::chunk_size(spt, CHUNK_SCRATCH_FLOATS),
-            (Source::Data(_), None) => whole_pieces(IN_MEMORY_GRAM_CHUNK),
+            (Source::Data(_) | Source::Factored(_), None) => whole_pieces(IN_MEMORY_GRAM_CHUNK),
             (Source::Blocks(_), None) => whole_pieces(block::chunk_size(spt, CHUNK_SCRATCH_FLOATS)),
         },
     };

@@ -8,6 +8,8 @@
 //! - [`gram`]: the Gram matrices G_n = D_(n) D_(n)ᵀ, streamed over texel blocks (footnote 3);
 //! - [`hosvd`]: the N-mode SVD (eq. 1) from the Grams;
 //! - [`hooi`]: truncation refined by alternating least squares, with the exact error (eq. 3) and its bound (eq. 4);
+//! - [`factored`]: data stored factorised per channel (a `.btf` file's own factors): its Grams, HOOI and basis
+//!   without decoding a texel;
 //! - [`basis`]: the TensorTextures basis T = D ×₂ Û_illumᵀ ×₃ Û_viewᵀ (eq. 7);
 //! - [`contract`]: the rendering kernel d = T ×₂ lᵀ ×₃ vᵀ (eqs. 8 and 9);
 //! - [`pca`]: the eigentextures baseline (Fig. 8);
@@ -67,6 +69,7 @@ pub mod contract;
 pub mod direction;
 pub mod eig;
 pub mod error;
+pub mod factored;
 pub mod fit;
 pub mod gram;
 pub mod hooi;
@@ -83,6 +86,7 @@ pub mod unfold;
 pub use basis::BasisSink;
 pub use direction::Direction;
 pub use error::{Result, TtError};
+pub use factored::{FactoredSource, TexelFactors};
 pub use mode::Ranks;
 pub use model::{Basis, BasisValues, FactorMode, FitStats, ImageFormat, MergedMode, TensorTexture, ValueEncoding};
 /// The ndarray version the array conversions use.

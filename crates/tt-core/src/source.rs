@@ -7,6 +7,7 @@ use std::sync::Mutex;
 
 use crate::block::BlockRef;
 use crate::error::{Result, TtError};
+use crate::factored::FactoredSource;
 use crate::model::{Basis, BasisValues};
 use crate::tensor::DataTensor;
 
@@ -97,6 +98,9 @@ pub enum Source<'a> {
     Basis(&'a Basis),
     /// Factor-major blocks produced on demand (see [`TexelBlocks`]).
     Blocks(&'a BlockSource<'a>),
+    /// Data stored factorised per channel ([`crate::factored`]): Grams and HOOI run on its small whitened factors,
+    /// the basis is one GEMM per channel, and no texel is decoded.
+    Factored(&'a FactoredSource<'a>),
 }
 
 impl<'a> Source<'a> {
@@ -106,6 +110,7 @@ impl<'a> Source<'a> {
             Source::Data(d) => d.texels(),
             Source::Basis(b) => b.texels(),
             Source::Blocks(s) => s.blocks.texels(),
+            Source::Factored(f) => f.texels(),
         }
     }
 
@@ -115,6 +120,7 @@ impl<'a> Source<'a> {
             Source::Data(d) => d.factor_dims(),
             Source::Basis(b) => b.ranks(),
             Source::Blocks(s) => s.blocks.factor_dims(),
+            Source::Factored(f) => f.factor_dims(),
         }
     }
 
@@ -122,6 +128,7 @@ impl<'a> Source<'a> {
     pub fn check(&self) -> Result<()> {
         match self {
             Source::Blocks(s) => s.check(),
+            Source::Factored(f) => f.check(),
             Source::Data(_) | Source::Basis(_) => Ok(()),
         }
     }
@@ -157,6 +164,14 @@ impl<'a> Source<'a> {
                 let r = f(BlockRef { data: &buf, dims, cols: c, row_stride: c });
                 BLOCK_BUF.with(|b| b.set(buf));
                 r
+            }
+            Source::Factored(fs) => {
+                // Only the generic paths come here (the Grams, HOOI and the basis use the factors directly); a
+                // block that cannot be read is left zero, as a streamed one is.
+                let c = t1 - t0;
+                let mut buf = vec![0f32; dims.iter().product::<usize>() * c];
+                fs.read(t0, t1, &mut buf);
+                f(BlockRef { data: &buf, dims, cols: c, row_stride: c })
             }
         }
     }
