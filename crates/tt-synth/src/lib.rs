@@ -45,6 +45,7 @@ use rayon::prelude::*;
 use thiserror::Error;
 use tt_core::{DataTensor, Direction};
 
+pub mod dfmf;
 mod directions;
 mod render;
 mod rng;
@@ -230,6 +231,28 @@ impl Synth {
         }
         let p = self.params(view, light, radiance);
         self.surface.render_rows(&p, 0, out);
+        Ok(())
+    }
+
+    /// Renders image row `row` (0 at the top) of the sample image into `out` (`3·res` values) on the calling
+    /// thread, as [`Synth::render_into_as`] renders it within the whole image. A row past the image is an error.
+    pub fn render_row_into_as(
+        &self,
+        view: Direction,
+        light: Direction,
+        radiance: Radiance,
+        row: usize,
+        out: &mut [f32],
+    ) -> Result<(), SynthError> {
+        let n = self.res();
+        if row >= n || out.len() != 3 * n {
+            return Err(SynthError::Options {
+                arg: "row",
+                detail: format!("row {row} into {} values of a {n}² RGB image ({} per row)", out.len(), 3 * n),
+            });
+        }
+        let p = self.params(view, light, radiance);
+        self.surface.render_rows(&p, row, out);
         Ok(())
     }
 

@@ -262,6 +262,100 @@ impl BtfFile {
     }
 }
 
+/// Why a file's data cannot be fitted from its own factors (see [`BtfFile::factors`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum NonLinear {
+    /// Colour model 11 (log Y, U/Y, V/Y) is not linear in the factors.
+    ColourModel(i32),
+    /// The FMF dynamic range reduction (a logarithm) is not linear in the factors.
+    DynamicRange,
+}
+
+impl std::fmt::Display for NonLinear {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            NonLinear::ColourModel(m) => write!(f, "colour model {m} is not linear in the stored factors"),
+            NonLinear::DynamicRange => write!(f, "the dynamic range reduction is not linear in the stored factors"),
+        }
+    }
+}
+
+/// A `.btf` file whose decoding is linear in its factors, as [`tt_core::TexelFactors`]: channel c of pixel p
+/// under factor index f = l·nV + v is `Σ_k A_c[f, k] · SxV_c[p, k]`, A_c the file's U_c in the data tensor's factor
+/// order (divided by cos θ_l when the cosine flag is set), SxV_c read from the map.
+pub struct BtfFactors<'a> {
+    file: &'a BtfFile,
+    /// A_c where the cosine flag scales U's rows; empty when U is used as read.
+    scaled: Vec<Vec<f32>>,
+}
+
+impl BtfFile {
+    /// The file as its own factors, for the factor-space fit ([`tt_core::Source::Factored`]), or why its decoding
+    /// is not linear in them (colour model 11, the dynamic range reduction).
+    pub fn factors(&self) -> Result<BtfFactors<'_>, NonLinear> {
+        match (self.info.format, self.info.colour_model) {
+            (BtfFormat::Dfmf, m) if m != 0 => return Err(NonLinear::ColourModel(m)),
+            (BtfFormat::Fmf, _) if self.info.dynamic_range_reduction != 0 => return Err(NonLinear::DynamicRange),
+            _ => {}
+        }
+        let nv = self.dims[1];
+        let scaled = if self.inv_cos.is_empty() {
+            Vec::new()
+        } else {
+            self.u
+                .iter()
+                .zip(&self.layout)
+                .map(|(u, ly)| {
+                    let k = ly.components;
+                    u.chunks_exact(k)
+                        .enumerate()
+                        .flat_map(|(f, row)| row.iter().map(move |&x| x * self.inv_cos[f / nv]))
+                        .collect()
+                })
+                .collect()
+        };
+        Ok(BtfFactors { file: self, scaled })
+    }
+}
+
+impl tt_core::TexelFactors for BtfFactors<'_> {
+    fn pixels(&self) -> usize {
+        self.file.info.width * self.file.info.height
+    }
+
+    fn channels(&self) -> usize {
+        self.file.info.channel_names.len()
+    }
+
+    fn factor_dims(&self) -> &[usize] {
+        &self.file.dims
+    }
+
+    fn components(&self, c: usize) -> usize {
+        self.file.layout[c].components
+    }
+
+    fn factor_rows(&self, c: usize) -> &[f32] {
+        self.scaled.get(c).unwrap_or(&self.file.u[c])
+    }
+
+    fn read_pixel_factors(&self, c: usize, p0: usize, p1: usize, out: &mut [f32]) -> tt_core::Result<()> {
+        let ly = &self.file.layout[c];
+        let (k, s) = (ly.components, ly.scalar_bytes);
+        if p0 > p1 || p1 > self.pixels() || out.len() != (p1 - p0) * k {
+            return Err(TtError::Shape {
+                arg: "pixel factors",
+                detail: format!("pixels {p0}..{p1} of {} into {} values ({k} per pixel)", self.pixels(), out.len()),
+            });
+        }
+        for (p, o) in (p0..p1).zip(out.chunks_exact_mut(k)) {
+            let off = ly.sxv_offset + p * ly.sxv_row_bytes;
+            scalars(&self.file.map[off..off + k * s], s, o);
+        }
+        Ok(())
+    }
+}
+
 /// Per-thread buffers of [`BtfFile::decode`] (taken out while in use, so a re-entrant call gets fresh ones).
 #[derive(Default)]
 struct DecodeScratch {

@@ -28,7 +28,7 @@ use std::path::{Path, PathBuf};
 
 use tt_core::{Direction, TtError};
 
-pub use decode::BtfFile;
+pub use decode::{BtfFactors, BtfFile, NonLinear};
 
 /// Everything that can go wrong reading a `.btf` file; each variant names the file and, where it applies, the
 /// header or payload field at fault.
