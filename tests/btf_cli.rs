@@ -5,12 +5,32 @@
 mod btf_writer;
 mod common;
 
-use btf_writer::random_dfmf;
+use btf_writer::{random_dfmf, random_dfmf_spec, write_dfmf};
 use common::tt;
 
 /// A 4-view × 5-light DFMF file of 6 × 5 RGB texels, C = 3, half floats.
 fn small_dfmf() -> Vec<u8> {
     random_dfmf([4, 5, 6, 5, 3], 3, 1.0, 0.25)
+}
+
+#[test]
+fn a_nonlinear_colour_model_is_decoded_and_says_why() {
+    // Colour model 11 (log Y, U/Y, V/Y) is not linear in the factors: the fit decodes every pass and says so, and
+    // at full rank still reproduces the file's samples.
+    let dir = tempfile::tempdir().unwrap();
+    let f = dir.path().join("cm11.btf");
+    let mut sp = random_dfmf_spec([4, 5, 6, 5, 3], 3, 1.0, 0.25);
+    sp.colour_model = 11;
+    std::fs::write(&f, write_dfmf(&sp)).unwrap();
+    let m = dir.path().join("m.safetensors");
+    let o = tt(&["fit", f.to_str().unwrap(), "-o", m.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(out.contains("decoded block by block") && out.contains("colour model 11 is not linear"), "{out}");
+    let o = tt(&["eval", m.to_str().unwrap(), f.to_str().unwrap(), "--json"]);
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let rms = v["rms"].as_f64().unwrap();
+    assert!(rms < 1e-5, "full-rank eval RMS {rms}");
 }
 
 #[test]
@@ -30,7 +50,7 @@ fn info_fit_eval_on_a_btf_file() {
     let o = tt(&["fit", fs, "-o", ms, "--illum-rank", "5", "--view-rank", "4"]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let out = String::from_utf8_lossy(&o.stdout);
-    assert!(out.contains("streamed block by block") && out.contains("stages"), "{out}");
+    assert!(out.contains("from the file's own factors") && out.contains("stages"), "{out}");
     // Full rank: the model reproduces the file's samples.
     let o = tt(&["eval", ms, fs, "--json"]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));

@@ -1,14 +1,18 @@
-//! Jobs on Bonn `.btf` files: the fit streams the file block by block through [`Source::Blocks`], so the decoded
-//! data (44 GB for a UBO2014 material) is never held; `evaluate_btf` compares a model with every sample it holds, or
-//! with an evenly spaced subset of them.
+//! Jobs on Bonn `.btf` files: the fit works from the file's own factors where its decoding is linear in them
+//! ([`Source::Factored`]), else streams the file block by block ([`Source::Blocks`]), so the decoded data (44 GB
+//! for a UBO2014 material) is never held; `evaluate_btf` compares a model with every sample it holds, or with an
+//! evenly spaced subset of them.
 
 use std::num::NonZeroUsize;
 use std::path::Path;
 use std::time::Instant;
 
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Mutex;
+
 use tt_core::fit::FitOptions;
 use tt_core::source::BlockSource;
-use tt_core::Source;
+use tt_core::{FactoredSource, Source, TexelBlocks, TexelFactors};
 use tt_io::btf::BtfFile;
 use tt_io::model_file::load_model;
 use tt_render::{Interp, Renderer};
@@ -20,8 +24,13 @@ use crate::metrics::to_stored;
 use crate::progress::Progress;
 use crate::{ILLUM, VIEW};
 
-/// Fits a TensorTexture to the samples of a `.btf` file (`job.dir` is the file), streamed block by block, and
-/// saves it. `job.linearize` is refused: a `.btf` file holds linear float values.
+/// Fits a TensorTexture to the samples of a `.btf` file (`job.dir` is the file) and saves it, the basis written to
+/// the model file as it is computed. `job.linearize` is refused: a `.btf` file holds linear float values.
+///
+/// A file whose decoding is linear in its factors (colour model 0, FMF without the dynamic range reduction) is
+/// fitted from the factors themselves ([`Source::Factored`]: no texel is decoded; one pass over the pixel factors
+/// for the Grams, one for the basis); any other is decoded block by block in every pass ([`Source::Blocks`]).
+/// Both give the same model. Each pass over the file is a counted progress stage.
 pub fn fit_btf(job: &FitJob, progress: &dyn Progress) -> Result<ModelSummary> {
     if job.linearize {
         return Err(ReportError::BtfLinearize { path: job.dir.clone() });
@@ -34,29 +43,171 @@ pub fn fit_btf(job: &FitJob, progress: &dyn Progress) -> Result<ModelSummary> {
     // A .btf file's data tensor has the factor modes (illum, view), as an image folder's.
     let names = [ILLUM, VIEW];
     let ranks = data_ranks(&names, &[info.lights.len(), info.views.len()], &job.ranks)?;
-    let timed = Timed::new(&file);
-    let blocks = BlockSource::new(&timed);
     let opts = FitOptions { ranks, max_iter: job.hooi.max_iter, tol: job.hooi.tol };
-    progress.begin("Gram matrices and N-mode SVD (streamed)", None);
     let dirs = vec![(ILLUM.into(), info.lights.clone()), (VIEW.into(), info.views.clone())];
     let fmt = info.image_format();
-    let fit = fit_to_file(Source::Blocks(&blocks), &names, &opts, fmt, dirs, job, start, Vec::new(), progress)?;
-    let stages = StageSeconds {
-        load: Some(load_s),
-        decompose: fit.decompose,
-        basis: Some(fit.basis),
-        grams: fit.grams,
-        decode_threads: Some(timed.thread_seconds()),
-    };
-    let mut s = fit.summary(&job.output, start.elapsed().as_secs_f64(), stages);
-    s.data_path = Some(format!(
-        "streamed block by block from {} ({:.2} GB decoded, never held whole); basis written to the model file as \
-         computed ({:.2} GB, never held)",
-        job.dir.display(),
-        decoded_gb,
-        fit.basis_bytes as f64 / 1e9
-    ));
-    Ok(s)
+    match file.factors() {
+        Ok(factors) => {
+            let passes = PassBars::new(progress, factors.pixels() * factors.channels(), "pixel factors");
+            let counted = CountedFactors { factors: &factors, bars: &passes };
+            passes.begin_pass();
+            let t = Instant::now();
+            let fs = FactoredSource::new(&counted).map_err(|e| {
+                progress.end();
+                ReportError::from(e)
+            })?;
+            let factor_s = t.elapsed().as_secs_f64();
+            let rows = fs.whitened().texels();
+            let fit = fit_to_file(Source::Factored(&fs), &names, &opts, fmt, dirs, job, start, Vec::new(), &passes)?;
+            let stages = StageSeconds {
+                load: Some(load_s),
+                decompose: factor_s + fit.decompose,
+                basis: Some(fit.basis),
+                grams: fit.grams.map(|g| g + factor_s),
+                decode_threads: None,
+            };
+            let mut s = fit.summary(&job.output, start.elapsed().as_secs_f64(), stages);
+            s.data_path = Some(format!(
+                "from the file's own factors ({}: its decoding is linear in them, so the Grams and HOOI ran on {rows} \
+                 whitened factor rows and no texel was decoded); basis in one pass over the pixel factors, written \
+                 to the model file as computed ({:.2} GB)",
+                job.dir.display(),
+                fit.basis_bytes as f64 / 1e9
+            ));
+            Ok(s)
+        }
+        Err(why) => {
+            let timed = Timed::new(&file);
+            let passes = PassBars::new(progress, info.texels(), "decoded");
+            let counted = CountedBlocks { blocks: &timed, bars: &passes };
+            let blocks = BlockSource::new(&counted);
+            passes.begin_pass();
+            let fit = fit_to_file(Source::Blocks(&blocks), &names, &opts, fmt, dirs, job, start, Vec::new(), &passes)?;
+            let stages = StageSeconds {
+                load: Some(load_s),
+                decompose: fit.decompose,
+                basis: Some(fit.basis),
+                grams: fit.grams,
+                decode_threads: Some(timed.thread_seconds()),
+            };
+            let mut s = fit.summary(&job.output, start.elapsed().as_secs_f64(), stages);
+            s.data_path = Some(format!(
+                "decoded block by block in every pass ({why}), streamed from {} ({decoded_gb:.2} GB decoded, never \
+                 held whole); basis written to the model file as computed ({:.2} GB, never held)",
+                job.dir.display(),
+                fit.basis_bytes as f64 / 1e9
+            ));
+            Ok(s)
+        }
+    }
+}
+
+/// A counted progress stage per pass over the data (`per_pass` items each): the fit's own stage messages
+/// ([`crate::fit::stage_message`]) name what the next pass is for.
+struct PassBars<'a> {
+    inner: &'a dyn Progress,
+    per_pass: usize,
+    what: &'static str,
+    done: AtomicUsize,
+    stage: Mutex<String>,
+}
+
+impl<'a> PassBars<'a> {
+    fn new(inner: &'a dyn Progress, per_pass: usize, what: &'static str) -> Self {
+        Self { inner, per_pass, what, done: AtomicUsize::new(0), stage: Mutex::new("Grams".into()) }
+    }
+
+    /// Starts the bar of the pass that begins at the current count.
+    fn begin_pass(&self) {
+        let pass = self.done.load(Ordering::Relaxed) / self.per_pass.max(1) + 1;
+        let stage = self.stage.lock().map(|s| s.clone()).unwrap_or_default();
+        self.inner.begin(&format!("pass {pass} ({}): {stage}", self.what), Some(self.per_pass));
+    }
+
+    /// `n` more items read; a pass that ends starts the next one's bar.
+    fn add(&self, n: usize) {
+        let before = self.done.fetch_add(n, Ordering::Relaxed);
+        let p = self.per_pass.max(1);
+        let now = before + n;
+        if now / p > before / p {
+            self.begin_pass();
+        }
+        self.inner.count(now % p, p);
+    }
+}
+
+impl Progress for PassBars<'_> {
+    fn begin(&self, what: &str, total: Option<usize>) {
+        self.inner.begin(what, total);
+    }
+    fn count(&self, done: usize, total: usize) {
+        self.inner.count(done, total);
+    }
+    /// The fit's stage messages: the stage the following passes belong to.
+    fn message(&self, text: &str) {
+        if let Ok(mut s) = self.stage.lock() {
+            *s = text.to_string();
+        }
+        // The pass under way keeps its bar; between passes (the factor path's HOOI) the new stage shows at once.
+        if self.done.load(Ordering::Relaxed).is_multiple_of(self.per_pass.max(1)) {
+            self.begin_pass();
+        }
+    }
+    fn end(&self) {
+        self.inner.end();
+    }
+}
+
+/// A block producer that counts its texels into [`PassBars`].
+struct CountedBlocks<'a> {
+    blocks: &'a dyn TexelBlocks,
+    bars: &'a PassBars<'a>,
+}
+
+impl TexelBlocks for CountedBlocks<'_> {
+    fn texels(&self) -> usize {
+        self.blocks.texels()
+    }
+    fn factor_dims(&self) -> &[usize] {
+        self.blocks.factor_dims()
+    }
+    fn chunk_floats(&self) -> Option<usize> {
+        self.blocks.chunk_floats()
+    }
+    fn read_block(&self, t0: usize, t1: usize, out: &mut [f32]) -> tt_core::Result<()> {
+        let r = self.blocks.read_block(t0, t1, out);
+        self.bars.add(t1 - t0);
+        r
+    }
+}
+
+/// Pixel factors that count their reads (pixels × channels) into [`PassBars`].
+struct CountedFactors<'a> {
+    factors: &'a dyn TexelFactors,
+    bars: &'a PassBars<'a>,
+}
+
+impl TexelFactors for CountedFactors<'_> {
+    fn pixels(&self) -> usize {
+        self.factors.pixels()
+    }
+    fn channels(&self) -> usize {
+        self.factors.channels()
+    }
+    fn factor_dims(&self) -> &[usize] {
+        self.factors.factor_dims()
+    }
+    fn components(&self, c: usize) -> usize {
+        self.factors.components(c)
+    }
+    fn factor_rows(&self, c: usize) -> &[f32] {
+        self.factors.factor_rows(c)
+    }
+    fn read_pixel_factors(&self, c: usize, p0: usize, p1: usize, out: &mut [f32]) -> tt_core::Result<()> {
+        let r = self.factors.read_pixel_factors(c, p0, p1, out);
+        self.bars.add(p1 - p0);
+        r
+    }
 }
 
 /// Renders `model` at the (light, view) samples of a `.btf` file and compares each with the decoded sample: all of

@@ -219,7 +219,12 @@ pub fn write_fmf(sp: &Spec) -> Vec<u8> {
 /// components per channel
 /// (U entries in [−0.5, 0.5), SxV entries scaled by `sxv_scale`, S falling as 10/(k+1)), for benchmarks and tests
 /// that need data of a given shape, not of a given look. Directions: θ = `theta_step`·k, φ rising by 0.3 rad.
-pub fn random_dfmf([nv, nl, w, h, c]: [usize; 5], seed: u64, sxv_scale: f64, theta_step: f32) -> Vec<u8> {
+pub fn random_dfmf(shape: [usize; 5], seed: u64, sxv_scale: f64, theta_step: f32) -> Vec<u8> {
+    write_dfmf(&random_dfmf_spec(shape, seed, sxv_scale, theta_step))
+}
+
+/// The [`Spec`] that [`random_dfmf`] writes, for tests that change a field first.
+pub fn random_dfmf_spec([nv, nl, w, h, c]: [usize; 5], seed: u64, sxv_scale: f64, theta_step: f32) -> Spec {
     let mut st = seed;
     let mut rnd = || {
         st = st.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
@@ -233,5 +238,5 @@ pub fn random_dfmf([nv, nl, w, h, c]: [usize; 5], seed: u64, sxv_scale: f64, the
         })
         .collect();
     let dirs = |n: usize, a: f32| (0..n).map(|k| (theta_step * k as f32, a + 0.3 * k as f32)).collect();
-    write_dfmf(&Spec::dfmf(dirs(nv, 0.3), dirs(nl, -1.0), w as u32, h as u32, factors))
+    Spec::dfmf(dirs(nv, 0.3), dirs(nl, -1.0), w as u32, h as u32, factors)
 }
