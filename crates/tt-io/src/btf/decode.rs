@@ -178,80 +178,97 @@ impl BtfFile {
         }
         let (p0, p1) = (t0 / nch, (t1 - 1) / nch + 1);
         let np = p1 - p0;
-        // tmp[c][r·np + p]: channel c of pixel p0 + p under row r, before the colour model. The buffers are kept
-        // per thread: a pass decodes thousands of blocks of a few MB each.
-        let mut bufs = SCRATCH.with(|s| s.take());
-        let DecodeScratch { tmp, sxv, gathered } = &mut bufs;
-        tmp.resize(nch * nrows * np, 0.0);
-        for (c, (ly, u)) in self.layout.iter().zip(&self.u).enumerate() {
-            let (k, s) = (ly.components, ly.scalar_bytes);
-            sxv.resize(np * k, 0.0);
-            for p in 0..np {
-                let off = ly.sxv_offset + (p0 + p) * ly.sxv_row_bytes;
-                scalars(&self.map[off..off + k * s], s, &mut sxv[p * k..(p + 1) * k]);
-            }
-            let u_rows: &[f32] = match rows {
-                None => u,
-                Some(r) => {
-                    gathered.clear();
-                    for &f in r {
-                        gathered.extend_from_slice(&u[f * k..(f + 1) * k]);
-                    }
-                    gathered
-                }
-            };
-            // tmp_c (rows × np) = U_c (rows × C) · SxV_cᵀ (C × np).
-            let lhs = MatRef::from_row_major_slice(u_rows, nrows, k);
-            let rhs = MatRef::from_row_major_slice(&sxv[..np * k], np, k).transpose();
-            let dst = MatMut::from_row_major_slice_mut(&mut tmp[c * nrows * np..(c + 1) * nrows * np], nrows, np);
-            matmul(dst, Accum::Replace, lhs, rhs, 1.0f32, Par::Seq);
-        }
         let nv = self.dims[1];
         let model = if self.info.format == BtfFormat::Dfmf { self.info.colour_model } else { 0 };
         let drr = self.info.format == BtfFormat::Fmf && self.info.dynamic_range_reduction != 0;
-        // `restore_dynamic_range.m:41`, then the cosine (`@btf/btf.m:610-619` applies them in this order after the
-        // colour model).
-        let finish = |x: f32, scale: f32| if drr { (x.exp() - DRR_EPS) * scale } else { x * scale };
         // Pixels p0 + p whose every channel lies in t0..t1 (the block's edges may cut a pixel).
         let inner = (t0.div_ceil(nch) - p0)..((t1 / nch).max(t0.div_ceil(nch)) - p0);
-        for r in 0..nrows {
-            let f = rows.map_or(r, |rs| rs[r]);
-            let scale = if self.inv_cos.is_empty() { 1.0 } else { self.inv_cos[f / nv] };
-            let row = &mut out[r * b..(r + 1) * b];
-            let src = |c: usize| &tmp[(c * nrows + r) * np..(c * nrows + r + 1) * np];
-            if model == 11 {
-                let (s0, s1, s2) = (src(0), src(1), src(2));
-                for p in 0..np {
-                    let mut px = [s0[p], s1[p], s2[p]];
-                    undecorrelate_11(&mut px);
-                    if inner.contains(&p) {
-                        let at = (p0 + p) * 3 - t0;
-                        for (o, &x) in row[at..at + 3].iter_mut().zip(&px) {
-                            *o = finish(x, scale);
+        // The buffers are kept per thread: a pass decodes thousands of blocks.
+        let mut bufs = SCRATCH.with(|s| s.take());
+        let DecodeScratch { tmp, sxv, gathered } = &mut bufs;
+        // Each channel's SxV rows for the block's pixels, converted once: sxv[c·np·C_max + p·C_c + k].
+        let kmax = self.layout.iter().map(|ly| ly.components).max().unwrap_or(0);
+        sxv.resize(nch * np * kmax, 0.0);
+        for (c, ly) in self.layout.iter().enumerate() {
+            let (k, s) = (ly.components, ly.scalar_bytes);
+            for p in 0..np {
+                let off = ly.sxv_offset + (p0 + p) * ly.sxv_row_bytes;
+                let at = c * np * kmax + p * k;
+                scalars(&self.map[off..off + k * s], s, &mut sxv[at..at + k]);
+            }
+        }
+        // Rows in tiles, so that a tile's products (tmp[c][r·np + p], before the colour model) stay in the cache
+        // between the GEMMs that write them and the colour model that reads them.
+        let tile = (TILE_FLOATS / (nch * np).max(1)).clamp(1, nrows);
+        tmp.resize(nch * tile * np, 0.0);
+        for r0 in (0..nrows).step_by(tile) {
+            let r1 = (r0 + tile).min(nrows);
+            let nr = r1 - r0;
+            for (c, (ly, u)) in self.layout.iter().zip(&self.u).enumerate() {
+                let k = ly.components;
+                let u_rows: &[f32] = match rows {
+                    None => &u[r0 * k..r1 * k],
+                    Some(r) => {
+                        gathered.clear();
+                        for &f in &r[r0..r1] {
+                            gathered.extend_from_slice(&u[f * k..(f + 1) * k]);
                         }
-                    } else {
-                        for (c, &x) in px.iter().enumerate() {
-                            let t = (p0 + p) * 3 + c;
-                            if (t0..t1).contains(&t) {
-                                row[t - t0] = finish(x, scale);
-                            }
-                        }
+                        gathered
+                    }
+                };
+                // tmp_c (nr × np) = U_c (nr × C) · SxV_cᵀ (C × np).
+                let lhs = MatRef::from_row_major_slice(u_rows, nr, k);
+                let rhs = MatRef::from_row_major_slice(&sxv[c * np * kmax..c * np * kmax + np * k], np, k).transpose();
+                let dst = MatMut::from_row_major_slice_mut(&mut tmp[c * nr * np..(c + 1) * nr * np], nr, np);
+                matmul(dst, Accum::Replace, lhs, rhs, 1.0f32, Par::Seq);
+            }
+            for r in 0..nr {
+                let f = rows.map_or(r0 + r, |rs| rs[r0 + r]);
+                let scale = if self.inv_cos.is_empty() { 1.0 } else { self.inv_cos[f / nv] };
+                let at = |c: usize| (c * nr + r) * np;
+                if model == 11 {
+                    // In place: (c₀, c₁, c₂) of each pixel become its (R, G, B).
+                    let (c0, rest) = tmp[at(0)..].split_at_mut(np);
+                    let (c1, rest) = rest[(nr - 1) * np..].split_at_mut(np);
+                    let c2 = &mut rest[(nr - 1) * np..(nr - 1) * np + np];
+                    undecorrelate_11(c0, c1, c2);
+                }
+                if drr {
+                    // `restore_dynamic_range.m:41`, before the cosine (`@btf/btf.m:610-619`).
+                    for c in 0..nch {
+                        tmp[at(c)..at(c) + np].iter_mut().for_each(|x| *x = exp_fast(*x) - DRR_EPS);
                     }
                 }
-            } else {
+                let row = &mut out[(r0 + r) * b..(r0 + r + 1) * b];
                 for c in 0..nch {
-                    let s = src(c);
-                    // The cut pixels at either edge, then the whole ones with no range checks.
+                    let src = &tmp[at(c)..at(c) + np];
+                    // The cut pixels at either edge; the whole ones below.
                     for p in (0..inner.start).chain(inner.end.max(inner.start)..np) {
                         let t = (p0 + p) * nch + c;
                         if (t0..t1).contains(&t) {
-                            row[t - t0] = finish(s[p], scale);
+                            row[t - t0] = src[p] * scale;
                         }
                     }
-                    if !inner.is_empty() {
-                        let first = (p0 + inner.start) * nch + c - t0;
-                        for (o, &x) in row[first..].iter_mut().step_by(nch).zip(&s[inner.clone()]) {
-                            *o = finish(x, scale);
+                }
+                if inner.is_empty() {
+                    continue;
+                }
+                let first = (p0 + inner.start) * nch - t0;
+                let whole = &mut row[first..first + inner.len() * nch];
+                if nch == 3 {
+                    // RGB pixel by pixel: three neighbouring stores rather than three strided passes over the row.
+                    let (r_, g_, b_) =
+                        (&tmp[at(0)..][inner.clone()], &tmp[at(1)..][inner.clone()], &tmp[at(2)..][inner.clone()]);
+                    for (o, ((&x, &y), &z)) in whole.chunks_exact_mut(3).zip(r_.iter().zip(g_).zip(b_)) {
+                        o[0] = x * scale;
+                        o[1] = y * scale;
+                        o[2] = z * scale;
+                    }
+                } else {
+                    for c in 0..nch {
+                        let src = &tmp[at(c)..][inner.clone()];
+                        for (o, &x) in whole[c..].iter_mut().step_by(nch).zip(src) {
+                            *o = x * scale;
                         }
                     }
                 }
@@ -260,6 +277,33 @@ impl BtfFile {
         SCRATCH.with(|s| s.set(bufs));
         Ok(())
     }
+}
+
+/// Floats of a row tile's products (all channels), about 128 KiB: well inside a core's L2.
+const TILE_FLOATS: usize = 32 << 10;
+
+/// eˣ in f32 for the decoders' loops, without a libm call, so that a loop of it vectorises: n = round(x·log₂e)
+/// (with the 1.5·2²³ trick), f = x − n·ln 2 in two parts (Cody & Waite, so f keeps its bits for large |x|),
+/// e^f ∈ [e^−0.35, e^0.35] by its degree-7 Taylor polynomial (truncation below 1e-8), and 2ⁿ put into the exponent
+/// bits: within a few f32 roundings of eˣ. x is clamped to [−87, 88], where eˣ is a normal f32; NaN stays NaN.
+#[inline(always)]
+fn exp_fast(x: f32) -> f32 {
+    // t + MAGIC rounds t to a whole number, held in the low mantissa bits of the sum (no float-to-int conversion,
+    // whose saturating `as` would keep the loop scalar).
+    const MAGIC: f32 = 12_582_912.0;
+    const MAGIC_BITS: u32 = 0x4B40_0000;
+    // ln 2 = LN2_HI + LN2_LO, LN2_HI with few enough bits that n·LN2_HI is exact.
+    const LN2_HI: f32 = 0.693_359_4;
+    const LN2_LO: f32 = -2.121_944_4e-4;
+    let x = x.clamp(-87.0, 88.0);
+    let sum = x * std::f32::consts::LOG2_E + MAGIC;
+    let n = sum - MAGIC;
+    let f = (x - n * LN2_HI) - n * LN2_LO;
+    let p = 1.0
+        + f * (1.0
+            + f * (0.5
+                + f * (1.0 / 6.0 + f * (1.0 / 24.0 + f * (1.0 / 120.0 + f * (1.0 / 720.0 + f * (1.0 / 5040.0)))))));
+    p * f32::from_bits(sum.to_bits().wrapping_sub(MAGIC_BITS).wrapping_add(127) << 23)
 }
 
 /// Why a file's data cannot be fitted from its own factors (see [`BtfFile::factors`]).
@@ -368,16 +412,20 @@ thread_local! {
     static SCRATCH: std::cell::Cell<DecodeScratch> = std::cell::Cell::new(DecodeScratch::default());
 }
 
-/// Colour model 11 (`undecorrelate.m:93-97`): Y = exp(c₀) − ε, U = c₁·(Y + ε), V = c₂·(Y + ε), then YUV → RGB with
-/// `undecorrelate.m:50`'s matrix. btf.hh:233-237 writes `c₁·Y + ε` and clamps to [0, 1]; btflib (the writer's
-/// authors) is followed here, unclamped, since BTF values are radiance ratios that may exceed 1.
-fn undecorrelate_11(px: &mut [f32]) {
-    let y = px[0].exp() - DRR_EPS;
-    let u = px[1] * (y + DRR_EPS);
-    let v = px[2] * (y + DRR_EPS);
-    px[0] = y + 1.13983 * v;
-    px[1] = y - 0.39465 * u - 0.5806 * v;
-    px[2] = y + 2.03211 * u;
+/// Colour model 11 (`undecorrelate.m:93-97`) on a row of pixels, in place: Y = exp(c₀) − ε, U = c₁·(Y + ε),
+/// V = c₂·(Y + ε), then YUV → RGB with `undecorrelate.m:50`'s matrix. btf.hh:233-237 writes `c₁·Y + ε` and clamps
+/// to [0, 1]; btflib (the writer's authors) is followed here, unclamped, since BTF values are radiance ratios that
+/// may exceed 1.
+fn undecorrelate_11(c0: &mut [f32], c1: &mut [f32], c2: &mut [f32]) {
+    for ((a, b), c) in c0.iter_mut().zip(c1.iter_mut()).zip(c2.iter_mut()) {
+        let e = exp_fast(*a);
+        let y = e - DRR_EPS;
+        let u = *b * e;
+        let v = *c * e;
+        *a = y + 1.13983 * v;
+        *b = y - 0.39465 * u - 0.5806 * v;
+        *c = y + 2.03211 * u;
+    }
 }
 
 impl TexelBlocks for BtfFile {
@@ -405,4 +453,37 @@ fn map_file(file: &File) -> std::io::Result<Mmap> {
     // SAFETY: the map is read-only; a file truncated by another process while mapped would fault, as for any
     // memory-mapped reader (the model files are read the same way). Every access is bounds-checked.
     unsafe { Mmap::map(file) }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn exp_fast_is_exp_to_f32_rounding() {
+        // Over the whole range a log colour model stores (and past its clamps), against the f64 exponential.
+        let mut worst = 0f64;
+        for i in -193_000..=195_000 {
+            let x = i as f32 * 4.5e-4;
+            let want = f64::from(x).exp();
+            let got = f64::from(exp_fast(x));
+            worst = worst.max((got - want).abs() / want);
+        }
+        assert!(worst < 2e-7, "relative error {worst:e}");
+        assert!((f64::from(exp_fast(-100.0)) / (-87f64).exp() - 1.0).abs() < 1e-6);
+        assert!(exp_fast(f32::NAN).is_nan());
+    }
+
+    #[test]
+    fn colour_model_11_inverts_its_encoding() {
+        // Y = 0.25, U = 0.05, V = −0.02 encoded as btflib's writer does (c₀ = ln(Y + ε), c₁ = U/(Y + ε), …).
+        let (y, u, v) = (0.25f64, 0.05f64, -0.02f64);
+        let e = y + f64::from(DRR_EPS);
+        let (mut c0, mut c1, mut c2) = ([e.ln() as f32], [(u / e) as f32], [(v / e) as f32]);
+        undecorrelate_11(&mut c0, &mut c1, &mut c2);
+        let want = [y + 1.13983 * v, y - 0.39465 * u - 0.5806 * v, y + 2.03211 * u];
+        for (got, want) in [c0[0], c1[0], c2[0]].into_iter().zip(want) {
+            assert!((f64::from(got) - want).abs() < 1e-6, "{got} against {want}");
+        }
+    }
 }
