@@ -78,10 +78,12 @@ fn the_streamed_fit_gives_the_in_memory_model_and_leaves_no_cache() {
         }
     }
 
-    // JSON names the path too.
+    // JSON names the path too; the same fit again writes the same bytes.
+    let first = std::fs::read(&streamed).unwrap();
     let mut a = vec!["--memory", BUDGET, "fit", s(&set), "-o", s(&streamed), "--cache-dir", s(&cache), "--json"];
     a.extend(ranks);
     let j = ok(&a);
+    assert!(std::fs::read(&streamed).unwrap() == first, "the streamed fit twice gave different files");
     assert!(j.contains("\"data_path\":\"streamed from an on-disk cache"), "{j}");
     assert!((json_num(&j, "rel_error") - e).abs() <= 1e-9 * e);
 }

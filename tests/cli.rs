@@ -112,6 +112,37 @@ fn demo_runs_end_to_end() {
     }
 }
 
+/// A hash of a file's bytes (std's SipHash with its fixed keys: the same bytes give the same value in every run).
+fn file_hash(p: &Path) -> u64 {
+    use std::hash::{Hash, Hasher};
+    let mut h = std::collections::hash_map::DefaultHasher::new();
+    std::fs::read(p).unwrap().hash(&mut h);
+    h.finish()
+}
+
+#[test]
+fn the_same_folder_and_options_give_byte_identical_model_files() {
+    let t = tempfile::tempdir().unwrap();
+    let set = synth_set(t.path(), &[]);
+    let runs: [&[&str]; 3] =
+        [&["--illum-rank", "5", "--view-rank", "9"], &["--f16"], &["--method", "pca", "--basis", "40"]];
+    for (k, opts) in runs.iter().enumerate() {
+        let (a, b) = (t.path().join(format!("a{k}.safetensors")), t.path().join(format!("b{k}.safetensors")));
+        for out in [&a, &b] {
+            let mut args = vec!["fit", s(&set), "-o", s(out), "-q"];
+            args.extend_from_slice(opts);
+            ok(&args);
+        }
+        assert_eq!(file_hash(&a), file_hash(&b), "tt fit {opts:?} twice gave different files");
+        let bytes = std::fs::read(&a).unwrap();
+        assert!(!bytes.windows(13).any(|w| w == b"x.fit_seconds"), "fit time in the file of {opts:?}");
+    }
+    // The fit time goes into the file only when asked.
+    let timed = t.path().join("timed.safetensors");
+    ok(&["fit", s(&set), "-o", s(&timed), "-q", "--record-time"]);
+    assert!(std::fs::read(&timed).unwrap().windows(13).any(|w| w == b"x.fit_seconds"));
+}
+
 #[test]
 fn help_states_the_conventions() {
     for cmd in [vec!["--help"], vec!["render", "--help"], vec!["fit", "--help"]] {

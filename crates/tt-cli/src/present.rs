@@ -4,11 +4,11 @@
 use std::io::Write as _;
 use std::path::PathBuf;
 
-use tt_render::Interp;
 use tt_report::demo::DemoSummary;
 use tt_report::eval::EvalSummary;
 use tt_report::fig8::{table_json, Fig8Report};
-use tt_report::fit::{ModelInfo, ModelSummary, StageSeconds};
+use tt_report::fit::{ModelSummary, StageSeconds};
+use tt_report::info::ModelInfo;
 use tt_report::json::Json;
 use tt_report::{ILLUM, VIEW};
 use tt_synth::WriteSummary;
@@ -16,18 +16,6 @@ use tt_synth::WriteSummary;
 /// Prints one line on stdout.
 fn say(line: impl std::fmt::Display) {
     let _ = writeln!(std::io::stdout(), "{line}");
-}
-
-/// The `--interp` name of an interpolation.
-fn interp_word(i: Interp) -> &'static str {
-    match i {
-        Interp::ThinPlate => "rbf",
-        Interp::NaturalNeighbor => "natural",
-        Interp::Barycentric => "barycentric",
-        Interp::Auto => "auto",
-        Interp::PositiveThinPlate => "tps-positive",
-        Interp::HalfVector => "halfvector",
-    }
 }
 
 fn timings_json(t: &StageSeconds) -> Json {
@@ -418,7 +406,7 @@ pub fn demo(d: &DemoSummary) {
             "eval     {:<9} at {} held-out directions, {:<11}: RMS {:.3} (0–255), PSNR {:.2} dB",
             e.model,
             d.heldout,
-            interp_word(e.summary.interp),
+            e.summary.interp.name(),
             e.summary.rms,
             e.summary.psnr
         ));

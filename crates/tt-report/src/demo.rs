@@ -10,9 +10,10 @@ use tt_io::write::ImageFileFormat;
 use tt_render::{Interp, Surface};
 use tt_synth::{Preset, WriteSummary};
 
+use crate::compress::{compress_model, CompressJob};
 use crate::error::{ReportError, Result};
 use crate::eval::{evaluate, EvalSummary};
-use crate::fit::{compress_model, fit_folder, CompressJob, FitJob, ModelSummary};
+use crate::fit::{fit_folder, FitJob, ModelSummary};
 use crate::progress::Progress;
 use crate::render::{render_files, Orbit, RenderJob};
 use crate::synth::{synth_set, SynthJob};

@@ -10,8 +10,9 @@ use tt_io::model_file::load_model;
 use tt_render::{Interp, Renderer};
 
 use crate::error::{ReportError, Result};
-use crate::metrics::{mean, perceptual, psnr, relative_rms, rms, squared_error, squared_norm, to_stored};
+use crate::metrics::{mean, perceptual, psnr, relative_rms, rms, squared_error, squared_norm};
 use crate::progress::Progress;
+use crate::stored::to_stored;
 
 /// One reference image's result.
 #[derive(Debug, Clone, PartialEq)]

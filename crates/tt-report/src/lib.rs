@@ -24,17 +24,20 @@
 #![forbid(unsafe_code)]
 
 pub mod btf;
+pub mod compress;
 pub mod demo;
 pub mod error;
 pub mod eval;
 pub mod fig8;
 pub mod fit;
+pub mod info;
 pub mod json;
 pub mod metrics;
 pub mod pca;
 pub mod plot;
 pub mod progress;
 pub mod render;
+pub mod stored;
 pub mod synth;
 
 pub use error::{ReportError, Result};

@@ -1,5 +1,5 @@
 //! The measures the reports print: squared error, RMS, PSNR, the perceptual SSIM and ꟻLIP, the paper's compression
-//! figure, file sizes, and the re-encoding of linear renders into a model's stored encoding.
+//! figure and file sizes. (The re-encoding of linear renders into a model's stored encoding is [`crate::stored`].)
 //!
 //! SSIM and ꟻLIP compare what a display shows: both images are first turned into 8-bit sRGB RGB ([`Rgb8`]). For
 //! display-encoded (8/16-bit) models that is the stored value rounded to 8 bits; float (HDR, linear radiance) models
@@ -10,6 +10,9 @@ use image_compare::Algorithm;
 use tt_core::{FactorMode, ImageFormat, TensorTexture, ValueEncoding};
 use tt_io::model_file::BasisPrecision;
 use tt_io::write::srgb_encode;
+
+// Kept for `crate::btf`'s import until it names `crate::stored` itself.
+pub(crate) use crate::stored::to_stored;
 
 /// Σ (x − y)² in f64 over two equally long slices (extra values of the longer one are ignored).
 pub fn squared_error(x: &[f32], y: &[f32]) -> f64 {
@@ -244,29 +247,6 @@ pub fn basis_dtype(model: &TensorTexture) -> &'static str {
 /// The model's fit error as RMS in model units (peak 1.0) over all its samples.
 pub fn model_rms_unit(model: &TensorTexture) -> f64 {
     model.stats.rms(model.format.texels() * images(model))
-}
-
-/// Rendered values in the model's stored encoding: re-encoded to sRGB when the fit was linearised.
-pub fn to_stored(model: &TensorTexture, values: &mut [f32]) {
-    if model.format.linearized {
-        for v in values.iter_mut() {
-            *v = srgb_encode(*v);
-        }
-    }
-}
-
-/// As [`to_stored`], for interleaved pixels of `channels` values whose last one is alpha when `alpha` is set:
-/// colour is re-encoded, alpha is not.
-pub fn to_stored_pixels(model: &TensorTexture, values: &mut [f32], channels: usize, alpha: bool) {
-    if !model.format.linearized || channels == 0 {
-        return;
-    }
-    let colour = if alpha { channels - 1 } else { channels };
-    for px in values.chunks_mut(channels) {
-        for v in &mut px[..colour] {
-            *v = srgb_encode(*v);
-        }
-    }
 }
 
 #[cfg(test)]

@@ -10,10 +10,9 @@ use tt_core::MergedMode;
 use tt_io::dataset::{self, Dataset, LoadOptions};
 use tt_io::model_file::load_model;
 
+use crate::compress::{save_compressed, CompressJob};
 use crate::error::{ReportError, Result};
-use crate::fit::{
-    ended, finish_folder_fit, save_compressed, stage_message, CompressJob, FitJob, ModelSummary, StageSeconds,
-};
+use crate::fit::{ended, finish_folder_fit, stage_message, FitJob, ModelSummary, StageSeconds};
 use crate::metrics::images;
 use crate::progress::Progress;
 use crate::{ILLUM, VIEW};

@@ -9,8 +9,8 @@ use tt_io::write::{write_gif, write_image, ImageFileFormat};
 use tt_render::{Interp, Renderer, Surface, SurfaceRender};
 
 use crate::error::{ReportError, Result};
-use crate::metrics::to_stored_pixels;
 use crate::progress::Progress;
+use crate::stored::to_stored_pixels;
 
 /// Which direction an orbit turns in φ.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

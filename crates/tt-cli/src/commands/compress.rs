@@ -4,7 +4,7 @@ use std::path::PathBuf;
 
 use anyhow::{bail, Result};
 use clap::Args;
-use tt_report::fit::{compress_model, CompressJob};
+use tt_report::compress::{compress_model, CompressJob};
 use tt_report::pca::compress_model_pca;
 
 use super::{check_output_parent, interp, job_error, InterpArg, Method, ModelOptions};

@@ -27,6 +27,10 @@ pub struct FitArgs {
     /// output's folder; the cache is deleted after the fit).
     #[arg(long, value_name = "DIR")]
     pub cache_dir: Option<PathBuf>,
+    /// Record the fit's wall-clock seconds in the model file (`x.fit_seconds`); without it the same inputs and
+    /// options give a byte-identical file.
+    #[arg(long)]
+    pub record_time: bool,
 }
 
 /// Checks the arguments, fits, and prints the summary.
@@ -42,6 +46,7 @@ pub fn run(a: &FitArgs, bars: &Bars) -> Result<()> {
         linearize: a.linearize,
         f16: o.f16,
         cache_dir: a.cache_dir.clone().or_else(|| std::env::var_os("TT_CACHE_DIR").map(PathBuf::from)),
+        record_time: a.record_time,
     };
     let is_btf = tt_io::btf::is_btf(&a.dir);
     let s = match method {

@@ -4,7 +4,7 @@ use std::path::PathBuf;
 
 use anyhow::Result;
 use clap::Args;
-use tt_report::fit::describe;
+use tt_report::info::describe;
 
 use super::job_error;
 
