@@ -9,7 +9,7 @@ use tt_core::hooi::{hooi, HooiOptions, ROUNDING_FLOOR};
 use tt_core::hosvd::nmode_svd;
 use tt_core::mode::{ILLUM, VIEW};
 use tt_core::pca::pca;
-use tt_core::unfold::{multi_mode_dot, unfold};
+use tt_core::unfold::{multi_mode_dot, unfold, TensorMode};
 use tt_core::{DataTensor, Ranks, Source, TtError};
 
 /// Names for the factor modes of the test tensors (two or three modes).
@@ -64,7 +64,8 @@ fn rel_diff(a: &[f32], b: &[f32]) -> f64 {
 /// D̂ = T ×₂ Û_2 ⋯ ×_N Û_N, rebuilt explicitly from the basis.
 fn reconstruct_tensor(f: &tt_core::fit::Fit) -> DataTensor {
     let t = basis_to_tensor(&f.basis).unwrap();
-    let prods: Vec<(usize, &DMatrix<f64>)> = f.u.iter().enumerate().map(|(n, u)| (n + 1, u)).collect();
+    let prods: Vec<(TensorMode, &DMatrix<f64>)> =
+        f.u.iter().enumerate().map(|(n, u)| (TensorMode::Factor(n), u)).collect();
     multi_mode_dot(&t, &prods).unwrap()
 }
 
@@ -73,7 +74,7 @@ fn mode_matrices_match_dense_svd_of_explicit_unfoldings() {
     let d = random_tensor(60, &[5, 7], 1);
     let svd = nmode_svd(Source::Data(&d)).unwrap();
     for n in 0..2 {
-        let dense = unfold(&d, n + 1).unwrap().svd(true, false);
+        let dense = unfold(&d, TensorMode::Factor(n)).unwrap().svd(true, false);
         let mut sv: Vec<(f64, usize)> = dense.singular_values.iter().copied().zip(0..).collect();
         sv.sort_by(|a, b| b.0.total_cmp(&a.0));
         let u_dense = dense.u.unwrap();
@@ -153,7 +154,7 @@ fn hooi_error_never_increases_and_improves_on_truncated_nmode_svd() {
     let u0: Vec<DMatrix<f64>> = svd.u.iter().zip([3, 4]).map(|(u, r)| u.columns(0, r).into_owned()).collect();
     let b = tensortextures_basis(Source::Data(&d), &u0).unwrap();
     let tt = basis_to_tensor(&b).unwrap();
-    let dh = multi_mode_dot(&tt, &[(1, &u0[0]), (2, &u0[1])]).unwrap();
+    let dh = multi_mode_dot(&tt, &[(TensorMode::Factor(0), &u0[0]), (TensorMode::Factor(1), &u0[1])]).unwrap();
     let explicit: f64 =
         d.as_slice().iter().zip(dh.as_slice()).map(|(&a, &b)| (f64::from(a) - f64::from(b)).powi(2)).sum();
     assert!((t.errors[0] - explicit).abs() <= 1e-5 * explicit);
@@ -206,7 +207,7 @@ fn exact_multilinear_rank_is_recovered_exactly() {
     let uv = random_orthonormal(v, r2, &mut rng);
     // Core with full texel mode: C[t, a, b] random, D = C ×₂ U_i ×₃ U_v.
     let c = random_tensor(t, &[r1, r2], 7);
-    let d = multi_mode_dot(&c, &[(1, &ui), (2, &uv)]).unwrap();
+    let d = multi_mode_dot(&c, &[(TensorMode::Factor(0), &ui), (TensorMode::Factor(1), &uv)]).unwrap();
     let f = fit(&d, modes(&d), &FitOptions { ranks: ranks(&[r1, r2]), ..Default::default() }).unwrap();
     let dh = reconstruct_tensor(&f);
     assert!(rel_diff(dh.as_slice(), d.as_slice()) < 1e-5);
@@ -237,7 +238,7 @@ fn four_mode_tensor_works() {
     let d = random_tensor(80, &[4, 5, 3], 9);
     let svd = nmode_svd(Source::Data(&d)).unwrap();
     for n in 0..3 {
-        let dense = unfold(&d, n + 1).unwrap().svd(false, false).singular_values;
+        let dense = unfold(&d, TensorMode::Factor(n)).unwrap().svd(false, false).singular_values;
         let mut s: Vec<f64> = dense.iter().copied().collect();
         s.sort_by(|a, b| b.total_cmp(a));
         for (k, &x) in s.iter().enumerate() {
@@ -284,7 +285,7 @@ fn gram_matches_f64_reference_on_a_million_texels() {
 fn pca_matches_dense_svd_and_its_error() {
     let d = random_tensor(500, &[3, 4], 11);
     let p = pca(&d).unwrap();
-    let dense = unfold(&d, 0).unwrap().svd(false, false).singular_values;
+    let dense = unfold(&d, TensorMode::Texel).unwrap().svd(false, false).singular_values;
     let mut s: Vec<f64> = dense.iter().map(|x| x * x).collect();
     s.sort_by(|a, b| b.total_cmp(a));
     for (k, &x) in s.iter().enumerate() {
@@ -327,7 +328,8 @@ fn compress_equals_fit_at_the_same_ranks() {
         // where the optimum is flat, so the mode matrices themselves may differ by a rotation within it).
         let rebuild = |m: &tt_core::TensorTexture| {
             let t = basis_to_tensor(&m.basis).unwrap();
-            multi_mode_dot(&t, &[(1, &m.modes[0].u), (2, &m.modes[1].u)]).unwrap()
+            multi_mode_dot(&t, &[(TensorMode::Factor(0), &m.modes[0].u), (TensorMode::Factor(1), &m.modes[1].u)])
+                .unwrap()
         };
         let (dc, dd) = (rebuild(&c), rebuild(&direct));
         assert!(rel_diff(dc.as_slice(), dd.as_slice()) < 1e-3, "ranks {ranks:?}");
@@ -402,7 +404,7 @@ fn pca_model_error_is_its_residual_when_the_error_is_small() {
     }
     let d = DataTensor::from_vec(v, texels, &dims).unwrap();
     // The reference: the discarded σ² of a dense f64 SVD of D_(texel) (Eckart–Young).
-    let sv = unfold(&d, 0).unwrap().svd(false, false).singular_values;
+    let sv = unfold(&d, TensorMode::Texel).unwrap().svd(false, false).singular_values;
     let mut s2: Vec<f64> = sv.iter().map(|x| x * x).collect();
     s2.sort_by(|x, y| y.total_cmp(x));
     let optimum: f64 = s2[k..].iter().sum();

@@ -16,17 +16,11 @@ use faer::{Accum, MatMut, MatRef, Par};
 use crate::kernels::gemm::small_gemm;
 pub(crate) use crate::kernels::syrk::KC;
 use crate::kernels::syrk::{syrk_lower, syrk_tiles, Prefetch};
+use crate::kernels::view::aligned_start;
+// The block view and the aligned buffers live with the kernels, which read them (no arrow from the kernels up).
+pub(crate) use crate::kernels::view::{aligned, BlockRef};
 use crate::kernels::Isa;
 use crate::tensor::factor_strides;
-
-/// A read-only block: element `(f, c)` at `data[f * row_stride + c]`, `f` row-major over `dims`.
-#[derive(Clone, Copy)]
-pub(crate) struct BlockRef<'a> {
-    pub data: &'a [f32],
-    pub dims: &'a [usize],
-    pub cols: usize,
-    pub row_stride: usize,
-}
 
 /// An owned, contiguous block (row stride = `cols`) whose values start on a 64-byte cache line (see [`aligned`]).
 pub(crate) struct Block {
@@ -269,23 +263,6 @@ pub(crate) fn pack<'a>(b: &BlockRef<'a>, buf: &'a mut Vec<f32>) -> BlockRef<'a> 
         d[..b.cols].copy_from_slice(&b.data[f * b.row_stride..f * b.row_stride + b.cols]);
     }
     BlockRef { data: dst, dims: b.dims, cols: b.cols, row_stride: rs }
-}
-
-/// `len` floats of `buf` starting on a 64-byte cache line, reusing its allocation; their values are whatever the
-/// buffer held (callers overwrite what they read, and re-zeroing a part on every call cost more than the copy).
-/// The allocator aligns a `Vec<f32>` to 16 bytes only, and a 64-byte vector load from a misaligned row splits across
-/// two lines on every load.
-pub(crate) fn aligned(buf: &mut Vec<f32>, len: usize) -> &mut [f32] {
-    let skip = aligned_start(buf, len);
-    &mut buf[skip..skip + len]
-}
-
-/// Grows `buf` (if needed) to hold `len` floats from a 64-byte boundary, and returns that boundary's index.
-fn aligned_start(buf: &mut Vec<f32>, len: usize) -> usize {
-    if buf.len() < len + 15 {
-        buf.resize(len + 15, 0.0);
-    }
-    (buf.as_ptr() as usize).wrapping_neg() % 64 / 4
 }
 
 /// Texel chunk boundaries: fixed-size ranges, independent of the thread count (so results are bit-reproducible).

@@ -19,6 +19,13 @@
 //! Modes are known by name: ranks are given as `(mode, rank)` pairs and resolved against the modes' names, so the
 //! order in which a tensor or a model file stores its modes never changes what a rank means.
 //!
+//! **Mode indices.** Below the names, a mode index `n` counts the *factor* modes from 0, in the data tensor's order
+//! ([`DataTensor::factor_dims`]`[n]`; for a BTF 0 = illumination, 1 = view): the `n` of the Grams, HOOI's factors,
+//! `Fit::u[n]`, the basis's ranks and [`TensorTexture::modes`]. The texel mode has no number; it is named, as
+//! [`unfold::TensorMode::Texel`] beside [`unfold::TensorMode::Factor`]`(n)` where an operation takes either. Only
+//! the paper's equations count the texel mode as mode 1 (so its `×₂` is factor mode 0), and an ndarray view puts
+//! it on axis 0 ([`unfold::TensorMode::axis`]).
+//!
 //! The SIMD kernels (AVX2 with FMA and F16C, AVX-512) are chosen once per process from the CPU; the `force-scalar`
 //! feature makes every routine take its portable path instead, with the same results up to f32 rounding.
 //!

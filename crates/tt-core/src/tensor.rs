@@ -14,8 +14,9 @@
 //! channel of one pixel: `t = (row·width + col)·channels + c`, with row 0 at the top of the image.
 //!
 //! As an ndarray ([`DataTensor::view`], [`DataTensor::from_array`]) the axes are in the paper's order, texels ×
-//! factor modes (`[T, I_1, …, I_N]`, axis k = mode k of [`crate::unfold`]), over the same memory: the texel axis
-//! has stride 1 and factor axis n stride `s_n·T`. An image stack held as a standard-layout `[I_1, …, I_N, T]` array
+//! factor modes (`[T, I_1, …, I_N]`), over the same memory: the texel axis has stride 1 and the axis of I_n stride
+//! `s_n·T`. In code the factor modes are numbered from 0, so the size of factor mode n is I_{n+1} and its axis is
+//! n + 1 ([`crate::unfold::TensorMode::axis`]). An image stack held as a standard-layout `[I_1, …, I_N, T]` array
 //! is exactly this memory; `permuted_axes([N, 0, …, N−1])` turns it into the texels × modes order without a copy.
 
 use ndarray::{Array, ArrayD, ArrayViewD, ArrayViewMutD, Dimension, IxDyn, ShapeBuilder};

@@ -2,8 +2,8 @@
 //! from the factor-major block of the products before it (see [`crate::basis`]).
 
 use super::tile;
+use super::view::{aligned, BlockRef};
 use super::Isa;
-use crate::block::{self, BlockRef};
 
 /// Texels per staging tile: 16 rows of `p` floats are `64·p` bytes, so every tile of the basis starts on a
 /// cache line when the basis does, as non-temporal stores need.
@@ -69,7 +69,7 @@ pub(crate) fn last_product(
         Isa::Avx512 => 48,
         _ => 16,
     };
-    let st = block::aligned(stage, TILE * p);
+    let st = aligned(stage, TILE * p);
     for t0 in (0..c).step_by(TILE) {
         let tt = (c - t0).min(TILE);
         // Columns below jv go through the row tiles, the rest (in full tiles only) through texel lanes.

@@ -10,7 +10,8 @@
 //! - [`last_product`]: the basis's fused texel-major last product;
 //! - [`syrk`]: the lower-triangle SYRK of the Gram matrices, and its software prefetch;
 //! - [`dot`]: the dot products of the eq. (8) contraction, f32 and f16;
-//! - [`transpose`]: f32 transposes between factor-major blocks and the texel-major basis.
+//! - [`transpose`]: f32 transposes between factor-major blocks and the texel-major basis;
+//! - [`view`]: the block view ([`view::BlockRef`]) and the 64-byte-aligned staging buffers they all read and write.
 //!
 //! `unsafe` code lives here (and in the basis buffer's memory map): every block carries a SAFETY comment.
 
@@ -20,6 +21,7 @@ pub(crate) mod last_product;
 pub(crate) mod syrk;
 pub(crate) mod tile;
 pub(crate) mod transpose;
+pub(crate) mod view;
 
 #[cfg(test)]
 mod harness;
