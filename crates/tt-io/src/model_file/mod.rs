@@ -13,6 +13,7 @@
 
 mod checksum;
 mod error;
+mod header;
 mod load;
 mod save;
 pub mod spec;

@@ -12,11 +12,12 @@ use safetensors::Dtype;
 use tt_core::{BasisValues, FactorMode, FitStats, ImageFormat, TensorTexture, TtError};
 use xxhash_rust::xxh64::xxh64;
 
-use super::checksum::{checksum, chunk_hashes, dtype_name, scan_nonfinite, Digest};
+use super::checksum::{checksum, chunk_hashes, scan_nonfinite, Digest};
+use super::header::{header_json, pad, provisional_header, Entry};
 use super::spec::{CHUNK, EXTRA_PREFIX, FORMAT_TAG, FORMAT_VERSION, KEY_CHECKSUM, KEY_FORMAT, KEY_MODES, KEY_VERSION};
 use super::{ModelFileError, ModelMeta};
 
-fn f64_bytes(values: impl Iterator<Item = f64>) -> Vec<u8> {
+pub(super) fn f64_bytes(values: impl Iterator<Item = f64>) -> Vec<u8> {
     values.flat_map(f64::to_le_bytes).collect()
 }
 
@@ -130,14 +131,6 @@ pub struct ModelHead<'a> {
     pub precision: BasisPrecision,
 }
 
-/// One tensor's entry in the header.
-struct Entry {
-    name: String,
-    dtype: Dtype,
-    shape: Vec<usize>,
-    byte_len: usize,
-}
-
 /// A model file written as its basis is computed: the header (reserved), the small F64 tensors, then the basis
 /// in texel order through [`ModelWriter::write_f32`] (behind a [`tt_core::BasisSink`]) or [`ModelWriter::write_bytes`],
 /// then [`ModelWriter::finish`], which writes the final header in place, syncs, and renames the temporary file
@@ -171,92 +164,12 @@ impl ModelWriter {
     /// the small tensors. Errors as [`save_model`]'s (but for the basis, which comes later).
     pub fn create(path: &Path, head: &ModelHead<'_>, meta: &ModelMeta) -> Result<Self, ModelFileError> {
         let invalid = |detail: String| ModelFileError::Invalid { path: path.to_path_buf(), detail };
-        let model_err = |source: TtError| ModelFileError::Model { path: path.to_path_buf(), source };
-        check_head(head).map_err(model_err)?;
-        let mut names: Vec<&str> = Vec::with_capacity(head.modes.len());
-        for m in head.modes {
-            if m.name.is_empty() || m.name.contains(',') {
-                return Err(invalid(format!("mode name {:?} must be non-empty and hold no comma", m.name)));
-            }
-            if names.contains(&m.name.as_str()) {
-                return Err(invalid(format!("two modes are named {:?}", m.name)));
-            }
-            names.push(&m.name);
-            if m.sigma.len() > m.samples() {
-                return Err(invalid(format!(
-                    "mode {} has {} singular values for {} samples",
-                    m.name,
-                    m.sigma.len(),
-                    m.samples()
-                )));
-            }
-            for (list, dirs) in m.direction_lists() {
-                for (i, d) in dirs.iter().enumerate() {
-                    if !(d.theta.is_finite()
-                        && (0.0..std::f64::consts::FRAC_PI_2).contains(&d.theta)
-                        && d.phi.is_finite())
-                    {
-                        return Err(invalid(format!(
-                            "mode {list} direction {i}: θ={} rad, φ={} rad is not a direction above the surface",
-                            d.theta, d.phi
-                        )));
-                    }
-                }
-            }
-        }
-        let s = &head.stats;
-        for (name, v) in
-            [("data_norm_sq", s.data_norm_sq), ("error_sq", s.error_sq), ("error_bound_sq", s.error_bound_sq)]
-        {
-            if !v.is_finite() {
-                return Err(invalid(format!("fit statistic {name} = {v} is not finite")));
-            }
-        }
-
+        check_head(head).map_err(|source| ModelFileError::Model { path: path.to_path_buf(), source })?;
+        let names = check_modes(head).map_err(invalid)?;
         // Metadata (the checksum comes at the end).
-        let f = &head.format;
-        let mut kv: BTreeMap<String, String> = BTreeMap::new();
-        kv.insert(KEY_FORMAT.into(), FORMAT_TAG.into());
-        kv.insert(KEY_VERSION.into(), FORMAT_VERSION.to_string());
-        kv.insert(KEY_MODES.into(), names.join(","));
-        kv.insert("width".into(), f.width.to_string());
-        kv.insert("height".into(), f.height.to_string());
-        kv.insert("channels".into(), f.channels.to_string());
-        kv.insert("encoding".into(), f.encoding.name().into());
-        kv.insert("linearized".into(), f.linearized.to_string());
-        kv.insert("data_norm_sq".into(), format!("{:?}", s.data_norm_sq));
-        kv.insert("error_sq".into(), format!("{:?}", s.error_sq));
-        kv.insert("error_bound_sq".into(), format!("{:?}", s.error_bound_sq));
-        kv.insert("iterations".into(), s.iterations.to_string());
-        kv.insert("tool_version".into(), meta.tool_version.clone());
-        if let Some(src) = &meta.source {
-            kv.insert("source".into(), src.clone());
-        }
-        add_extra(&mut kv, &meta.extra).map_err(invalid)?;
-
-        // The small tensors, in data order (by name; they are all F64), then the basis.
-        let mut small: Vec<(String, Vec<usize>, Vec<u8>)> = Vec::with_capacity(3 * head.modes.len());
-        for m in head.modes {
-            let (rows, cols) = m.u.shape();
-            let u = f64_bytes((0..rows).flat_map(|i| (0..cols).map(move |j| (i, j))).map(|ij| m.u[ij]));
-            small.push((format!("u.{}", m.name), vec![rows, cols], u));
-            small.push((format!("sigma.{}", m.name), vec![m.sigma.len()], f64_bytes(m.sigma.iter().copied())));
-            // A plain mode's directions, or each merged mode's for a joint mode (`directions.illum`, `directions.view`).
-            for (list, d) in m.direction_lists() {
-                let dirs = f64_bytes(d.iter().flat_map(|d| [rad_to_deg_exact(d.theta), rad_to_deg_exact(d.phi)]));
-                small.push((format!("directions.{list}"), vec![d.len(), 2], dirs));
-            }
-        }
-        small.sort_by(|a, b| a.0.cmp(&b.0));
-        let (basis_dtype, width) = match head.precision {
-            BasisPrecision::F32 => (Dtype::F32, 4),
-            BasisPrecision::F16 => (Dtype::F16, 2),
-        };
-        let mut basis_shape = vec![f.texels()];
-        basis_shape.extend(head.modes.iter().map(|m| m.rank()));
-        let basis_bytes = basis_shape.iter().try_fold(width, |a: usize, &d| a.checked_mul(d)).ok_or_else(|| {
-            invalid(format!("a basis of shape {basis_shape:?} does not fit in this machine's address space"))
-        })?;
+        let kv = header_meta(head, meta, &names).map_err(invalid)?;
+        let small = small_tensors(head.modes);
+        let (basis_dtype, basis_shape, basis_bytes) = basis_layout(head).map_err(invalid)?;
         let mut entries: Vec<Entry> = small
             .iter()
             .map(|(n, sh, b)| Entry { name: n.clone(), dtype: Dtype::F64, shape: sh.clone(), byte_len: b.len() })
@@ -272,17 +185,7 @@ impl ModelWriter {
                 chunks: chunk_hashes(b),
             })
             .collect();
-
-        let header_len = reserved_header_len(&entries);
-        let mut provisional = kv.clone();
-        provisional.insert(KEY_CHECKSUM.into(), "0".repeat(16));
-        let h = header_json(&entries, &provisional);
-        if h.len() > header_len {
-            return Err(invalid(format!(
-                "the metadata takes {} bytes, over the {META_ROOM} the header holds",
-                h.len() - header_json(&entries, &BTreeMap::new()).len()
-            )));
-        }
+        let (header_len, h) = provisional_header(&entries, &kv).map_err(invalid)?;
 
         let tmp = crate::write::temporary_path(path)
             .map_err(|source| ModelFileError::Write { path: path.to_path_buf(), source })?;
@@ -465,74 +368,107 @@ fn add_extra(kv: &mut BTreeMap<String, String>, extra: &[(String, String)]) -> R
     Ok(())
 }
 
+/// What the format cannot hold in `head` beyond [`check_head`]: empty, duplicate or comma-holding mode names, more
+/// singular values than samples, directions outside θ ∈ [0, π/2), non-finite statistics. Returns the mode names.
+fn check_modes<'a>(head: &ModelHead<'a>) -> Result<Vec<&'a str>, String> {
+    let mut names: Vec<&str> = Vec::with_capacity(head.modes.len());
+    for m in head.modes {
+        if m.name.is_empty() || m.name.contains(',') {
+            return Err(format!("mode name {:?} must be non-empty and hold no comma", m.name));
+        }
+        if names.contains(&m.name.as_str()) {
+            return Err(format!("two modes are named {:?}", m.name));
+        }
+        names.push(&m.name);
+        if m.sigma.len() > m.samples() {
+            return Err(format!("mode {} has {} singular values for {} samples", m.name, m.sigma.len(), m.samples()));
+        }
+        for (list, dirs) in m.direction_lists() {
+            for (i, d) in dirs.iter().enumerate() {
+                if !(d.theta.is_finite() && (0.0..std::f64::consts::FRAC_PI_2).contains(&d.theta) && d.phi.is_finite())
+                {
+                    return Err(format!(
+                        "mode {list} direction {i}: θ={} rad, φ={} rad is not a direction above the surface",
+                        d.theta, d.phi
+                    ));
+                }
+            }
+        }
+    }
+    let s = &head.stats;
+    for (name, v) in [("data_norm_sq", s.data_norm_sq), ("error_sq", s.error_sq), ("error_bound_sq", s.error_bound_sq)]
+    {
+        if !v.is_finite() {
+            return Err(format!("fit statistic {name} = {v} is not finite"));
+        }
+    }
+    Ok(names)
+}
+
+/// The `__metadata__` entries but the checksum: the format tag and version, the mode names, the image format, the
+/// fit statistics, the provenance and `meta`'s extras (a sorted map, so the header's bytes follow from its values).
+fn header_meta(head: &ModelHead<'_>, meta: &ModelMeta, names: &[&str]) -> Result<BTreeMap<String, String>, String> {
+    let (f, s) = (&head.format, &head.stats);
+    let mut kv: BTreeMap<String, String> = BTreeMap::new();
+    kv.insert(KEY_FORMAT.into(), FORMAT_TAG.into());
+    kv.insert(KEY_VERSION.into(), FORMAT_VERSION.to_string());
+    kv.insert(KEY_MODES.into(), names.join(","));
+    kv.insert("width".into(), f.width.to_string());
+    kv.insert("height".into(), f.height.to_string());
+    kv.insert("channels".into(), f.channels.to_string());
+    kv.insert("encoding".into(), f.encoding.name().into());
+    kv.insert("linearized".into(), f.linearized.to_string());
+    kv.insert("data_norm_sq".into(), format!("{:?}", s.data_norm_sq));
+    kv.insert("error_sq".into(), format!("{:?}", s.error_sq));
+    kv.insert("error_bound_sq".into(), format!("{:?}", s.error_bound_sq));
+    kv.insert("iterations".into(), s.iterations.to_string());
+    kv.insert("tool_version".into(), meta.tool_version.clone());
+    if let Some(src) = &meta.source {
+        kv.insert("source".into(), src.clone());
+    }
+    add_extra(&mut kv, &meta.extra)?;
+    Ok(kv)
+}
+
+/// The small F64 tensors (name, shape, little-endian bytes) in data order, by name: each mode's `u.NAME`,
+/// `sigma.NAME` and `directions.LIST` (a plain mode's directions, or each merged mode's for a joint mode).
+fn small_tensors(modes: &[FactorMode]) -> Vec<(String, Vec<usize>, Vec<u8>)> {
+    let mut small: Vec<(String, Vec<usize>, Vec<u8>)> = Vec::with_capacity(3 * modes.len());
+    for m in modes {
+        let (rows, cols) = m.u.shape();
+        let u = f64_bytes((0..rows).flat_map(|i| (0..cols).map(move |j| (i, j))).map(|ij| m.u[ij]));
+        small.push((format!("u.{}", m.name), vec![rows, cols], u));
+        small.push((format!("sigma.{}", m.name), vec![m.sigma.len()], f64_bytes(m.sigma.iter().copied())));
+        for (list, d) in m.direction_lists() {
+            let dirs = f64_bytes(d.iter().flat_map(|d| [rad_to_deg_exact(d.theta), rad_to_deg_exact(d.phi)]));
+            small.push((format!("directions.{list}"), vec![d.len(), 2], dirs));
+        }
+    }
+    small.sort_by(|a, b| a.0.cmp(&b.0));
+    small
+}
+
+/// The basis's dtype, shape `[texels, R_1, …]` and byte length; an error when the length overflows `usize`.
+fn basis_layout(head: &ModelHead<'_>) -> Result<(Dtype, Vec<usize>, usize), String> {
+    let (dtype, width) = match head.precision {
+        BasisPrecision::F32 => (Dtype::F32, 4),
+        BasisPrecision::F16 => (Dtype::F16, 2),
+    };
+    let mut shape = vec![head.format.texels()];
+    shape.extend(head.modes.iter().map(|m| m.rank()));
+    let bytes = shape
+        .iter()
+        .try_fold(width, |a: usize, &d| a.checked_mul(d))
+        .ok_or_else(|| format!("a basis of shape {shape:?} does not fit in this machine's address space"))?;
+    Ok((dtype, shape, bytes))
+}
+
 /// [`TensorTexture::validate`] for a model whose basis is yet to come (its shape follows from the head).
 fn check_head(head: &ModelHead<'_>) -> tt_core::Result<()> {
     if head.modes.is_empty() || head.format.texels() == 0 {
         return Err(TtError::Shape { arg: "modes", detail: "a model needs texels and factor modes".into() });
     }
     tt_core::model::validate_modes(head.modes)
-}
-
-/// The header length for `entries`: their JSON entries plus [`META_ROOM`], rounded up to 8 (the alignment the
-/// data needs).
-fn reserved_header_len(entries: &[Entry]) -> usize {
-    (header_json(entries, &BTreeMap::new()).len() + META_ROOM).div_ceil(8) * 8
-}
-
-/// `h` padded with spaces to `len` bytes.
-fn pad(mut h: String, len: usize) -> String {
-    while h.len() < len {
-        h.push(' ');
-    }
-    h
-}
-
-/// Appends `s` as a JSON string literal, escaped as serde_json (and so safetensors) escapes it.
-fn json_str(out: &mut String, s: &str) {
-    out.push('"');
-    for ch in s.chars() {
-        match ch {
-            '"' => out.push_str("\\\""),
-            '\\' => out.push_str("\\\\"),
-            '\u{08}' => out.push_str("\\b"),
-            '\u{0c}' => out.push_str("\\f"),
-            '\n' => out.push_str("\\n"),
-            '\r' => out.push_str("\\r"),
-            '\t' => out.push_str("\\t"),
-            c if (c as u32) < 0x20 => out.push_str(&format!("\\u{:04x}", c as u32)),
-            c => out.push(c),
-        }
-    }
-    out.push('"');
-}
-
-/// The safetensors header JSON for `entries` (in data order) and `meta`: `__metadata__` first (keys sorted), then
-/// the tensors in data order with contiguous offsets, as `safetensors::serialize` lays it out (a unit test compares
-/// the two), unpadded.
-fn header_json(entries: &[Entry], meta: &BTreeMap<String, String>) -> String {
-    let mut h = String::from("{\"__metadata__\":{");
-    for (i, (k, v)) in meta.iter().enumerate() {
-        if i > 0 {
-            h.push(',');
-        }
-        json_str(&mut h, k);
-        h.push(':');
-        json_str(&mut h, v);
-    }
-    h.push('}');
-    let mut offset = 0usize;
-    for e in entries {
-        h.push(',');
-        json_str(&mut h, &e.name);
-        h.push_str(&format!(":{{\"dtype\":\"{}\",\"shape\":[", dtype_name(e.dtype)));
-        let dims: Vec<String> = e.shape.iter().map(|d| d.to_string()).collect();
-        h.push_str(&dims.join(","));
-        let end = offset + e.byte_len;
-        h.push_str(&format!("],\"data_offsets\":[{offset},{end}]}}"));
-        offset = end;
-    }
-    h.push('}');
-    h
 }
 
 #[cfg(test)]
@@ -547,53 +483,5 @@ mod tests {
             assert_eq!(back.to_radians().to_bits(), r.to_bits(), "{deg}");
             assert_eq!(back, deg, "the shortest exact degree value is the original");
         }
-    }
-    /// A tensor for `safetensors::serialize`, the independent writer.
-    struct Raw(Dtype, Vec<usize>, Vec<u8>);
-
-    impl safetensors::View for &Raw {
-        fn dtype(&self) -> Dtype {
-            self.0
-        }
-        fn shape(&self) -> &[usize] {
-            &self.1
-        }
-        fn data(&self) -> Cow<'_, [u8]> {
-            Cow::Borrowed(&self.2)
-        }
-        fn data_len(&self) -> usize {
-            self.2.len()
-        }
-    }
-
-    #[test]
-    fn header_matches_safetensors_serialize() {
-        let basis: Vec<f32> = (0..24).map(|i| i as f32 * 0.5 - 3.0).collect();
-        let tensors = [
-            ("u.view", Raw(Dtype::F64, vec![2, 3], f64_bytes((0..6).map(f64::from)))),
-            ("basis", Raw(Dtype::F32, vec![2, 3, 4], f32_bytes(&basis).into_owned())),
-            ("sigma.illum", Raw(Dtype::F64, vec![3], f64_bytes([3.0, 2.0, 1.0].into_iter()))),
-        ];
-        // One metadata entry, so that the reference's (hash map) order is the only order; the escapes are those
-        // serde_json writes.
-        let mut one = std::collections::HashMap::new();
-        one.insert("quote\"back\\slash\nnl\u{1}ctl é".to_string(), "tab\there\u{7f}/".to_string());
-        let reference = safetensors::serialize(tensors.iter().map(|(n, t)| (*n, t)), Some(one.clone())).unwrap();
-        let mut entries: Vec<Entry> = tensors
-            .iter()
-            .map(|(n, t)| Entry { name: n.to_string(), dtype: t.0, shape: t.1.clone(), byte_len: t.2.len() })
-            .collect();
-        // Data order: the F64 tensors by name, the basis last.
-        entries.sort_by(|l, r| r.dtype.cmp(&l.dtype).then(l.name.cmp(&r.name)));
-        assert_eq!(entries.last().map(|x| x.name.as_str()), Some("basis"));
-        let h = header_json(&entries, &one.into_iter().collect());
-        let h = pad(h.clone(), h.len().div_ceil(8) * 8);
-        let mut mine = (h.len() as u64).to_le_bytes().to_vec();
-        mine.extend_from_slice(h.as_bytes());
-        for e in &entries {
-            mine.extend_from_slice(&tensors.iter().find(|(n, _)| *n == e.name).unwrap().1 .2);
-        }
-        assert_eq!(String::from_utf8_lossy(&mine[8..]), String::from_utf8_lossy(&reference[8..]));
-        assert_eq!(mine, reference);
     }
 }
