@@ -154,12 +154,12 @@ pub enum InterpArg {
     /// The joint (view, light) interpolant over the sampled pairs in half-vector space (highlights move with h).
     #[value(alias = "half-vector", alias = "joint")]
     Halfvector,
-    /// Thin-plate-spline RBF.
-    #[value(alias = "tps", alias = "thinplate", alias = "thin-plate")]
-    Rbf,
+    /// Thin-plate-spline RBF (`rbf`, the earlier name, is accepted too).
+    #[value(alias = "rbf", alias = "thinplate", alias = "thin-plate")]
+    Tps,
     /// The thin plate with its negative lobes cut off and renormalised: a convex blend, exact at the samples.
-    #[value(alias = "tps-positive")]
-    PositiveTps,
+    #[value(name = "tps-positive", alias = "positive-tps", alias = "tps+")]
+    TpsPositive,
     /// Sibson natural neighbours.
     #[value(alias = "nn", alias = "sibson", alias = "natural-neighbor", alias = "natural-neighbour")]
     Natural,
@@ -174,8 +174,8 @@ pub fn interp(arg: Option<InterpArg>) -> Interp {
         None => Interp::default(),
         Some(InterpArg::Auto) => Interp::Auto,
         Some(InterpArg::Halfvector) => Interp::HalfVector,
-        Some(InterpArg::Rbf) => Interp::ThinPlate,
-        Some(InterpArg::PositiveTps) => Interp::PositiveThinPlate,
+        Some(InterpArg::Tps) => Interp::ThinPlate,
+        Some(InterpArg::TpsPositive) => Interp::PositiveThinPlate,
         Some(InterpArg::Natural) => Interp::NaturalNeighbor,
         Some(InterpArg::Barycentric) => Interp::Barycentric,
     }
@@ -234,6 +234,20 @@ mod tests {
         assert_eq!(parse_size("640x480"), Ok((640, 480)));
         assert!(parse_size("0x10").is_err());
         assert!(parse_size("10").is_err());
+    }
+
+    #[test]
+    fn interp_flag_values_are_the_interpolants_names() {
+        // The flag's value for each interpolant is its `Interp::name()` (what summaries print), and maps back.
+        for &i in Interp::ALL {
+            let arg = InterpArg::from_str(i.name(), false).unwrap_or_else(|e| panic!("--interp {}: {e}", i.name()));
+            assert_eq!(arg.to_possible_value().map(|v| v.get_name().to_string()), Some(i.name().to_string()));
+            assert_eq!(interp(Some(arg)), i);
+        }
+        // The earlier spellings stay accepted.
+        for (old, i) in [("rbf", Interp::ThinPlate), ("positive-tps", Interp::PositiveThinPlate)] {
+            assert_eq!(InterpArg::from_str(old, false).map(|a| interp(Some(a))), Ok(i), "{old}");
+        }
     }
 
     #[test]
