@@ -12,7 +12,7 @@
 //! At a novel direction, TensorTextures blends the mode rows (paper §4) and PCA blends the sampled coefficient
 //! vectors ([`pca_coefficients`]) with the same interpolation weights over the sampled pairs.
 //!
-//! The files: the experiment ([`table`]: the rows of the comparison), the held-out folder it reads ([`heldout`]),
+//! The files: the experiment ([`table`]: the rows of the comparison), the held-out folder it reads (`heldout`),
 //! the sheet's sample and pictures ([`sheet`]), and the report's writers ([`write`]: Markdown, JSON, the folder).
 
 use std::path::PathBuf;

@@ -1,7 +1,7 @@
 //! Fitting a folder of images (§3): the jobs' options and the summaries `tt fit` and `tt compress` report, the
 //! ranks by mode name, and the fit paths in their own files: the choice of path ([`folder`]), the data tensor in
-//! memory ([`memory`]), the on-disk cache ([`cached`]), the basis streamed into the model file that every path ends
-//! with ([`streamed`], also behind the `.btf` fit of [`crate::btf`]), and saving a model held whole ([`save`]).
+//! memory (`memory`), the on-disk cache (`cached`), the basis streamed into the model file that every path ends
+//! with ([`streamed`], also behind the `.btf` fit of [`crate::btf`]), and saving a model held whole (`save`).
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
