@@ -20,7 +20,7 @@ use tt_render::{Interp, Renderer};
 use crate::error::{ReportError, Result};
 use crate::eval::{EvalSummary, Tally};
 use crate::fit::{data_ranks, fit_to_file, FitJob, ModelSummary, StageSeconds, Timed};
-use crate::metrics::to_stored;
+use crate::stored::to_stored;
 use crate::progress::Progress;
 use crate::{ILLUM, VIEW};
 

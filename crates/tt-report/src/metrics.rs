@@ -11,9 +11,6 @@ use tt_core::{FactorMode, ImageFormat, TensorTexture, ValueEncoding};
 use tt_io::model_file::BasisPrecision;
 use tt_io::write::srgb_encode;
 
-// Kept for `crate::btf`'s import until it names `crate::stored` itself.
-pub(crate) use crate::stored::to_stored;
-
 /// Σ (x − y)² in f64 over two equally long slices (extra values of the longer one are ignored).
 pub fn squared_error(x: &[f32], y: &[f32]) -> f64 {
     x.iter().zip(y).map(|(&a, &b)| (f64::from(a) - f64::from(b)).powi(2)).sum()
