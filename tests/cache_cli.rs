@@ -126,12 +126,15 @@ fn a_folder_over_the_budget_and_the_free_space_is_refused_before_decoding() {
     let set = synth_set(t.path());
     // A damaged image: had any image been decoded, the error would name it instead.
     damage(&set);
-    tt_io::budget::set_process_budget(tt_io::budget::parse_size(BUDGET).unwrap());
-    let job = FitJob { ranks: vec![("illum".into(), 4), ("view".into(), 6)], ..FitJob::new(&set, t.path().join("m")) };
+    let job = FitJob {
+        ranks: vec![("illum".into(), 4), ("view".into(), 6)],
+        memory: tt_io::budget::MemoryBudget::new(tt_io::budget::parse_size(BUDGET).unwrap()),
+        ..FitJob::new(&set, t.path().join("m"))
+    };
     // The cache holds the PNGs' 8-bit codes: 8.5 MiB, a quarter of the f32 tensor.
     let free = 5 << 20;
     let e = fit_folder_with(&job, t.path(), Some(free), &tt_report::NoProgress).unwrap_err();
-    assert!(matches!(e, ReportError::FitBudget(tt_io::budget::FitBudgetError::Space { .. })), "{e}");
+    assert!(matches!(e, ReportError::FitBudget(tt_io::fit_plan::FitBudgetError::Space { .. })), "{e}");
     let msg = e.to_string();
     for part in ["8.5 MiB", "5.0 MiB free", "60.0 MiB", "--memory", "--cache-dir"] {
         assert!(msg.contains(part), "{part:?} not in {msg}");

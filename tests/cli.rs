@@ -316,7 +316,7 @@ fn hdr_exr_pipeline_exposure_and_relative_error() {
     let exr = tmp.path().join("r.exr");
     let view = ["--view", "30,0", "--light", "30,180"];
     ok(&[&["render", s(&model), "-o", s(&exr)][..], &view[..]].concat());
-    let (_, lin) = tt_io::dataset::read_image(&exr, false).unwrap();
+    let (_, lin) = tt_io::dataset::read_image(&exr, false, &Default::default()).unwrap();
     assert!(lin.iter().any(|&x| x > 1.0), "highlights above 1 survive in EXR output");
     for ev in ["0", "-2"] {
         let png = tmp.path().join(format!("r{ev}.png"));

@@ -28,7 +28,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 
 use tt_io::dataset;
 
-/// The memory budget the harnesses run under ([`tt_io::budget::set_process_budget`]).
+/// The memory budget the harnesses run under (each passes it to the reader it drives).
 pub const BUDGET: u64 = 256 << 20;
 
 /// The largest single allocation a harness may make: a little over [`BUDGET`]. Anything larger means an input
@@ -93,13 +93,17 @@ thread_local! {
 
 static NEXT: AtomicUsize = AtomicUsize::new(0);
 
+/// [`BUDGET`] as the readers take it.
+fn budget() -> tt_io::budget::MemoryBudget {
+    tt_io::budget::MemoryBudget::new(BUDGET)
+}
+
 fn scratch() -> PathBuf {
     SCRATCH.with(PathBuf::clone)
 }
 
-/// Sets the budget and creates this thread's scratch folder; call once before the harnesses.
+/// Creates this thread's scratch folder; call once before the harnesses.
 pub fn init() {
-    tt_io::budget::set_process_budget(BUDGET);
     scratch();
 }
 
@@ -140,7 +144,7 @@ pub fn manifest(data: &[u8]) {
 /// The model loader on a file holding `data`. A model that loads must also validate.
 pub fn model_file(data: &[u8]) {
     let Some(p) = write_input("model.safetensors", data) else { return };
-    if let Ok(m) = tt_io::model_file::load_model(&p) {
+    if let Ok(m) = tt_io::model_file::load_model_within(&p, &budget()) {
         assert!(m.model.validate().is_ok());
     }
 }
@@ -149,9 +153,9 @@ pub fn model_file(data: &[u8]) {
 /// (decode) do. A decoded image holds exactly the values its header promises.
 pub fn image(data: &[u8]) {
     let Some(p) = write_input("image", data) else { return };
-    let probed = dataset::probe_image(&p);
+    let probed = dataset::probe_image(&p, &budget());
     for linearize in [false, true] {
-        if let Ok((info, values)) = dataset::read_image(&p, linearize) {
+        if let Ok((info, values)) = dataset::read_image(&p, linearize, &budget()) {
             assert_eq!(values.len(), info.texels());
             if let Ok(pi) = &probed {
                 assert_eq!(*pi, info);

@@ -17,7 +17,7 @@ fn exr_block_sized_by_width_is_over_budget() {
     let dir = tempfile_dir("wide");
     let p = dir.join("wide.exr");
     std::fs::write(&p, input("image", "crash-alloc-1")).unwrap();
-    let e = tt_io::dataset::read_image(&p, false).unwrap_err();
+    let e = tt_io::dataset::read_image(&p, false, &tt_io::budget::MemoryBudget::new(tt_fuzz::BUDGET)).unwrap_err();
     assert!(matches!(e, tt_io::dataset::DatasetError::Budget(_)), "{e}");
     assert!(e.to_string().contains("wide.exr"), "{e}");
     std::fs::remove_dir_all(&dir).unwrap();
@@ -33,7 +33,7 @@ fn jpeg_too_short_for_its_size_is_truncated() {
     let dir = tempfile_dir("short");
     let p = dir.join("short.jpg");
     std::fs::write(&p, input("image", "slow-truncated-jpeg-1")).unwrap();
-    let e = tt_io::dataset::probe_image(&p).unwrap_err();
+    let e = tt_io::dataset::probe_image(&p, &tt_io::budget::MemoryBudget::new(tt_fuzz::BUDGET)).unwrap_err();
     assert!(matches!(e, tt_io::dataset::DatasetError::Corrupt { .. }), "{e}");
     assert!(e.to_string().contains("short.jpg") && e.to_string().contains("truncated"), "{e}");
     std::fs::remove_dir_all(&dir).unwrap();

@@ -11,6 +11,7 @@ mod present;
 mod progress;
 
 use std::process::ExitCode;
+use tt_io::budget::MemoryBudget;
 
 use clap::{Parser, Subcommand};
 
@@ -66,23 +67,22 @@ pub enum Command {
 /// Runs one parsed command line.
 fn run(cli: Cli) -> anyhow::Result<()> {
     let bars = progress::Bars::new(cli.quiet);
+    // The one memory budget of this run, passed to every job: --memory, else the available memory now.
+    let memory = cli.memory.map_or_else(MemoryBudget::default, MemoryBudget::new);
     match &cli.command {
-        Command::Fit(a) => fit::run(a, &bars),
-        Command::Compress(a) => compress::run(a, &bars),
-        Command::Render(a) => render::run(a, &bars),
-        Command::Eval(a) => eval::run(a, &bars),
-        Command::Info(a) => info::run(a),
+        Command::Fit(a) => fit::run(a, &bars, memory),
+        Command::Compress(a) => compress::run(a, &bars, memory),
+        Command::Render(a) => render::run(a, &bars, memory),
+        Command::Eval(a) => eval::run(a, &bars, memory),
+        Command::Info(a) => info::run(a, memory),
         Command::Synth(a) => synth::run(a, &bars),
-        Command::Demo(a) => demo::run(a, &bars),
-        Command::View(a) => view::run(a),
+        Command::Demo(a) => demo::run(a, &bars, memory),
+        Command::View(a) => view::run(a, memory),
     }
 }
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    if let Some(m) = cli.memory {
-        tt_io::budget::set_process_budget(m);
-    }
     match run(cli) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {

@@ -35,6 +35,7 @@ pub mod btf;
 pub mod budget;
 pub mod colour;
 pub mod dataset;
+pub mod fit_plan;
 pub mod model_file;
 pub mod srgb;
 pub mod write;

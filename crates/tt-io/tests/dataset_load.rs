@@ -145,7 +145,7 @@ fn grey_png8_and_grey_alpha() {
             }
         }
     }
-    let info = probe_image(&tmp.path().join("tv0_pv0_tl20_pl0.png")).unwrap();
+    let info = probe_image(&tmp.path().join("tv0_pv0_tl20_pl0.png"), &Default::default()).unwrap();
     assert_eq!(info, ImageInfo { width: W as usize, height: H as usize, channels: 1, encoding: ValueEncoding::Unorm8 });
 }
 
@@ -227,7 +227,7 @@ fn exr_half_rgb() {
         (f16::from_f32(x as f32 + 0.5), f16::from_f32(y as f32 * 2.0), f16::from_f32(-0.25))
     })
     .unwrap();
-    let (info, v) = read_image(&p, false).unwrap();
+    let (info, v) = read_image(&p, false, &Default::default()).unwrap();
     assert_eq!(info, ImageInfo { width: 3, height: 2, channels: 3, encoding: ValueEncoding::Float });
     assert_eq!(&v[..6], &[0.5, 0.0, -0.25, 1.5, 0.0, -0.25]);
     assert_eq!(&v[9..12], &[0.5, 2.0, -0.25]);
@@ -318,7 +318,7 @@ fn linearize_applies_srgb_decode() {
     GrayImage::from_fn(4, 1, |x, _| image::Luma([vals[x as usize]]))
         .save(tmp.path().join("tv0_pv0_tl0_pl0.png"))
         .unwrap();
-    let o = LoadOptions { linearize: true, progress: None };
+    let o = LoadOptions { linearize: true, ..Default::default() };
     let ds = load(tmp.path(), &o).unwrap();
     assert!(ds.format.linearized);
     for (t, &v) in vals.iter().enumerate() {
@@ -335,7 +335,7 @@ fn linearize_applies_srgb_decode() {
 fn linearize_on_exr_is_an_error() {
     let tmp = tempfile::tempdir().unwrap();
     write_exr_rgb(&tmp.path().join("tv0_pv0_tl0_pl0.exr"), |_, _| (0.5, 0.5, 0.5));
-    let e = load(tmp.path(), &LoadOptions { linearize: true, progress: None }).unwrap_err();
+    let e = load(tmp.path(), &LoadOptions { linearize: true, ..Default::default() }).unwrap_err();
     assert!(matches!(e, DatasetError::LinearizeFloat { .. }), "{e}");
     assert!(e.to_string().contains("tv0_pv0_tl0_pl0.exr"), "{e}");
 }
@@ -355,7 +355,7 @@ fn progress_reports_every_image() {
         calls.fetch_add(1, Ordering::SeqCst);
         max.fetch_max(done, Ordering::SeqCst);
     };
-    let ds = load(tmp.path(), &LoadOptions { linearize: false, progress: Some(&cb) }).unwrap();
+    let ds = load(tmp.path(), &LoadOptions { linearize: false, progress: Some(&cb), ..Default::default() }).unwrap();
     assert_eq!(ds.tensor.images(), 12);
     assert_eq!(calls.load(Ordering::SeqCst), 12);
     assert_eq!(max.load(Ordering::SeqCst), 12);
@@ -366,18 +366,18 @@ fn read_image_into_checks_expectation_and_buffer() {
     let tmp = tempfile::tempdir().unwrap();
     let p: PathBuf = tmp.path().join("a.png");
     RgbImage::from_fn(3, 2, |x, y| Rgb([x as u8, y as u8, 200])).save(&p).unwrap();
-    let info = probe_image(&p).unwrap();
+    let info = probe_image(&p, &Default::default()).unwrap();
     assert_eq!(info, ImageInfo { width: 3, height: 2, channels: 3, encoding: ValueEncoding::Unorm8 });
     let mut out = vec![0.0f32; 18];
-    read_image_into(&p, &info, false, &mut out).unwrap();
-    let (_, direct) = read_image(&p, false).unwrap();
+    read_image_into(&p, &info, false, &Default::default(), &mut out).unwrap();
+    let (_, direct) = read_image(&p, false, &Default::default()).unwrap();
     assert_eq!(out, direct);
     assert!((out[3 * 3 + 1] - 1.0 / 255.0).abs() < 1e-7); // row 1, col 0, green = y
     let wrong = ImageInfo { channels: 1, ..info };
     let mut small = vec![0.0f32; 6];
-    let e = read_image_into(&p, &wrong, false, &mut small).unwrap_err();
+    let e = read_image_into(&p, &wrong, false, &Default::default(), &mut small).unwrap_err();
     assert!(matches!(e, DatasetError::Unexpected { .. }) && e.to_string().contains("a.png"), "{e}");
-    let e = read_image_into(&p, &info, false, &mut small).unwrap_err();
+    let e = read_image_into(&p, &info, false, &Default::default(), &mut small).unwrap_err();
     assert!(matches!(e, DatasetError::BufferSize { needed: 18, got: 6, .. }), "{e}");
 }
 

@@ -144,13 +144,13 @@ fn load_stage_breakdown() {
                 let s = scan(tmp.path()).unwrap();
                 let g = grid(&s).unwrap();
                 let t1 = Instant::now();
-                let infos: Vec<_> = g.files.par_iter().map(|p| probe_image(p).unwrap()).collect();
+                let infos: Vec<_> = g.files.par_iter().map(|p| probe_image(p, &Default::default()).unwrap()).collect();
                 let t2 = Instant::now();
                 let info = infos[0];
                 let mut buf = vec![0.0f32; info.texels() * g.files.len()];
                 buf.par_chunks_mut(info.texels())
                     .zip(g.files.par_iter())
-                    .for_each(|(c, f)| read_image_into(f, &info, false, c).unwrap());
+                    .for_each(|(c, f)| read_image_into(f, &info, false, &Default::default(), c).unwrap());
                 let t3 = Instant::now();
                 println!(
                     "{threads} thread(s): scan+grid {:.1} ms, probe {:.1} ms, decode {:.1} ms",

@@ -147,7 +147,7 @@ fn reference(path: &Path) -> Vec<f32> {
 }
 
 fn assert_same_bits(path: &Path, what: &str) {
-    let (info, got) = read_image(path, false).unwrap_or_else(|e| panic!("{what}: {e}"));
+    let (info, got) = read_image(path, false, &Default::default()).unwrap_or_else(|e| panic!("{what}: {e}"));
     let want = reference(path);
     assert_eq!(got.len(), want.len(), "{what}: {info}");
     let differ = got.iter().zip(&want).filter(|(a, b)| a.to_bits() != b.to_bits()).count();
@@ -212,7 +212,7 @@ fn non_finite_samples_are_counted_in_every_compression() {
                 })
                 .collect();
             write_channels(&path, (w, h), compression, LineOrder::Increasing, channels);
-            match read_image(&path, false) {
+            match read_image(&path, false, &Default::default()) {
                 Err(DatasetError::NonFinite { file, count }) => {
                     assert_eq!(count, bad.len(), "{compression:?}, half {half}");
                     assert_eq!(file, path);
@@ -280,7 +280,7 @@ fn corrupt_piz_blocks(kind: Values, size: (usize, usize)) {
     let blocks = exr::meta::MetaData::read_from_file(&good, false).unwrap().headers[0].chunk_count;
     let word = |p: usize| u64::from_le_bytes(bytes[p..p + 8].try_into().unwrap()) as usize;
     let header_end = (0..bytes.len() - 8).find(|&p| word(p) == p + 8 * blocks).unwrap() + 8 * blocks;
-    let check_error = |what: &str| match read_image(&bad, false) {
+    let check_error = |what: &str| match read_image(&bad, false, &Default::default()) {
         Err(DatasetError::Corrupt { file, detail }) => {
             assert_eq!(file, bad, "{what}");
             assert!(!detail.is_empty(), "{what}");

@@ -29,7 +29,7 @@ fn xyz_exr_is_converted_to_linear_srgb() {
     ];
     let file = tmp.path().join("tl000_pl000_tv000_pv000.exr");
     write_xyz(&file, &xyz);
-    let (info, v) = read_image(&file, false).unwrap();
+    let (info, v) = read_image(&file, false, &Default::default()).unwrap();
     assert_eq!((info.width, info.height, info.channels), (3, 2, 3));
     for (k, p) in xyz.iter().enumerate() {
         // Independent reference: the half-rounded XYZ through the standard matrix.

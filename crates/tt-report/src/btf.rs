@@ -14,14 +14,15 @@ use tt_core::fit::FitOptions;
 use tt_core::source::BlockSource;
 use tt_core::{FactoredSource, Source, TexelBlocks, TexelFactors};
 use tt_io::btf::BtfFile;
-use tt_io::model_file::load_model;
+use tt_io::budget::MemoryBudget;
+use tt_io::model_file::load_model_within;
 use tt_render::{Interp, Renderer};
 
 use crate::error::{ReportError, Result};
 use crate::eval::{EvalSummary, Tally};
 use crate::fit::{data_ranks, fit_to_file, FitJob, ModelSummary, StageSeconds, Timed};
-use crate::stored::to_stored;
 use crate::progress::Progress;
+use crate::stored::to_stored;
 use crate::{ILLUM, VIEW};
 
 /// Fits a TensorTexture to the samples of a `.btf` file (`job.dir` is the file) and saves it, the basis written to
@@ -212,15 +213,16 @@ impl TexelFactors for CountedFactors<'_> {
 
 /// Renders `model` at the (light, view) samples of a `.btf` file and compares each with the decoded sample: all of
 /// them, or with `samples = Some(n)` n evenly spaced over the flat index `l·n_view + v` (a UBO2014 file holds 22801
-/// images of 480000 values).
+/// images of 480000 values). The model is loaded under `budget`.
 pub fn evaluate_btf(
     model: &Path,
     btf: &Path,
     interp: Interp,
     samples: Option<NonZeroUsize>,
+    budget: &MemoryBudget,
     progress: &dyn Progress,
 ) -> Result<EvalSummary> {
-    let lm = load_model(model)?;
+    let lm = load_model_within(model, budget)?;
     let model = &lm.model;
     let file = BtfFile::open(btf)?;
     let info = file.info();
@@ -236,7 +238,7 @@ pub fn evaluate_btf(
     let (nl, nv) = (info.lights.len(), info.views.len());
     let all = nl * nv;
     let n = samples.map_or(all, |n| n.get().min(all));
-    let r = crate::render::releasing(Renderer::new(model, interp)?, &lm);
+    let r = crate::render::releasing(Renderer::new(model, interp)?, &lm, budget);
     progress.begin("eval", Some(n));
     let result = (|| -> Result<EvalSummary> {
         let (mut reference, mut out) = (vec![0f32; info.texels()], vec![0f32; info.texels()]);

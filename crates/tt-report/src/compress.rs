@@ -7,7 +7,8 @@ use std::time::Instant;
 use tt_core::fit::compress;
 use tt_core::hooi::HooiOptions;
 use tt_core::{Ranks, TensorTexture};
-use tt_io::model_file::{load_model, save_model, ModelMeta};
+use tt_io::budget::MemoryBudget;
+use tt_io::model_file::{load_model_within, save_model, ModelMeta};
 use tt_render::Interp;
 
 use crate::error::{ReportError, Result};
@@ -36,18 +37,20 @@ pub struct CompressJob {
     /// The hemisphere interpolation of both methods at the held-out directions ([`fig8::HELDOUT_INTERP`] by
     /// default).
     pub heldout_interp: Interp,
+    /// What the compression may hold in memory (`tt --memory`; [`MemoryBudget::default`] is the machine's
+    /// available memory).
+    pub memory: MemoryBudget,
 }
 
 /// Reduces the ranks of a stored model without the original images (HOOI on its basis), saves it, and writes the
 /// Fig. 8 comparison when the job names a report folder.
 pub fn compress_model(job: &CompressJob, progress: &dyn Progress) -> Result<ModelSummary> {
     let start = Instant::now();
-    let lm = load_model(&job.model)?;
+    let lm = load_model_within(&job.model, &job.memory)?;
     let m = &lm.model;
     // HOOI on the basis holds an f32 copy of it and the core products: about twice the f32 basis.
     let basis_f32 = (m.basis.texels() as u64).saturating_mul(m.basis.per_texel() as u64).saturating_mul(4);
-    tt_io::budget::process_budget()
-        .check(basis_f32.saturating_mul(2), || format!("compressing {}", job.model.display()))?;
+    job.memory.check(basis_f32.saturating_mul(2), || format!("compressing {}", job.model.display()))?;
     let (ni, nv) = (m.mode(ILLUM).map_or(0, |x| x.rank()), m.mode(VIEW).map_or(0, |x| x.rank()));
     if m.modes.len() != 2 || ni == 0 || nv == 0 {
         return Err(ReportError::Modes { path: job.model.clone() });
@@ -68,7 +71,12 @@ pub fn compress_model(job: &CompressJob, progress: &dyn Progress) -> Result<Mode
     save_compressed(&mut out, &lm.meta, job, &[], progress)?;
     let report = match &job.report {
         Some(dir) => {
-            Some(fig8::write_report(m, &out, dir, &job.hooi, job.heldout.as_deref(), job.heldout_interp, progress)?)
+            let heldout = job.heldout.as_deref().map(|dir| fig8::Heldout {
+                dir,
+                interp: job.heldout_interp,
+                budget: &job.memory,
+            });
+            Some(fig8::write_report(m, &out, dir, &job.hooi, heldout, progress)?)
         }
         None => None,
     };

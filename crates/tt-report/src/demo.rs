@@ -3,6 +3,7 @@
 
 use std::path::PathBuf;
 use std::time::Instant;
+use tt_io::budget::MemoryBudget;
 
 use tt_core::hooi::HooiOptions;
 use tt_core::Direction;
@@ -28,6 +29,8 @@ pub struct DemoJob {
     pub res: usize,
     /// A quick configuration (24² texels, 6 held-out pairs, 4 frames, 64² surface renders) for tests.
     pub small: bool,
+    /// The memory budget of every step (`tt --memory`).
+    pub memory: MemoryBudget,
 }
 
 /// One render of the demo.
@@ -93,7 +96,7 @@ pub fn demo(job: &DemoJob, progress: &dyn Progress) -> Result<DemoSummary> {
     sj.heldout = heldout;
     let synth = synth_set(&sj, progress)?;
     let full = out.join("coins-full.safetensors");
-    let fit = fit_folder(&FitJob::new(&set, &full), progress)?;
+    let fit = fit_folder(&FitJob { memory: job.memory, ..FitJob::new(&set, &full) }, progress)?;
     let small = out.join("coins-11x37.safetensors");
     let cj = CompressJob {
         model: full.clone(),
@@ -104,6 +107,7 @@ pub fn demo(job: &DemoJob, progress: &dyn Progress) -> Result<DemoSummary> {
         report: Some(out.join("report")),
         heldout: None,
         heldout_interp: crate::fig8::HELDOUT_INTERP,
+        memory: job.memory,
     };
     let compress = compress_model(&cj, progress)?;
     let deg = |t: f64, p: f64| Direction::new_unchecked(t.to_radians(), p.to_radians());
@@ -131,6 +135,7 @@ pub fn demo(job: &DemoJob, progress: &dyn Progress) -> Result<DemoSummary> {
             interp: Interp::default(),
             orbit: (n > 0).then_some(Orbit::Light(n)),
             exposure: None,
+            memory: job.memory,
         };
         let files = render_files(&rj, progress)?;
         renders.push(DemoRender { surface, view, light, frames: n, files });
@@ -138,7 +143,7 @@ pub fn demo(job: &DemoJob, progress: &dyn Progress) -> Result<DemoSummary> {
     let mut evals = Vec::new();
     for (model, name) in [(&full, "full rank"), (&small, "11×37")] {
         for interp in [Interp::default(), Interp::Barycentric] {
-            evals.push(DemoEval { model: name, summary: evaluate(model, &held, interp, progress)? });
+            evals.push(DemoEval { model: name, summary: evaluate(model, &held, interp, &job.memory, progress)? });
         }
     }
     Ok(DemoSummary {

@@ -31,7 +31,7 @@ pub enum ReportError {
     },
     /// A fit of a folder would not fit the memory budget (or the folder is not a dataset).
     #[error(transparent)]
-    FitBudget(#[from] tt_io::budget::FitBudgetError),
+    FitBudget(#[from] tt_io::fit_plan::FitBudgetError),
     /// The on-disk cache of a streamed folder fit could not be written or read.
     #[error(transparent)]
     Cache(#[from] tt_io::dataset::cache::CacheError),

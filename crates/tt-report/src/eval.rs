@@ -5,8 +5,9 @@
 use std::path::{Path, PathBuf};
 
 use tt_core::ImageFormat;
+use tt_io::budget::MemoryBudget;
 use tt_io::dataset;
-use tt_io::model_file::load_model;
+use tt_io::model_file::load_model_within;
 use tt_render::{Interp, Renderer};
 
 use crate::error::{ReportError, Result};
@@ -104,9 +105,16 @@ impl Tally {
     }
 }
 
-/// Renders `model` at each reference image's directions and compares.
-pub fn evaluate(model: &Path, dir: &Path, interp: Interp, progress: &dyn Progress) -> Result<EvalSummary> {
-    let lm = load_model(model)?;
+/// Renders `model` at each reference image's directions and compares; the model and the images are read under
+/// `budget`.
+pub fn evaluate(
+    model: &Path,
+    dir: &Path,
+    interp: Interp,
+    budget: &MemoryBudget,
+    progress: &dyn Progress,
+) -> Result<EvalSummary> {
+    let lm = load_model_within(model, budget)?;
     let model = &lm.model;
     let scan = dataset::scan(dir)?;
     if scan.samples.is_empty() {
@@ -119,7 +127,7 @@ pub fn evaluate(model: &Path, dir: &Path, interp: Interp, progress: &dyn Progres
         let mut tally = Tally::new(fmt);
         let mut out = vec![0f32; fmt.texels()];
         for (k, s) in scan.samples.iter().enumerate() {
-            let (info, reference) = dataset::read_image(&s.path, false)?;
+            let (info, reference) = dataset::read_image(&s.path, false, budget)?;
             if (info.width, info.height, info.channels) != (fmt.width, fmt.height, fmt.channels) {
                 return Err(ReportError::ReferenceSize {
                     file: s.path.clone(),

@@ -3,7 +3,8 @@
 use std::path::{Path, PathBuf};
 
 use tt_core::ImageFormat;
-use tt_io::model_file::load_model;
+use tt_io::budget::MemoryBudget;
+use tt_io::model_file::load_model_within;
 
 use crate::error::Result;
 use crate::metrics::{basis_dtype, compression, model_rms_unit};
@@ -62,9 +63,9 @@ pub struct ModelInfo {
     pub colour_space: Option<String>,
 }
 
-/// Loads, validates and describes a model file.
-pub fn describe(path: &Path) -> Result<ModelInfo> {
-    let lm = load_model(path)?;
+/// Loads (under `budget`), validates and describes a model file.
+pub fn describe(path: &Path, budget: &MemoryBudget) -> Result<ModelInfo> {
+    let lm = load_model_within(path, budget)?;
     let m = &lm.model;
     let c = compression(m);
     Ok(ModelInfo {

@@ -8,7 +8,7 @@ use tt_core::mode::joint_name;
 use tt_core::pca::{fit_pca, pca_model};
 use tt_core::MergedMode;
 use tt_io::dataset::{self, Dataset, LoadOptions};
-use tt_io::model_file::load_model;
+use tt_io::model_file::load_model_within;
 
 use crate::compress::{save_compressed, CompressJob};
 use crate::error::{ReportError, Result};
@@ -41,12 +41,13 @@ fn check_basis(k: usize, max: usize, ranks: &[(String, usize)], limit: impl FnOn
 /// `job.ranks` must be empty.
 pub fn fit_folder_pca(job: &FitJob, k: Option<usize>, progress: &dyn Progress) -> Result<ModelSummary> {
     let start = Instant::now();
-    let need = tt_io::budget::check_pca_fit(&job.dir, &tt_io::budget::process_budget())?;
+    let need = tt_io::fit_plan::check_pca_fit(&job.dir, &job.memory)?;
     let k = k.unwrap_or(need.images);
     check_basis(k, need.images, &job.ranks, || format!("the {} images of the data", need.images))?;
     progress.begin("decoding", Some(0));
     let cb = |done: usize, total: usize| progress.count(done, total);
-    let ds = dataset::load(&job.dir, &LoadOptions { linearize: job.linearize, progress: Some(&cb) })?;
+    let ds =
+        dataset::load(&job.dir, &LoadOptions { linearize: job.linearize, progress: Some(&cb), budget: job.memory })?;
     progress.end();
     let load_s = start.elapsed().as_secs_f64();
     progress.begin("image Gram and its eigenvectors", None);
@@ -65,7 +66,7 @@ pub fn fit_folder_pca(job: &FitJob, k: Option<usize>, progress: &dyn Progress) -
 /// `job.report` unset.
 pub fn compress_model_pca(job: &CompressJob, k: Option<usize>, progress: &dyn Progress) -> Result<ModelSummary> {
     let start = Instant::now();
-    let lm = load_model(&job.model)?;
+    let lm = load_model_within(&job.model, &job.memory)?;
     let m = &lm.model;
     let (p, samples) = (m.basis.per_texel(), images(m));
     let max = p.min(samples);
@@ -75,8 +76,7 @@ pub fn compress_model_pca(job: &CompressJob, k: Option<usize>, progress: &dyn Pr
         return Err(ReportError::Modes { path: job.model.clone() });
     }
     let basis_f32 = (m.basis.texels() as u64).saturating_mul(p as u64).saturating_mul(4);
-    tt_io::budget::process_budget()
-        .check(basis_f32.saturating_mul(2), || format!("compressing {}", job.model.display()))?;
+    job.memory.check(basis_f32.saturating_mul(2), || format!("compressing {}", job.model.display()))?;
     progress.begin("SVD of the basis", None);
     let t = Instant::now();
     let out = pca_model(m, k, &job.hooi, &|s| progress.message(&stage_message(s)));

@@ -2,9 +2,10 @@
 //! (eq. 8) or a surface seen by an orthographic camera (eq. 9).
 
 use std::path::{Path, PathBuf};
+use tt_io::budget::MemoryBudget;
 
 use tt_core::{Direction, TensorTexture, ValueEncoding};
-use tt_io::model_file::load_model;
+use tt_io::model_file::load_model_within;
 use tt_io::write::{write_gif, write_image, ImageFileFormat};
 use tt_render::{Interp, Renderer, Surface, SurfaceRender};
 
@@ -50,6 +51,9 @@ pub struct RenderJob {
     /// EXR output is always the linear, unclipped render, so an exposure for it, or for an 8/16-bit model, is an
     /// error.
     pub exposure: Option<f64>,
+    /// The memory budget (`tt --memory`): a mapped basis larger than half of it has its pages dropped window by
+    /// window as it is rendered.
+    pub memory: MemoryBudget,
 }
 
 /// One rendered frame in the model's stored encoding.
@@ -141,10 +145,10 @@ pub fn frame_path(out: &Path, k: usize) -> PathBuf {
 
 /// Loads the model and writes the job's image(s); returns the written files (frames first, then the GIF).
 pub fn render_files(job: &RenderJob, progress: &dyn Progress) -> Result<Vec<PathBuf>> {
-    let lm = load_model(&job.model)?;
+    let lm = load_model_within(&job.model, &job.memory)?;
     let model = &lm.model;
     let format = png_depth(job.format, model, job.bits);
-    let r = releasing(Renderer::new(model, job.interp)?, &lm);
+    let r = releasing(Renderer::new(model, job.interp)?, &lm, &job.memory);
     let (view, light) = (job.view, job.light);
     let frames: Vec<(Direction, Direction)> = match job.orbit {
         Some(Orbit::Light(n)) => tt_render::orbit(light, n).into_iter().map(|l| (view, l)).collect(),
@@ -206,8 +210,12 @@ pub fn render_files(job: &RenderJob, progress: &dyn Progress) -> Result<Vec<Path
 /// `r` rendering window by window and dropping each window's mapped pages after it, when the loaded model's basis
 /// is mapped and larger than half the memory budget (mapped pages count in the process's memory); else `r` as it
 /// is (a basis that fits keeps its pages, so repeated renders do not read it again).
-pub(crate) fn releasing<'a>(r: Renderer<'a>, lm: &tt_io::model_file::LoadedModel) -> Renderer<'a> {
-    let budget = tt_io::budget::process_budget().bytes();
+pub(crate) fn releasing<'a>(
+    r: Renderer<'a>,
+    lm: &tt_io::model_file::LoadedModel,
+    budget: &MemoryBudget,
+) -> Renderer<'a> {
+    let budget = budget.bytes();
     match &lm.pages {
         Some(p) if lm.model.basis.size_bytes() as u64 > budget / 2 => {
             let p = p.clone();

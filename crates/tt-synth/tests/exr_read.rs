@@ -29,7 +29,7 @@ fn synth_exr_folder_reads_as_the_exr_crate_reads_it() {
         files.sort();
         assert_eq!(files.len(), views.len() * lights.len());
         for file in &files {
-            let (_, got) = tt_io::dataset::read_image(file, false).unwrap();
+            let (_, got) = tt_io::dataset::read_image(file, false, &Default::default()).unwrap();
             let image = read_first_flat_layer_from_file(file).unwrap();
             let list = &image.layer_data.channel_data.list;
             let find = |n: &str| list.iter().position(|c| c.name.to_string() == n).unwrap();

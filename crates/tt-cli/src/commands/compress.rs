@@ -1,6 +1,7 @@
 //! `tt compress MODEL -o OUT`: reduce a stored model's ranks (HOOI on its basis), optionally with the Fig. 8 report.
 
 use std::path::PathBuf;
+use tt_io::budget::MemoryBudget;
 
 use anyhow::{bail, Result};
 use clap::Args;
@@ -32,7 +33,7 @@ pub struct CompressArgs {
 }
 
 /// Checks the arguments, compresses, and prints the summary.
-pub fn run(a: &CompressArgs, bars: &Bars) -> Result<()> {
+pub fn run(a: &CompressArgs, bars: &Bars, memory: MemoryBudget) -> Result<()> {
     let o = &a.opts;
     let method = o.method()?;
     if method != Method::TensorTextures && a.report.is_some() {
@@ -58,6 +59,7 @@ pub fn run(a: &CompressArgs, bars: &Bars) -> Result<()> {
         report: a.report.clone(),
         heldout: a.heldout.clone(),
         heldout_interp: a.interp.map_or(tt_report::fig8::HELDOUT_INTERP, |i| interp(Some(i))),
+        memory,
     };
     let s = match method {
         Method::Pca(k) => compress_model_pca(&job, k, bars),

@@ -1,6 +1,7 @@
 //! `tt demo [OUT]`: the whole pipeline on built-in synthetic coins.
 
 use std::path::PathBuf;
+use tt_io::budget::MemoryBudget;
 
 use anyhow::Result;
 use clap::Args;
@@ -24,8 +25,8 @@ pub struct DemoArgs {
 }
 
 /// Runs the pipeline and prints its summary.
-pub fn run(a: &DemoArgs, bars: &Bars) -> Result<()> {
-    let s = demo(&DemoJob { out: a.out.clone(), res: a.res, small: a.small }, bars).map_err(job_error)?;
+pub fn run(a: &DemoArgs, bars: &Bars, memory: MemoryBudget) -> Result<()> {
+    let s = demo(&DemoJob { out: a.out.clone(), res: a.res, small: a.small, memory }, bars).map_err(job_error)?;
     crate::present::demo(&s);
     Ok(())
 }

@@ -1,6 +1,7 @@
 //! `tt eval MODEL DIR`: compare a model's renders with reference images, possibly at novel directions.
 
 use std::path::PathBuf;
+use tt_io::budget::MemoryBudget;
 
 use anyhow::{bail, Result};
 use clap::Args;
@@ -29,13 +30,13 @@ pub struct EvalArgs {
 }
 
 /// Evaluates and prints the per-image and overall errors.
-pub fn run(a: &EvalArgs, bars: &Bars) -> Result<()> {
+pub fn run(a: &EvalArgs, bars: &Bars, memory: MemoryBudget) -> Result<()> {
     let s = if tt_io::btf::is_btf(&a.dir) {
-        evaluate_btf(&a.model, &a.dir, interp(a.interp), a.samples, bars)
+        evaluate_btf(&a.model, &a.dir, interp(a.interp), a.samples, &memory, bars)
     } else if a.samples.is_some() {
         bail!("--samples applies to a .btf file; {} is a folder (tt eval compares all of its images)", a.dir.display());
     } else {
-        evaluate(&a.model, &a.dir, interp(a.interp), bars)
+        evaluate(&a.model, &a.dir, interp(a.interp), &memory, bars)
     };
     let s = s.map_err(job_error)?;
     crate::present::eval(&s, a.json);

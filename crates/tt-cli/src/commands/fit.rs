@@ -1,6 +1,7 @@
 //! `tt fit DIR -o MODEL`: fit a TensorTexture to a folder of images.
 
 use std::path::PathBuf;
+use tt_io::budget::MemoryBudget;
 
 use anyhow::{bail, Result};
 use clap::Args;
@@ -34,7 +35,7 @@ pub struct FitArgs {
 }
 
 /// Checks the arguments, fits, and prints the summary.
-pub fn run(a: &FitArgs, bars: &Bars) -> Result<()> {
+pub fn run(a: &FitArgs, bars: &Bars, memory: MemoryBudget) -> Result<()> {
     let o = &a.opts;
     let method = o.method()?;
     check_output_parent(&o.output, "-o")?;
@@ -47,6 +48,7 @@ pub fn run(a: &FitArgs, bars: &Bars) -> Result<()> {
         f16: o.f16,
         cache_dir: a.cache_dir.clone().or_else(|| std::env::var_os("TT_CACHE_DIR").map(PathBuf::from)),
         record_time: a.record_time,
+        memory,
     };
     let is_btf = tt_io::btf::is_btf(&a.dir);
     let s = match method {

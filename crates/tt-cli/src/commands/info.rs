@@ -1,6 +1,7 @@
 //! `tt info MODEL`: describe a model file.
 
 use std::path::PathBuf;
+use tt_io::budget::MemoryBudget;
 
 use anyhow::Result;
 use clap::Args;
@@ -19,13 +20,13 @@ pub struct InfoArgs {
 }
 
 /// Loads the model and prints its description.
-pub fn run(a: &InfoArgs) -> Result<()> {
+pub fn run(a: &InfoArgs, memory: MemoryBudget) -> Result<()> {
     if tt_io::btf::is_btf(&a.model) {
         let file = tt_io::btf::BtfFile::open(&a.model)?;
         crate::present::btf_info(file.info(), &a.model, a.json);
         return Ok(());
     }
-    let info = describe(&a.model).map_err(job_error)?;
+    let info = describe(&a.model, &memory).map_err(job_error)?;
     crate::present::info(&info, a.json);
     Ok(())
 }

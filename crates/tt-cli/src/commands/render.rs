@@ -1,6 +1,7 @@
 //! `tt render MODEL --view θ,φ --light θ,φ -o IMAGE`: render a model on a plane (eq. 8) or a surface (eq. 9).
 
 use std::path::PathBuf;
+use tt_io::budget::MemoryBudget;
 
 use anyhow::{bail, Result};
 use clap::{Args, ValueEnum};
@@ -80,7 +81,7 @@ pub struct RenderArgs {
 }
 
 /// Checks the arguments, renders, and prints the written files.
-pub fn run(a: &RenderArgs, bars: &Bars) -> Result<()> {
+pub fn run(a: &RenderArgs, bars: &Bars, memory: MemoryBudget) -> Result<()> {
     check_output_parent(&a.output, "-o")?;
     if !(a.tile.is_finite() && a.tile > 0.0) {
         bail!("must be a positive number (--tile {})", a.tile);
@@ -118,6 +119,7 @@ pub fn run(a: &RenderArgs, bars: &Bars) -> Result<()> {
         interp: interp(a.interp),
         orbit,
         exposure: a.exposure,
+        memory,
     };
     let written = render_files(&job, bars).map_err(job_error)?;
     crate::present::files(&written);

@@ -1,10 +1,11 @@
 //! `tt view MODEL`: serve the interactive WebGL2 viewer of a model on 127.0.0.1.
 
 use std::path::PathBuf;
+use tt_io::budget::MemoryBudget;
 
 use anyhow::{bail, Result};
 use clap::Args;
-use tt_io::model_file::load_model;
+use tt_io::model_file::load_model_within;
 use tt_view::{open_browser, serve, ViewOptions};
 
 use super::render::SurfaceArg;
@@ -29,11 +30,11 @@ pub struct ViewArgs {
 }
 
 /// Loads the model, serves the page until the process is stopped, and prints its address.
-pub fn run(a: &ViewArgs) -> Result<()> {
+pub fn run(a: &ViewArgs, memory: MemoryBudget) -> Result<()> {
     if !(a.tile.is_finite() && a.tile > 0.0) {
         bail!("must be a positive number (--tile {})", a.tile);
     }
-    let lm = load_model(&a.model)?;
+    let lm = load_model_within(&a.model, &memory)?;
     let opts = ViewOptions { port: a.port, ..Default::default() };
     let server = serve(lm.model, &opts).map_err(|e| anyhow::anyhow!("{e} ({})", a.model.display()))?;
     let surface = match a.surface {

@@ -31,7 +31,10 @@ use rayon::prelude::*;
 use tt_core::source::TexelBlocks;
 use tt_core::{Direction, ImageFormat, TtError};
 
-use super::{decode, image_format, plan, read_image_into, DatasetError, ImageInfo, Plan};
+use super::decode::{self, read_image_into};
+use super::plan::{image_format, plan, Plan};
+use super::{DatasetError, ImageInfo};
+use crate::budget::MemoryBudget;
 use crate::colour::ColourSpace;
 
 /// The name part of a cache file: `.tt-cache.tmp-<pid>-<counter>` in the cache folder (the pattern of
@@ -86,6 +89,8 @@ pub struct CacheOptions<'a> {
     pub linearize: bool,
     /// Called as `progress(done, total)` after each decoded image, from the decoding threads.
     pub progress: Option<&'a (dyn Fn(usize, usize) + Sync)>,
+    /// What each image's decoder may allocate.
+    pub budget: MemoryBudget,
 }
 
 /// A folder decoded into a [`TexelCache`], with what [`super::Dataset`] says about it besides the tensor.
@@ -427,7 +432,7 @@ fn write_at(file: &File, mut buf: &[u8], mut at: u64) -> std::io::Result<()> {
 /// is refused before the file is created. Memory: one group of at most `opts.gather_bytes` of decoded images (at
 /// least one image), plus one block's run per writing thread.
 pub fn build(dir: &Path, opts: &CacheOptions) -> Result<CachedDataset, CacheError> {
-    let Plan { grid, info, texels, ignored } = plan(dir, opts.linearize)?;
+    let Plan { grid, info, texels, ignored } = plan(dir, opts.linearize, &opts.budget)?;
     let dims = [grid.lights.len(), grid.views.len()];
     let stored = Stored::of(&info, opts.linearize);
     let cache = TexelCache::create(opts.dir, texels, dims, opts.block, stored)?;
@@ -450,9 +455,9 @@ pub fn build(dir: &Path, opts: &CacheOptions) -> Result<CachedDataset, CacheErro
                         needed: texels,
                         got,
                     })?;
-                    read_image_into(file, &info, opts.linearize, values)?;
+                    read_image_into(file, &info, opts.linearize, &opts.budget, values)?;
                 }
-                Stored::Code8(_) | Stored::Code16(_) => decode::read_codes_into(file, &info, chunk)?,
+                Stored::Code8(_) | Stored::Code16(_) => decode::read_codes_into(file, &info, &opts.budget, chunk)?,
             }
             let d = done.fetch_add(1, Ordering::Relaxed) + 1;
             if let Some(cb) = opts.progress {
@@ -544,10 +549,17 @@ mod tests {
         for (wide, bytes) in [(false, 1u64), (true, 2)] {
             let set = png_folder(t.path(), wide);
             for linearize in [false, true] {
-                let ds = super::super::load(&set, &super::super::LoadOptions { linearize, progress: None }).unwrap();
+                let ds =
+                    super::super::load(&set, &super::super::LoadOptions { linearize, ..Default::default() }).unwrap();
                 // Groups of 4 of the 6 images: the last group is short.
-                let opts =
-                    CacheOptions { dir: t.path(), block: 16, gather_bytes: 4 * 105 * bytes, linearize, progress: None };
+                let opts = CacheOptions {
+                    dir: t.path(),
+                    block: 16,
+                    gather_bytes: 4 * 105 * bytes,
+                    linearize,
+                    progress: None,
+                    budget: Default::default(),
+                };
                 let cd = build(&set, &opts).unwrap();
                 let texels = ds.tensor.texels();
                 assert_eq!((texels, cd.cache.bytes()), (105, 105 * 6 * bytes), "wide {wide}");

@@ -9,7 +9,8 @@ use rayon::prelude::*;
 use tt_core::ValueEncoding;
 
 use super::error::{corrupt, io_err, DatasetError};
-use super::ImageInfo;
+use super::types::ImageInfo;
+use crate::budget::MemoryBudget;
 use crate::srgb;
 
 const EXR_MAGIC: [u8; 4] = [0x76, 0x2f, 0x31, 0x01];
@@ -46,10 +47,10 @@ fn raster_layout(ct: image::ColorType) -> Option<(usize, usize, usize, ValueEnco
 }
 
 /// Opens a PNG/JPEG decoder (headers read, no pixels).
-fn raster_decoder(path: &Path) -> Result<impl ImageDecoder, DatasetError> {
+fn raster_decoder(path: &Path, budget: &MemoryBudget) -> Result<impl ImageDecoder, DatasetError> {
     let mut reader =
         image::ImageReader::open(path).map_err(io_err(path))?.with_guessed_format().map_err(io_err(path))?;
-    reader.limits(crate::budget::process_budget().image_limits());
+    reader.limits(budget.image_limits());
     let format = reader.format();
     match format {
         Some(image::ImageFormat::Png | image::ImageFormat::Jpeg) => {}
@@ -161,11 +162,11 @@ fn exr_info(path: &Path, header: &exr::meta::header::Header) -> Result<(ImageInf
 
 /// Reads the header of one image (PNG, JPEG or OpenEXR; the format is taken from the file's content): its size,
 /// the channels kept after dropping alpha, and the sample encoding. No pixels are decoded.
-pub fn probe_image(path: &Path) -> Result<ImageInfo, DatasetError> {
+pub fn probe_image(path: &Path, budget: &MemoryBudget) -> Result<ImageInfo, DatasetError> {
     let info = if is_exr(path)? {
         exr_probe(path)?
     } else {
-        let dec = raster_decoder(path)?;
+        let dec = raster_decoder(path, budget)?;
         raster_info(path, &dec)?.0
     };
     if info.width == 0 || info.height == 0 {
@@ -226,15 +227,16 @@ fn decode(
     path: &Path,
     linearize: bool,
     expect: Option<&ImageInfo>,
+    budget: &MemoryBudget,
     mut out: Out<'_>,
 ) -> Result<ImageInfo, DatasetError> {
     if is_exr(path)? {
         if linearize {
             return Err(DatasetError::LinearizeFloat { file: path.to_path_buf() });
         }
-        return decode_exr(path, expect, out);
+        return decode_exr(path, expect, budget, out);
     }
-    let (info, src, bytes, buf) = decode_raster(path, expect)?;
+    let (info, src, bytes, buf) = decode_raster(path, expect, budget)?;
     let dst = out.get(path, info.texels())?;
     let (kept, table) = (info.channels, code_values(bytes, linearize));
     if bytes == 1 {
@@ -259,8 +261,12 @@ fn decode(
 
 /// Decodes a PNG/JPEG file's samples as stored: (info, source channels, bytes per sample, the samples,
 /// native-endian for 16-bit), after the header's size is checked against the budget.
-fn decode_raster(path: &Path, expect: Option<&ImageInfo>) -> Result<(ImageInfo, usize, usize, Vec<u8>), DatasetError> {
-    let dec = raster_decoder(path)?;
+fn decode_raster(
+    path: &Path,
+    expect: Option<&ImageInfo>,
+    budget: &MemoryBudget,
+) -> Result<(ImageInfo, usize, usize, Vec<u8>), DatasetError> {
+    let dec = raster_decoder(path, budget)?;
     let (info, src, bytes) = raster_info(path, &dec)?;
     check_expect(path, &info, expect)?;
     let pixels = info.width.saturating_mul(info.height);
@@ -270,8 +276,7 @@ fn decode_raster(path: &Path, expect: Option<&ImageInfo>) -> Result<(ImageInfo, 
     }
     // The header's size against the budget before the decode buffer is allocated (crate::budget).
     let values = (info.texels() as u64).saturating_mul(4);
-    crate::budget::process_budget()
-        .check((needed as u64).saturating_add(values), || format!("decoding {path:?} ({info})"))?;
+    budget.check((needed as u64).saturating_add(values), || format!("decoding {path:?} ({info})"))?;
     let mut buf = vec![0u8; needed];
     dec.read_image(&mut buf).map_err(|e| corrupt(path)(e.to_string()))?;
     Ok((info, src, bytes, buf))
@@ -279,13 +284,18 @@ fn decode_raster(path: &Path, expect: Option<&ImageInfo>) -> Result<(ImageInfo, 
 
 /// Decodes an 8/16-bit PNG or JPEG into `out` as its sample codes (alpha dropped; `expect.texels()` codes of
 /// [`code_bytes`] bytes each, 16-bit ones native-endian), for [`super::cache`]: [`code_values`] gives their values.
-pub(crate) fn read_codes_into(path: &Path, expect: &ImageInfo, out: &mut [u8]) -> Result<(), DatasetError> {
+pub(crate) fn read_codes_into(
+    path: &Path,
+    expect: &ImageInfo,
+    budget: &MemoryBudget,
+    out: &mut [u8],
+) -> Result<(), DatasetError> {
     let bytes = code_bytes(expect.encoding).unwrap_or(4);
     let needed = expect.texels().saturating_mul(bytes);
     if out.len() != needed {
         return Err(DatasetError::BufferSize { file: path.to_path_buf(), needed, got: out.len() });
     }
-    let (info, src, _, buf) = decode_raster(path, Some(expect))?;
+    let (info, src, _, buf) = decode_raster(path, Some(expect), budget)?;
     let kept = info.channels * bytes;
     for (px, o) in buf.chunks_exact(src * bytes).zip(out.chunks_exact_mut(kept)) {
         o.copy_from_slice(&px[..kept]);
@@ -302,7 +312,12 @@ pub(crate) fn code_bytes(encoding: ValueEncoding) -> Option<usize> {
     }
 }
 
-fn decode_exr(path: &Path, expect: Option<&ImageInfo>, mut out: Out<'_>) -> Result<ImageInfo, DatasetError> {
+fn decode_exr(
+    path: &Path,
+    expect: Option<&ImageInfo>,
+    budget: &MemoryBudget,
+    mut out: Out<'_>,
+) -> Result<ImageInfo, DatasetError> {
     let file = std::fs::File::open(path).map_err(io_err(path))?;
     let reader = exr::block::read(std::io::BufReader::new(file), false).map_err(|e| corrupt(path)(e.to_string()))?;
     let header = reader.headers().first().ok_or_else(|| corrupt(path)("no image layer".into()))?;
@@ -312,7 +327,7 @@ fn decode_exr(path: &Path, expect: Option<&ImageInfo>, mut out: Out<'_>) -> Resu
     // compressed and decompressed: a block's size follows the header's width alone (a found input: 1 row,
     // 10 million columns, ZIP blocks of 16 rows). The direct read needs less (the values, the compressed blocks).
     let need = (info.texels() as u64).saturating_mul(8).saturating_add(block.saturating_mul(2));
-    crate::budget::process_budget().check(need, || format!("decoding {path:?} ({info})"))?;
+    budget.check(need, || format!("decoding {path:?} ({info})"))?;
     let names: Vec<String> = header.channels.list.iter().map(|c| c.name.to_string()).collect();
     if !crate::exr_fast::supported(reader.meta_data()) {
         drop(reader);
@@ -423,25 +438,32 @@ pub(crate) fn colour_space(first: Option<&PathBuf>, info: &ImageInfo, linearize:
 }
 
 /// Decodes one image: alpha dropped, 8/16-bit samples scaled to `[0, 1]` (sRGB-decoded with `linearize`), EXR
-/// values as stored. Values are laid out `(row·width + col)·channels + c`, row 0 at the top.
-pub fn read_image(path: &Path, linearize: bool) -> Result<(ImageInfo, Vec<f32>), DatasetError> {
+/// values as stored. Values are laid out `(row·width + col)·channels + c`, row 0 at the top. The decoder runs under
+/// `budget`'s limits, and the header's size is checked against it before the pixels are allocated.
+pub fn read_image(path: &Path, linearize: bool, budget: &MemoryBudget) -> Result<(ImageInfo, Vec<f32>), DatasetError> {
     let mut v = Vec::new();
-    let info = decode(path, linearize, None, Out::Vec(&mut v))?;
+    let info = decode(path, linearize, None, budget, Out::Vec(&mut v))?;
     Ok((info, v))
 }
 
 /// Decodes one image into `out` (length `expect.texels()`), erroring with [`DatasetError::Unexpected`] when the
 /// image's size, channels or encoding differ from `expect`. Same conversion as [`read_image`].
-pub fn read_image_into(path: &Path, expect: &ImageInfo, linearize: bool, out: &mut [f32]) -> Result<(), DatasetError> {
+pub fn read_image_into(
+    path: &Path,
+    expect: &ImageInfo,
+    linearize: bool,
+    budget: &MemoryBudget,
+    out: &mut [f32],
+) -> Result<(), DatasetError> {
     if out.len() != expect.texels() {
         return Err(DatasetError::BufferSize { file: path.to_path_buf(), needed: expect.texels(), got: out.len() });
     }
-    decode(path, linearize, Some(expect), Out::Slice(out)).map(|_| ())
+    decode(path, linearize, Some(expect), budget, Out::Slice(out)).map(|_| ())
 }
 
 /// Reads the headers of all grid images (in parallel) and checks that they agree with the first one.
-pub(super) fn probe_all(files: &[PathBuf]) -> Result<ImageInfo, DatasetError> {
-    let infos: Vec<Result<ImageInfo, DatasetError>> = files.par_iter().map(|p| probe_image(p)).collect();
+pub(super) fn probe_all(files: &[PathBuf], budget: &MemoryBudget) -> Result<ImageInfo, DatasetError> {
+    let infos: Vec<Result<ImageInfo, DatasetError>> = files.par_iter().map(|p| probe_image(p, budget)).collect();
     let mut first: Option<(ImageInfo, &PathBuf)> = None;
     for (info, file) in infos.into_iter().zip(files) {
         let info = info?;

@@ -1,35 +1,21 @@
 //! Discovery (the folder walk and the scan by file name) and the assembly of the full (light × view) grid.
 
 use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use tt_core::Direction;
 
-use super::error::{deg2, dir_deg, io_err, DatasetError, Location};
+use super::error::{deg2, dir_deg, DatasetError, Location};
+use super::files::walk;
 use super::manifest::{scan_manifest, MANIFEST_NAME};
 use super::names::{dir_key, key_dir, parse_name, NameError};
-use super::{Grid, Sample, Scan};
+use super::types::{Grid, Sample, Scan};
 
 /// File extensions (compared case-insensitively) that count as sample images when discovering by name.
 pub const IMAGE_EXTENSIONS: [&str; 4] = ["jpg", "jpeg", "png", "exr"];
 
 /// How many missing grid pairs a [`DatasetError::MissingPairs`] message lists.
 const MISSING_LISTED: usize = 5;
-
-/// All regular files under `dir` (recursively; symbolic links to files are followed, to folders not).
-pub(super) fn walk(dir: &Path, out: &mut Vec<PathBuf>) -> Result<(), DatasetError> {
-    for entry in std::fs::read_dir(dir).map_err(io_err(dir))? {
-        let entry = entry.map_err(io_err(dir))?;
-        let path = entry.path();
-        let ft = entry.file_type().map_err(io_err(&path))?;
-        if ft.is_dir() {
-            walk(&path, out)?;
-        } else if ft.is_file() || (ft.is_symlink() && std::fs::metadata(&path).is_ok_and(|m| m.is_file())) {
-            out.push(path);
-        }
-    }
-    Ok(())
-}
 
 fn check_folder(dir: &Path) -> Result<(), DatasetError> {
     match std::fs::metadata(dir) {

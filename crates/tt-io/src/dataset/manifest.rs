@@ -4,9 +4,9 @@ use std::collections::HashSet;
 use std::path::{Path, PathBuf};
 
 use super::error::{io_err, DatasetError, Location};
-use super::grid::walk;
+use super::files::walk;
 use super::names::direction_deg;
-use super::{Sample, Scan};
+use super::types::{Sample, Scan};
 
 /// The manifest file name looked for at the top of a dataset folder.
 pub const MANIFEST_NAME: &str = "manifest.csv";

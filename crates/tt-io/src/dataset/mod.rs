@@ -26,16 +26,19 @@
 pub mod cache;
 mod decode;
 mod error;
+mod files;
 mod grid;
 mod manifest;
 mod names;
+mod plan;
+mod types;
 
 use std::fmt;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 use rayon::prelude::*;
-use tt_core::{DataTensor, Direction, ImageFormat, ValueEncoding};
+use tt_core::{DataTensor, Direction, ImageFormat};
 
 pub use decode::{probe_image, read_image, read_image_into};
 pub use error::{DatasetError, Location};
@@ -43,59 +46,10 @@ pub use grid::{grid, scan, IMAGE_EXTENSIONS};
 pub use manifest::{MANIFEST_COLUMNS, MANIFEST_NAME};
 pub use names::parse_angles_from_name;
 
-use decode::probe_all;
-use error::corrupt;
+use plan::{image_format, plan, Plan};
+pub use types::{Grid, ImageInfo, Sample, Scan};
 
-/// One discovered sample image and its directions.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Sample {
-    /// The image file.
-    pub path: PathBuf,
-    /// The view direction (surface to camera).
-    pub view: Direction,
-    /// The light direction (surface to light).
-    pub light: Direction,
-}
-
-/// The result of discovery: the sample images of a folder, not yet decoded and not checked for a full grid.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Scan {
-    /// The folder searched.
-    pub root: PathBuf,
-    /// The samples, sorted by path (name discovery) or in manifest order.
-    pub samples: Vec<Sample>,
-    /// Files seen but not used: non-image files, hidden files (names starting with `.`), images whose names carry
-    /// no angle token, or (with a manifest) files the manifest does not list.
-    pub ignored: usize,
-    /// True when the samples come from `manifest.csv`.
-    pub from_manifest: bool,
-}
-
-/// Header information of one image, after dropping alpha.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct ImageInfo {
-    /// Width in pixels.
-    pub width: usize,
-    /// Height in pixels.
-    pub height: usize,
-    /// Channels kept: 1 (grey / EXR `Y`) or 3 (RGB).
-    pub channels: usize,
-    /// Sample encoding.
-    pub encoding: ValueEncoding,
-}
-
-impl ImageInfo {
-    /// Values per image: `width · height · channels` (saturating; images are far smaller).
-    pub fn texels(&self) -> usize {
-        self.width.saturating_mul(self.height).saturating_mul(self.channels)
-    }
-}
-
-impl fmt::Display for ImageInfo {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "{}×{}, {} channel(s), {}", self.width, self.height, self.channels, self.encoding.name())
-    }
-}
+use crate::budget::{BudgetError, MemoryBudget};
 
 /// Options of [`load`].
 #[derive(Clone, Copy, Default)]
@@ -105,6 +59,8 @@ pub struct LoadOptions<'a> {
     /// Called as `progress(done, total)` after each decoded image, from the decoding threads (so `done` values
     /// may arrive slightly out of order).
     pub progress: Option<&'a (dyn Fn(usize, usize) + Sync)>,
+    /// What the data tensor and each image's decoder may allocate (the default: the machine's available memory).
+    pub budget: MemoryBudget,
 }
 
 impl fmt::Debug for LoadOptions<'_> {
@@ -112,6 +68,7 @@ impl fmt::Debug for LoadOptions<'_> {
         f.debug_struct("LoadOptions")
             .field("linearize", &self.linearize)
             .field("progress", &self.progress.map(|_| "Fn(done, total)"))
+            .field("budget", &self.budget)
             .finish()
     }
 }
@@ -141,31 +98,20 @@ impl Dataset {
     pub const MODES: [&'static str; 2] = [tt_core::mode::ILLUM, tt_core::mode::VIEW];
 }
 
-/// The full (light × view) grid of a [`Scan`].
-#[derive(Debug, Clone, PartialEq)]
-pub struct Grid {
-    /// The sorted unique light directions.
-    pub lights: Vec<Direction>,
-    /// The sorted unique view directions.
-    pub views: Vec<Direction>,
-    /// The image of each flat index `il·V + iv`.
-    pub files: Vec<PathBuf>,
-}
-
 /// Loads a BTF folder into the data tensor D (texels × lights × views; paper §3).
 ///
 /// Discovery ([`scan`]), grid check ([`grid`]) and a header-only probe of every image (sizes, channels, encodings)
 /// all run before any pixel is decoded; then the images are decoded in parallel, each straight into its slice of
 /// the tensor (flat index `il·V + iv`). NaN/Inf in an EXR aborts with [`DatasetError::NonFinite`].
 pub fn load(dir: &Path, opts: &LoadOptions) -> Result<Dataset, DatasetError> {
-    let Plan { grid: Grid { lights, views, files }, info, texels, ignored } = plan(dir, opts.linearize)?;
+    let Plan { grid: Grid { lights, views, files }, info, texels, ignored } = plan(dir, opts.linearize, &opts.budget)?;
     let first = files.first().map_or(dir, |f| f.as_path());
-    crate::budget::check_tensor(&crate::budget::process_budget(), first, &info, files.len())?;
+    check_tensor(&opts.budget, first, &info, files.len())?;
     let mut tensor = DataTensor::zeros(texels, &[lights.len(), views.len()])?;
     let total = files.len();
     let done = AtomicUsize::new(0);
     tensor.as_mut_slice().par_chunks_mut(texels).zip(files.par_iter()).try_for_each(|(chunk, file)| {
-        read_image_into(file, &info, opts.linearize, chunk)?;
+        read_image_into(file, &info, opts.linearize, &opts.budget, chunk)?;
         let d = done.fetch_add(1, Ordering::Relaxed) + 1;
         if let Some(cb) = opts.progress {
             cb(d, total);
@@ -177,43 +123,13 @@ pub fn load(dir: &Path, opts: &LoadOptions) -> Result<Dataset, DatasetError> {
     Ok(Dataset { tensor, lights, views, format, files, ignored, colour_space })
 }
 
-/// A folder checked and probed, not yet decoded: what [`load`] and [`cache::build`] share.
-pub(crate) struct Plan {
-    /// The (light × view) grid.
-    pub grid: Grid,
-    /// The images' common header.
-    pub info: ImageInfo,
-    /// Values per image.
-    pub texels: usize,
-    /// Files seen but not used.
-    pub ignored: usize,
+/// Bytes of the data tensor of `images` images of `info` (f32 values), saturating.
+pub fn tensor_bytes(info: &ImageInfo, images: usize) -> u64 {
+    (info.texels() as u64).saturating_mul(images as u64).saturating_mul(4)
 }
 
-/// Discovery ([`scan`]), the grid check ([`grid`]) and a header-only probe of every image, before any pixel is
-/// decoded; `linearize` of float images is refused here.
-pub(crate) fn plan(dir: &Path, linearize: bool) -> Result<Plan, DatasetError> {
-    let scan = scan(dir)?;
-    let grid = grid(&scan)?;
-    let info = probe_all(&grid.files)?;
-    if linearize && info.encoding == ValueEncoding::Float {
-        let file = grid.files.first().cloned().unwrap_or_default();
-        return Err(DatasetError::LinearizeFloat { file });
-    }
-    let texels = info
-        .width
-        .checked_mul(info.height)
-        .and_then(|p| p.checked_mul(info.channels))
-        .ok_or_else(|| corrupt(grid.files.first().map_or(dir, |f| f.as_path()))("image size overflows".into()))?;
-    Ok(Plan { grid, info, texels, ignored: scan.ignored })
-}
-
-/// The model's image format for images of `info`.
-pub(crate) fn image_format(info: &ImageInfo, linearize: bool) -> ImageFormat {
-    ImageFormat {
-        width: info.width,
-        height: info.height,
-        channels: info.channels,
-        encoding: info.encoding,
-        linearized: linearize,
-    }
+/// Checks that loading `images` images of `info` (the first being `first`) fits `budget`, before allocating.
+pub fn check_tensor(budget: &MemoryBudget, first: &Path, info: &ImageInfo, images: usize) -> Result<(), BudgetError> {
+    budget
+        .check(tensor_bytes(info, images), || format!("the data tensor of {images} images of {info} (first {first:?})"))
 }

@@ -1,5 +1,6 @@
 //! Loading: the memory map, validation of every entry, and the basis borrowed from the map in place.
 
+use crate::budget::MemoryBudget;
 use std::collections::HashMap;
 use std::fs::File;
 use std::marker::PhantomData;
@@ -114,8 +115,14 @@ pub(super) fn drop_pages(map: &Mmap, offset: usize, len: usize) {
 /// last three. The basis borrows the memory map when its data is aligned (see the module docs for the safety
 /// assumption); otherwise it is copied.
 ///
-/// Every failure, including a truncated, empty or garbage file, is a [`ModelFileError`] naming `path`.
+/// Every failure, including a truncated, empty or garbage file, is a [`ModelFileError`] naming `path`. What loading
+/// copies is checked against the machine's available memory ([`load_model_within`] takes a budget).
 pub fn load_model(path: &Path) -> Result<LoadedModel, ModelFileError> {
+    load_model_within(path, &MemoryBudget::default())
+}
+
+/// [`load_model`], what it copies (the factor matrices) checked against `budget`.
+pub fn load_model_within(path: &Path, budget: &MemoryBudget) -> Result<LoadedModel, ModelFileError> {
     let p = || path.to_path_buf();
     let io = |op: &'static str| move |source| ModelFileError::Io { path: path.to_path_buf(), op, source };
     let file = File::open(path).map_err(io("open"))?;
@@ -139,7 +146,6 @@ pub fn load_model(path: &Path) -> Result<LoadedModel, ModelFileError> {
     // The tensors' shapes cannot need more bytes than the file holds (safetensors checks each shape against its
     // offsets, and the offsets against the file). What loading copies, the small tensors decoded to f64 and
     // held as matrices (twice their bytes), is checked against the memory budget before it is decoded.
-    let budget = crate::budget::process_budget();
     let small: u64 = st_meta
         .tensors()
         .iter()

@@ -21,7 +21,7 @@ pub mod spec;
 use tt_core::TensorTexture;
 
 pub use error::ModelFileError;
-pub use load::load_model;
+pub use load::{load_model, load_model_within};
 pub use save::{save_model, BasisPrecision, ModelHead, ModelWriter, META_ROOM};
 pub use spec::{FORMAT_TAG, FORMAT_VERSION};
 

@@ -23,6 +23,7 @@ use tt_render::Interp;
 use crate::{ILLUM, VIEW};
 
 mod heldout;
+pub use heldout::Heldout;
 pub mod sheet;
 pub mod table;
 pub mod write;

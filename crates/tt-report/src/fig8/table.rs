@@ -1,8 +1,6 @@
 //! The experiment behind the table: every rank pair's TensorTexture (HOOI on the input's basis) and PCA with as many
 //! eigentextures, scored on a training subset and at held-out directions.
 
-use std::path::Path;
-
 use nalgebra::DMatrix;
 use tt_core::contract::{contract_weights, kron};
 use tt_core::hooi::{hooi, HooiOptions};
@@ -10,9 +8,9 @@ use tt_core::hosvd::nmode_svd;
 use tt_core::pca::Pca;
 use tt_core::{Source, TensorTexture};
 use tt_render::hemisphere::Weights;
-use tt_render::{Interp, Renderer};
+use tt_render::Renderer;
 
-use super::heldout::{read_heldout, Reference};
+use super::heldout::{read_heldout, Heldout, Reference};
 use super::{mode_indices, pca_bytes, rank_pairs, training_subset, tt_bytes, Fig8Row, HeldOut, Method};
 #[allow(unused_imports)]
 use super::{HELDOUT_INTERP, TRAINING_SUBSET};
@@ -153,14 +151,14 @@ impl Inputs<'_> {
 /// eq. 3, plus the input's own error) and PCA's with as many eigentextures. The requested pair's RMS is
 /// `compressed`'s own. `pca` is the PCA of `input`'s images ([`pca_of_basis`]); `heldout`, an optional folder of
 /// images at novel directions (in the input's encoding and geometry), adds the held-out figures, both methods
-/// blending with the hemisphere weights of `interp` ([`HELDOUT_INTERP`] unless the user chose).
+/// blending with the hemisphere weights of its `interp` ([`HELDOUT_INTERP`] unless the user chose), its images
+/// decoded under its budget.
 pub fn fig8_table(
     input: &TensorTexture,
     compressed: &TensorTexture,
     pca: &Pca,
     hooi_opts: &HooiOptions,
-    heldout: Option<&Path>,
-    interp: Interp,
+    heldout: Option<Heldout<'_>>,
     progress: &dyn Progress,
 ) -> Result<Vec<Fig8Row>> {
     let (il, vw) = mode_indices(input);
@@ -183,9 +181,9 @@ pub fn fig8_table(
         let img = inputs.render(&inputs.x(s))?;
         inputs.training.push((s, img));
     }
-    if let Some(dir) = heldout {
+    if let Some(Heldout { dir, interp, budget }) = heldout {
         let r = Renderer::new(input, interp)?;
-        for h in read_heldout(dir, input)? {
+        for h in read_heldout(dir, input, budget)? {
             let pairs = r.pair_weights(h.view, h.light, interp);
             let w = r.contraction_weights(h.view, h.light, interp);
             inputs.heldout.push((h, pairs, w));
@@ -331,13 +329,13 @@ mod tests {
         assert_eq!(pca_coefficients(&c, k, sample, nv, &one), c[sample(5, 7) * k..][..k].to_vec());
         // At a novel pair: by linearity the blend of the rows V_kᵀ x_s with w_l(i) w_v(j) is V_kᵀ (l ⊗ v), the
         // coefficients of the blended TensorTextures representation: an independent route through Pca::weights.
-        let r = Renderer::new(&m, Interp::Barycentric).unwrap();
+        let r = Renderer::new(&m, tt_render::Interp::Barycentric).unwrap();
         let (view, light) =
             (Direction::from_degrees(23.0, 41.0).unwrap(), Direction::from_degrees(52.0, 200.0).unwrap());
-        let pairs = r.pair_weights(view, light, Interp::Barycentric);
+        let pairs = r.pair_weights(view, light, tt_render::Interp::Barycentric);
         assert_eq!(pairs.entries().len(), 9);
         let got = pca_coefficients(&c, k, sample, nv, &pairs);
-        let w = r.contraction_weights(view, light, Interp::Barycentric);
+        let w = r.contraction_weights(view, light, tt_render::Interp::Barycentric);
         let want = pca.weights(&w, k).unwrap(); // V_k V_kᵀ (l ⊗ v)
         let got_w: Vec<f64> = (0..w.len()).map(|p| (0..k).map(|q| vk[(p, q)] * f64::from(got[q])).sum()).collect();
         for (a, b) in got_w.iter().zip(&want) {

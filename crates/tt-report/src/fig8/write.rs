@@ -1,13 +1,13 @@
 //! The report's writers: the table as Markdown and JSON, and the report folder (`report.md`, `table.md`,
 //! `table.json`, with the pictures of [`super::sheet`]).
 
+use super::heldout::Heldout;
 use std::path::Path;
 
 use tt_core::hooi::HooiOptions;
 use tt_core::pca::pca_of_basis;
 use tt_core::TensorTexture;
 use tt_io::write::write_atomic_bytes;
-use tt_render::Interp;
 
 use super::sheet::{sample_images, write_pictures};
 use super::{fig8_table, mode_indices, Fig8Report, Fig8Row, TRAINING_SUBSET};
@@ -105,15 +105,14 @@ pub fn table_json(rows: &[Fig8Row]) -> Json {
     )
 }
 
-/// Writes the report folder for `input` compressed to `compressed`; `heldout` adds the held-out columns, blended
-/// with `interp` (see [`fig8_table`]).
+/// Writes the report folder for `input` compressed to `compressed`; `heldout` adds the held-out columns (see
+/// [`fig8_table`]).
 pub fn write_report(
     input: &TensorTexture,
     compressed: &TensorTexture,
     dir: &Path,
     hooi_opts: &HooiOptions,
-    heldout: Option<&Path>,
-    interp: Interp,
+    heldout: Option<Heldout<'_>>,
     progress: &dyn Progress,
 ) -> Result<Fig8Report> {
     std::fs::create_dir_all(dir).map_err(|source| ReportError::CreateDir {
@@ -124,7 +123,7 @@ pub fn write_report(
     progress.begin("PCA of the image Gram", None);
     let table = pca_of_basis(&input.basis)
         .map_err(ReportError::from)
-        .and_then(|pca| Ok((fig8_table(input, compressed, &pca, hooi_opts, heldout, interp, progress)?, pca)));
+        .and_then(|pca| Ok((fig8_table(input, compressed, &pca, hooi_opts, heldout, progress)?, pca)));
     progress.end();
     let (rows, pca) = table?;
     let md = table_markdown(&rows);
@@ -145,8 +144,8 @@ pub fn write_report(
             " The held-out columns compare renders at the novel directions of {} with its images: TensorTextures \
              blends the rows of its mode matrices, PCA its sampled coefficient vectors, both with the same {} \
              weights of the view and light hemispheres (w_l · w_v for PCA).",
-            h.display(),
-            interp.name()
+            h.dir.display(),
+            h.interp.name()
         ),
         None => String::new(),
     };

@@ -5,9 +5,10 @@ use std::time::Instant;
 use tt_core::fit::FitOptions;
 use tt_core::source::BlockSource;
 use tt_core::{Ranks, Source};
-use tt_io::budget::{self, CachePlan};
+use tt_io::budget;
 use tt_io::dataset::cache::{self, CacheOptions};
 use tt_io::dataset::Dataset;
+use tt_io::fit_plan::CachePlan;
 
 use super::{fit_to_file, FitJob, ModelSummary, StageSeconds, Timed};
 use crate::error::Result;
@@ -31,6 +32,7 @@ pub(super) fn fit_cached(
         gather_bytes: plan.gather,
         linearize: job.linearize,
         progress: Some(&cb),
+        budget: job.memory,
     };
     let built = cache::build(&job.dir, &opts);
     progress.end();

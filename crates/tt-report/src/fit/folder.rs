@@ -3,8 +3,9 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use tt_io::budget::{self, FitPath};
+use tt_io::budget;
 use tt_io::dataset::Dataset;
+use tt_io::fit_plan::{self, FitPath};
 
 use super::cached::fit_cached;
 use super::memory::fit_in_memory;
@@ -24,12 +25,12 @@ pub fn cache_dir(job: &FitJob) -> PathBuf {
 
 /// Fits a TensorTexture to a folder of images (§3: Grams, N-mode SVD, HOOI, the basis of eq. 7) and saves it.
 ///
-/// The path is chosen before any pixel is decoded ([`budget::choose_fit_path`]): the data tensor in memory when
+/// The path is chosen before any pixel is decoded ([`fit_plan::choose_fit_path`]): the data tensor in memory when
 /// the fit's peak fits the memory budget, else streamed from a texel-blocked cache on disk ([`tt_io::dataset::cache::build`]) in
 /// [`cache_dir`]; data that fits neither is refused. Both paths give the same model.
 pub fn fit_folder(job: &FitJob, progress: &dyn Progress) -> Result<ModelSummary> {
     let dir = cache_dir(job);
-    fit_folder_with(job, &dir, budget::free_space(&dir), progress)
+    fit_folder_with(job, &dir, fit_plan::free_space(&dir), progress)
 }
 
 /// [`fit_folder`] with the cache folder's free bytes given (`None`: unknown, not checked), for tests.
@@ -41,13 +42,13 @@ pub fn fit_folder_with(
     progress: &dyn Progress,
 ) -> Result<ModelSummary> {
     let start = Instant::now();
-    let budget = budget::process_budget();
+    let budget = job.memory;
     // The fit's needs from the names and one header, the ranks checked, and the path chosen, before any pixel is
     // decoded.
-    let need = budget::fit_need(&job.dir)?;
+    let need = fit_plan::fit_need(&job.dir, &budget)?;
     let ranks = data_ranks(&Dataset::MODES, &need.dims, &job.ranks)?;
     let per_texel = ranks.resolve(&Dataset::MODES, &need.dims)?.iter().product();
-    match budget::choose_fit_path(&need, per_texel, &budget, cache_dir, free)? {
+    match fit_plan::choose_fit_path(&need, per_texel, &budget, cache_dir, free)? {
         FitPath::InMemory => {
             let mut s = fit_in_memory(job, ranks, start, progress)?;
             s.data_path = Some(format!("in memory (peak about {})", budget::human(need.peak)));

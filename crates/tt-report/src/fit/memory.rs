@@ -19,7 +19,8 @@ pub(super) fn fit_in_memory(
 ) -> Result<ModelSummary> {
     progress.begin("decoding", Some(0));
     let cb = |done: usize, total: usize| progress.count(done, total);
-    let ds = dataset::load(&job.dir, &LoadOptions { linearize: job.linearize, progress: Some(&cb) });
+    let ds =
+        dataset::load(&job.dir, &LoadOptions { linearize: job.linearize, progress: Some(&cb), budget: job.memory });
     progress.end();
     let ds = ds?;
     let load_s = start.elapsed().as_secs_f64();

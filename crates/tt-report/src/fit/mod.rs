@@ -5,6 +5,7 @@
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
+use tt_io::budget::MemoryBudget;
 
 use tt_core::fit::FitStage;
 use tt_core::hooi::HooiOptions;
@@ -48,6 +49,9 @@ pub struct FitJob {
     /// Record the fit's wall-clock seconds in the model file (`x.fit_seconds`). Off by default, so that the same
     /// inputs and options give a byte-identical file; the summary's [`ModelSummary::seconds`] holds the time.
     pub record_time: bool,
+    /// What the fit may hold in memory (`tt --memory`); it chooses the fit's path. The default is the machine's
+    /// available memory when the job is made.
+    pub memory: MemoryBudget,
 }
 
 impl FitJob {
@@ -62,6 +66,7 @@ impl FitJob {
             f16: false,
             cache_dir: None,
             record_time: false,
+            memory: MemoryBudget::default(),
         }
     }
 }

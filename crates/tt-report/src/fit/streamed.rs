@@ -8,7 +8,8 @@ use std::time::Instant;
 use tt_core::fit::{decompose_source, FitOptions, FitStage};
 use tt_core::source::TexelBlocks;
 use tt_core::{ImageFormat, Source};
-use tt_io::budget;
+use tt_io::budget::MemoryBudget;
+use tt_io::fit_plan;
 use tt_io::model_file::{BasisPrecision, ModelHead, ModelMeta, ModelWriter};
 
 use super::{ended, fit_seconds, stage_message, FitJob, ModelSummary, StageSeconds};
@@ -18,8 +19,8 @@ use crate::TOOL_VERSION;
 
 /// Bytes of the basis a streamed fit computes and writes at a time: an eighth of the memory budget, at most
 /// 256 MiB (the tensortextures_basis_into piece).
-fn basis_piece_bytes() -> usize {
-    budget::basis_piece_bytes(&budget::process_budget()) as usize
+fn basis_piece_bytes(budget: &MemoryBudget) -> usize {
+    fit_plan::basis_piece_bytes(budget) as usize
 }
 
 /// A fit whose basis went straight into the model file: what the file holds besides the basis, and the stage
@@ -92,7 +93,7 @@ pub fn fit_to_file(
         let mut w = ModelWriter::create(&job.output, &head, &meta)?;
         let basis_bytes = w.remaining() as u64;
         let mut sink = Sink { writer: &mut w, error: None };
-        let r = tt_core::basis::tensortextures_basis_into(src, &u, &mut sink, basis_piece_bytes());
+        let r = tt_core::basis::tensortextures_basis_into(src, &u, &mut sink, basis_piece_bytes(&job.memory));
         if let Some(e) = sink.error.take() {
             return Err(e.into());
         }
