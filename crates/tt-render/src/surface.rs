@@ -386,19 +386,107 @@ impl Renderer<'_> {
                     last = Some((v_loc, l_loc));
                 }
                 let taps = bilinear_taps(sp.u * opts.tile, sp.v * opts.tile, tw, th);
-                for (ch, value) in px[..tc].iter_mut().enumerate() {
-                    let mut acc = 0.0f64;
-                    for &(c, r, bw) in &taps {
-                        if bw != 0.0 {
-                            let t = (r * tw + c) * tc + ch;
-                            acc += bw * f64::from(texel_value(basis, t, &s.w, &mut s.texel));
-                        }
-                    }
-                    *value = acc as f32;
-                }
+                blend_taps(basis, &taps, (tw, tc), &mut s, &mut px[..tc]);
             }
         });
         Ok(RenderImage { width: opts.width, height: opts.height, channels: oc, data })
+    }
+
+    /// The BTF at a batch of surface points: for each k, the model's value (`channels` values into
+    /// `out[k · channels..]`) at texture coordinate `uv[k]` (in texture repeats, the [module docs](self)' UV
+    /// convention: u along texture +x, v up the image; tiled outside [0, 1)) with local light direction `wi[k]` and
+    /// view direction `wo[k]` (vectors in the texture frame: +x along the image columns, +y up the image, +z the
+    /// normal; normalised here). Each value is exactly what [`Renderer::render_surface`] computes for a pixel with
+    /// those local directions and coordinates: the basis contracted with the pair's weights at the 4 bilinear taps.
+    /// A direction at or below the horizon (z ≤ 0) gives 0. Runs in parallel over chunks of the batch; within a
+    /// chunk, a query with the previous one's directions reuses its weights.
+    ///
+    /// Errors when the slices' lengths disagree, or a coordinate or direction is not finite or is the zero vector
+    /// (naming the argument and the first bad index).
+    pub fn eval_into(
+        &self,
+        uv: &[[f64; 2]],
+        wi: &[[f64; 3]],
+        wo: &[[f64; 3]],
+        interp: Interp,
+        out: &mut [f32],
+    ) -> Result<()> {
+        let fmt = self.model().format;
+        let (tw, th, tc) = (fmt.width, fmt.height, fmt.channels);
+        let n = uv.len();
+        for (arg, len) in [("wi", wi.len()), ("wo", wo.len())] {
+            if len != n {
+                return Err(RenderError::Invalid { arg, detail: format!("{len} directions for {n} uv points") });
+            }
+        }
+        if out.len() != n * tc {
+            return Err(RenderError::Invalid {
+                arg: "out",
+                detail: format!("{} values for {n} points × {tc} channels", out.len()),
+            });
+        }
+        if let Some(k) = uv.iter().position(|p| !p.iter().all(|x| x.is_finite())) {
+            return Err(RenderError::Invalid {
+                arg: "uv",
+                detail: format!("point {k} is {:?} (must be finite)", uv[k]),
+            });
+        }
+        for (arg, dirs) in [("wi", wi), ("wo", wo)] {
+            if let Some(k) =
+                dirs.iter().position(|d| Direction::from_vector(*d).is_none() || d.iter().any(|x| !x.is_finite()))
+            {
+                return Err(RenderError::Invalid {
+                    arg,
+                    detail: format!("direction {k} is {:?} (must be a finite, non-zero vector)", dirs[k]),
+                });
+            }
+        }
+        // Cross-validate (on first use) before the chunks run in parallel.
+        self.resolve(interp);
+        let basis = &self.model().basis;
+        const CHUNK: usize = 256;
+        out.par_chunks_mut(CHUNK * tc.max(1)).enumerate().for_each(|(c, out_chunk)| {
+            let mut s: Scratch = self.scratch();
+            let mut last: Option<([f64; 3], [f64; 3])> = None;
+            for (j, px) in out_chunk.chunks_exact_mut(tc.max(1)).enumerate() {
+                let k = c * CHUNK + j;
+                let (l, v) = (wi[k], wo[k]);
+                px.iter_mut().for_each(|x| *x = 0.0);
+                if l[2].is_nan() || l[2] <= 0.0 || v[2].is_nan() || v[2] <= 0.0 {
+                    continue;
+                }
+                let (Some(ld), Some(vd)) = (Direction::from_vector(l), Direction::from_vector(v)) else {
+                    continue;
+                };
+                if last != Some((v, l)) {
+                    self.weights_into(vd, ld, interp, &mut s);
+                    last = Some((v, l));
+                }
+                let taps = bilinear_taps(uv[k][0], uv[k][1], tw, th);
+                blend_taps(basis, &taps, (tw, tc), &mut s, px);
+            }
+        });
+        Ok(())
+    }
+}
+
+/// The bilinear blend of the basis contracted with `s.w` at `taps`, one value per channel into `px`.
+fn blend_taps(
+    basis: &tt_core::Basis,
+    taps: &[(usize, usize, f64); 4],
+    (tw, tc): (usize, usize),
+    s: &mut Scratch,
+    px: &mut [f32],
+) {
+    for (ch, value) in px.iter_mut().enumerate() {
+        let mut acc = 0.0f64;
+        for &(c, r, bw) in taps {
+            if bw != 0.0 {
+                let t = (r * tw + c) * tc + ch;
+                acc += bw * f64::from(texel_value(basis, t, &s.w, &mut s.texel));
+            }
+        }
+        *value = acc as f32;
     }
 }
 

@@ -35,6 +35,7 @@ pub mod pca;
 pub mod plot;
 pub mod progress;
 pub mod render;
+pub mod summary_json;
 pub mod synth;
 
 pub use error::{ReportError, Result};
