@@ -102,6 +102,14 @@ fn to_py_err(e: &(dyn StdError + 'static)) -> PyErr {
             }
             file = true;
         }
+        // The job errors wrap the file errors transparently (their source is the wrapped error's source).
+        if let Some(r) = c.downcast_ref::<tt_report::ReportError>() {
+            use tt_report::ReportError as R;
+            file |= matches!(
+                r,
+                R::Dataset(_) | R::ModelFile(_) | R::Write(_) | R::Cache(_) | R::Btf(_) | R::CreateDir { .. }
+            );
+        }
         file |= c.is::<tt_io::model_file::ModelFileError>()
             || c.is::<tt_io::dataset::DatasetError>()
             || c.is::<tt_io::write::WriteError>()

@@ -31,6 +31,7 @@
 //! local horizon (only at a silhouette, by rounding) is clamped by the hemisphere lookup. Background pixels have
 //! alpha 0 and colour 0.
 
+use std::collections::HashMap;
 use std::f64::consts::PI;
 use std::str::FromStr;
 
@@ -444,15 +445,62 @@ impl Renderer<'_> {
         // Cross-validate (on first use) before the chunks run in parallel.
         self.resolve(interp);
         let basis = &self.model().basis;
+        let tc1 = tc.max(1);
+        let above = |k: usize| wi[k][2] > 0.0 && wo[k][2] > 0.0;
+        // Pairs of directions shared by enough queries (a directional light seen by an orthographic camera on a
+        // plane) that contracting every texel once is cheaper than 4 taps per query: the texture of that pair is
+        // contracted with the same per-texel dot product, then sampled, so the values are the same bit for bit.
+        let key = |k: usize| {
+            let b = |x: f64| (x + 0.0).to_bits();
+            let (l, v) = (wi[k], wo[k]);
+            [b(l[0]), b(l[1]), b(l[2]), b(v[0]), b(v[1]), b(v[2])]
+        };
+        let mut counts: HashMap<[u64; 6], usize> = HashMap::new();
+        for k in (0..n).filter(|&k| above(k)) {
+            *counts.entry(key(k)).or_insert(0) += 1;
+        }
+        let mut planes: HashMap<[u64; 6], Vec<f32>> = HashMap::new();
+        for k in 0..n {
+            if !above(k) || planes.contains_key(&key(k)) || counts[&key(k)] * 4 * tc1 < basis.texels() {
+                continue;
+            }
+            let (Some(ld), Some(vd)) = (Direction::from_vector(wi[k]), Direction::from_vector(wo[k])) else {
+                continue;
+            };
+            let mut s = self.scratch();
+            self.weights_into(vd, ld, interp, &mut s);
+            let mut plane = vec![0.0f32; basis.texels()];
+            const TEXELS: usize = 4096;
+            plane.par_chunks_mut(TEXELS).enumerate().for_each(|(c, p)| {
+                let mut scratch = vec![0.0f32; basis.per_texel()];
+                for (j, x) in p.iter_mut().enumerate() {
+                    *x = texel_value(basis, c * TEXELS + j, &s.w, &mut scratch);
+                }
+            });
+            planes.insert(key(k), plane);
+        }
         const CHUNK: usize = 256;
-        out.par_chunks_mut(CHUNK * tc.max(1)).enumerate().for_each(|(c, out_chunk)| {
+        out.par_chunks_mut(CHUNK * tc1).enumerate().for_each(|(c, out_chunk)| {
             let mut s: Scratch = self.scratch();
             let mut last: Option<([f64; 3], [f64; 3])> = None;
-            for (j, px) in out_chunk.chunks_exact_mut(tc.max(1)).enumerate() {
+            for (j, px) in out_chunk.chunks_exact_mut(tc1).enumerate() {
                 let k = c * CHUNK + j;
                 let (l, v) = (wi[k], wo[k]);
                 px.iter_mut().for_each(|x| *x = 0.0);
-                if l[2].is_nan() || l[2] <= 0.0 || v[2].is_nan() || v[2] <= 0.0 {
+                if !above(k) {
+                    continue;
+                }
+                if let Some(plane) = (!planes.is_empty()).then(|| planes.get(&key(k))).flatten() {
+                    let taps = bilinear_taps(uv[k][0], uv[k][1], tw, th);
+                    for (ch, value) in px.iter_mut().enumerate() {
+                        let mut acc = 0.0f64;
+                        for &(c, r, bw) in &taps {
+                            if bw != 0.0 {
+                                acc += bw * f64::from(plane[(r * tw + c) * tc + ch]);
+                            }
+                        }
+                        *value = acc as f32;
+                    }
                     continue;
                 }
                 let (Some(ld), Some(vd)) = (Direction::from_vector(l), Direction::from_vector(v)) else {
