@@ -8,8 +8,8 @@ use tt_render::Interp;
 use tt_report::demo::DemoSummary;
 use tt_report::eval::EvalSummary;
 use tt_report::fit::{ModelInfo, ModelSummary};
-pub use tt_report::summary_json::{eval_json, model_json};
 use tt_report::json::Json;
+pub use tt_report::summary_json::{eval_json, model_json};
 use tt_report::{ILLUM, VIEW};
 use tt_synth::WriteSummary;
 

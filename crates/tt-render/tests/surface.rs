@@ -204,3 +204,52 @@ fn bad_surface_options_are_errors() {
     assert_eq!("Sphere".parse::<Surface>().unwrap(), Surface::Sphere);
     assert!("torus".parse::<Surface>().is_err());
 }
+
+/// `Renderer::eval_into` against the planar render bilinearly sampled (the same reference as the surfaces above),
+/// for queries with their own directions (the per-query path) and for many queries sharing one pair (the path that
+/// contracts the pair's texture once), which must agree bit for bit; below the horizon it is 0, bad input an error.
+#[test]
+fn eval_into_is_the_planar_render_bilinearly_sampled() {
+    let (m, _) = model(7, 5, 2);
+    let r = Renderer::new(&m, Interp::Barycentric).unwrap();
+    let f = m.format;
+    let (l, v) = (deg(35.0, 80.0), deg(20.0, 250.0));
+    let plane = r.render_plane(v, l).unwrap();
+    let n = 400;
+    let uv: Vec<[f64; 2]> =
+        (0..n).map(|k| [(k as f64 * 0.137).sin() * 3.0, (k as f64 * 0.071).cos() * 2.0 + 0.3]).collect();
+    let wi = vec![l.to_unit(); n];
+    let wo = vec![v.to_unit(); n];
+    let mut shared = vec![0.0f32; n * f.channels];
+    r.eval_into(&uv, &wi, &wo, Interp::Barycentric, &mut shared).unwrap();
+    for (k, p) in uv.iter().enumerate() {
+        for ch in 0..f.channels {
+            let want = bilinear(&plane, f.width, f.height, f.channels, p[0], p[1], ch);
+            let got = f64::from(shared[k * f.channels + ch]);
+            assert!((got - want).abs() <= 1e-4 * want.abs().max(1.0), "query {k} ch {ch}: {got} vs {want}");
+        }
+    }
+    // One query at a time takes the per-query path: the same values.
+    for k in [0, 17, 399] {
+        let mut one = vec![0.0f32; f.channels];
+        r.eval_into(&uv[k..k + 1], &wi[k..k + 1], &wo[k..k + 1], Interp::Barycentric, &mut one).unwrap();
+        assert_eq!(one[..], shared[k * f.channels..(k + 1) * f.channels]);
+    }
+    // Scaled directions are normalised; a light or view below the horizon gives 0.
+    let mut two = vec![1.0f32; 2 * f.channels];
+    let below = [l.to_unit()[0], l.to_unit()[1], -0.1];
+    r.eval_into(&uv[..2], &[below, l.to_unit()], &[v.to_unit(), [0.3, 0.0, 0.0]], Interp::Barycentric, &mut two)
+        .unwrap();
+    assert!(two.iter().all(|&x| x == 0.0), "{two:?}");
+    let bad = |uv: &[[f64; 2]], wi: &[[f64; 3]], arg: &str| {
+        let mut out = vec![0.0f32; uv.len() * f.channels];
+        match r.eval_into(uv, wi, &wo[..uv.len()], Interp::Barycentric, &mut out) {
+            Err(RenderError::Invalid { arg: a, .. }) => assert_eq!(a, arg),
+            other => panic!("{arg}: {other:?}"),
+        }
+    };
+    bad(&uv[..2], &wi[..1], "wi");
+    bad(&[[f64::NAN, 0.0]], &wi[..1], "uv");
+    bad(&uv[..1], &[[f64::NAN, 0.0, 1.0]], "wi");
+    bad(&uv[..1], &[[0.0; 3]], "wi");
+}

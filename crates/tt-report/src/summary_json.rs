@@ -89,4 +89,3 @@ pub fn eval_json(s: &EvalSummary) -> Json {
         ("images", Json::Arr(images)),
     ])
 }
-
