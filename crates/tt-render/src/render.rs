@@ -6,6 +6,7 @@ use std::borrow::Cow;
 use std::sync::{Arc, OnceLock};
 
 use nalgebra::DMatrix;
+use rayon::prelude::*;
 use tt_core::contract::contract_weights;
 use tt_core::mode::{ILLUM, VIEW};
 
@@ -430,6 +431,52 @@ impl<'a> Renderer<'a> {
             (release.0)(t0, t1);
         }
         Ok(())
+    }
+
+    /// For a two-mode model and an interpolant that resolves separable: the basis contracted with the view's
+    /// representation vector v once, `P[t] = T[t] ×_view v` (`texels × R_illum` values), and the light interpolant;
+    /// `None` otherwise. A query at light l then costs R_illum per texel: `T[t] ×₂ lᵀ ×₃ vᵀ = P[t] · l`.
+    pub(crate) fn contract_view(&self, view: Direction, interp: Interp) -> Option<(Vec<f32>, Interp)> {
+        let (&Layout::Pair { illum, view: vi }, Resolved::Separable { view: iv, light: il }) =
+            (&self.layout, self.resolve(interp))
+        else {
+            return None;
+        };
+        let v = self.view_hemi.representation(self.view_mode(), &self.view_hemi.weights(view, iv));
+        let (ri, rv) = (self.illum_mode.rank(), self.view_mode.rank());
+        let basis = &self.model.basis;
+        let per = basis.per_texel();
+        let light_first = illum < vi;
+        let mut p = vec![0.0f32; basis.texels() * ri];
+        const TEXELS: usize = 1024;
+        p.par_chunks_mut(TEXELS * ri.max(1)).enumerate().for_each(|(c, out)| {
+            let mut row = vec![0.0f32; per];
+            for (j, o) in out.chunks_exact_mut(ri.max(1)).enumerate() {
+                let t = c * TEXELS + j;
+                match basis.values() {
+                    BasisValues::F32(s) => row.copy_from_slice(&s.as_ref().as_ref()[t * per..(t + 1) * per]),
+                    BasisValues::F16(s) => {
+                        for (x, h) in row.iter_mut().zip(&s.as_ref().as_ref()[t * per..(t + 1) * per]) {
+                            *x = h.to_f32();
+                        }
+                    }
+                }
+                for (a, x) in o.iter_mut().enumerate() {
+                    *x = if light_first {
+                        tt_core::contract::dot_f32(&row[a * rv..(a + 1) * rv], &v)
+                    } else {
+                        (0..rv).map(|b| row[b * ri + a] * v[b]).sum()
+                    };
+                }
+            }
+        });
+        Some((p, il))
+    }
+
+    /// The light's representation vector l (the blend of Û_illum's rows) into `s.l`, reusing the light hint.
+    pub(crate) fn light_vector_into(&self, light: Direction, interp: Interp, s: &mut Scratch) {
+        let wl = self.light_hemi.weights_with_hint(light, interp, &mut s.light_hint);
+        representation_into(self.illum_mode(), &wl, &mut s.l);
     }
 
     /// Per-row scratch state for many lookups in a row (curved surfaces): hints plus representation buffers.

@@ -397,10 +397,11 @@ impl Renderer<'_> {
     /// `out[k · channels..]`) at texture coordinate `uv[k]` (in texture repeats, the [module docs](self)' UV
     /// convention: u along texture +x, v up the image; tiled outside [0, 1)) with local light direction `wi[k]` and
     /// view direction `wo[k]` (vectors in the texture frame: +x along the image columns, +y up the image, +z the
-    /// normal; normalised here). Each value is exactly what [`Renderer::render_surface`] computes for a pixel with
-    /// those local directions and coordinates: the basis contracted with the pair's weights at the 4 bilinear taps.
-    /// A direction at or below the horizon (z ≤ 0) gives 0. Runs in parallel over chunks of the batch; within a
-    /// chunk, a query with the previous one's directions reuses its weights.
+    /// normal; normalised here). Each value is what [`Renderer::render_surface`] computes for a pixel with those
+    /// local directions and coordinates: the basis contracted with the pair's weights at the 4 bilinear taps (bit for
+    /// bit, except for queries sharing one view among many lights under a separable interpolant, which contract the
+    /// view first and agree to float rounding). A direction at or below the horizon (z ≤ 0) gives 0. Runs in
+    /// parallel over chunks of the batch; a (light, view) pair or a view shared by many queries is contracted once.
     ///
     /// Errors when the slices' lengths disagree, or a coordinate or direction is not finite or is the zero vector
     /// (naming the argument and the first bad index).
@@ -479,6 +480,28 @@ impl Renderer<'_> {
             });
             planes.insert(key(k), plane);
         }
+        // Views shared by enough of the other queries (BSDF sampling under a fixed camera: one view, lights
+        // everywhere): with a separable interpolant the basis is contracted with the view once, and each query then
+        // blends R_illum values per tap (to float rounding the same values: the sums run in another order).
+        let vkey = |k: usize| {
+            let b = |x: f64| (x + 0.0).to_bits();
+            [b(wo[k][0]), b(wo[k][1]), b(wo[k][2])]
+        };
+        let mut vcounts: HashMap<[u64; 3], usize> = HashMap::new();
+        for k in (0..n).filter(|&k| above(k) && !planes.contains_key(&key(k))) {
+            *vcounts.entry(vkey(k)).or_insert(0) += 1;
+        }
+        let mut views: HashMap<[u64; 3], (Vec<f32>, Interp)> = HashMap::new();
+        for k in vcounts.iter().filter(|(_, &c)| c * 4 * tc1 >= basis.texels()).map(|(k, _)| *k) {
+            let first = (0..n).find(|&j| above(j) && !planes.contains_key(&key(j)) && vkey(j) == k);
+            let Some(vd) = first.and_then(|j| Direction::from_vector(wo[j])) else {
+                continue;
+            };
+            if let Some(c) = self.contract_view(vd, interp) {
+                views.insert(k, c);
+            }
+        }
+        let ri = self.illum_mode().rank();
         const CHUNK: usize = 256;
         out.par_chunks_mut(CHUNK * tc1).enumerate().for_each(|(c, out_chunk)| {
             let mut s: Scratch = self.scratch();
@@ -506,6 +529,22 @@ impl Renderer<'_> {
                 let (Some(ld), Some(vd)) = (Direction::from_vector(l), Direction::from_vector(v)) else {
                     continue;
                 };
+                if let Some((p, il)) = (!views.is_empty()).then(|| views.get(&vkey(k))).flatten() {
+                    self.light_vector_into(ld, *il, &mut s);
+                    let taps = bilinear_taps(uv[k][0], uv[k][1], tw, th);
+                    for (ch, value) in px.iter_mut().enumerate() {
+                        let mut acc = 0.0f64;
+                        for &(c, r, bw) in &taps {
+                            if bw != 0.0 {
+                                let t = (r * tw + c) * tc + ch;
+                                acc += bw * f64::from(tt_core::contract::dot_f32(&p[t * ri..(t + 1) * ri], &s.l));
+                            }
+                        }
+                        *value = acc as f32;
+                    }
+                    last = None;
+                    continue;
+                }
                 if last != Some((v, l)) {
                     self.weights_into(vd, ld, interp, &mut s);
                     last = Some((v, l));

@@ -235,6 +235,18 @@ fn eval_into_is_the_planar_render_bilinearly_sampled() {
         r.eval_into(&uv[k..k + 1], &wi[k..k + 1], &wo[k..k + 1], Interp::Barycentric, &mut one).unwrap();
         assert_eq!(one[..], shared[k * f.channels..(k + 1) * f.channels]);
     }
+    // One view, a light per query (BSDF sampling under a fixed camera): the view-contracted path, against the
+    // per-query path to float rounding.
+    let lights: Vec<[f64; 3]> = (0..n).map(|k| deg(5.0 + (k % 70) as f64, 7.3 * k as f64).to_unit()).collect();
+    let mut batch = vec![0.0f32; n * f.channels];
+    r.eval_into(&uv, &lights, &wo, Interp::Barycentric, &mut batch).unwrap();
+    for k in (0..n).step_by(13) {
+        let mut one = vec![0.0f32; f.channels];
+        r.eval_into(&uv[k..k + 1], &lights[k..k + 1], &wo[k..k + 1], Interp::Barycentric, &mut one).unwrap();
+        for (a, b) in one.iter().zip(&batch[k * f.channels..]) {
+            assert!((a - b).abs() <= 1e-5 * a.abs().max(1.0), "query {k}: {a} vs {b}");
+        }
+    }
     // Scaled directions are normalised; a light or view below the horizon gives 0.
     let mut two = vec![1.0f32; 2 * f.channels];
     let below = [l.to_unit()[0], l.to_unit()[1], -0.1];
