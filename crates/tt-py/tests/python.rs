@@ -129,7 +129,9 @@ fn fixtures(dir: &Path) {
         render("m.safetensors", file, view, light, surface, size, interp);
     }
     let flip = |(t, p): (f64, f64)| (t, -p);
-    render("h.safetensors", "mitsuba_ref.exr", flip(MITSUBA_VIEW), flip(MITSUBA_LIGHT), None, (0, 0), Interp::Auto);
+    let (v, l) = (flip(MITSUBA_VIEW), flip(MITSUBA_LIGHT));
+    render("h.safetensors", "mitsuba_ref_barycentric.exr", v, l, None, (0, 0), Interp::Barycentric);
+    render("h.safetensors", "mitsuba_ref_auto.exr", v, l, None, (0, 0), Interp::Auto);
 }
 
 /// A libLLVM for Dr.Jit's LLVM backend (Debian's libllvm19 first) when DRJIT_LIBLLVM_PATH is not set.

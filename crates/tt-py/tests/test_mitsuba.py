@@ -14,7 +14,7 @@ mi = pytest.importorskip("mitsuba")
 SCENE = textwrap.dedent(
     """
     import sys, numpy as np, mitsuba as mi
-    variant, fixtures, res, spp = sys.argv[1], sys.argv[2], int(sys.argv[3]), int(sys.argv[4])
+    variant, fixtures, res, spp, interp = sys.argv[1], sys.argv[2], int(sys.argv[3]), int(sys.argv[4]), sys.argv[5]
     mi.set_variant(variant)
     import tensortextures.mitsuba
 
@@ -32,12 +32,14 @@ SCENE = textwrap.dedent(
     bsdf = mi.load_dict({
         "type": "scene", "integrator": {"type": "direct"}, "sensor": sensor,
         "light": {"type": "directional", "direction": [-x for x in light], "irradiance": {"type": "rgb", "value": 1.0}},
-        "rect": {"type": "rectangle", "bsdf": {"type": "tensortexture", "filename": fixtures + "/h.safetensors"}},
+        "rect": {"type": "rectangle", "bsdf": {"type": "tensortexture", "filename": fixtures + "/h.safetensors",
+                                                  **({"interp": interp} if interp != "default" else {})}},
     })
     emitter = mi.load_dict({
         "type": "scene", "integrator": {"type": "direct"}, "sensor": sensor,
         "rect": {"type": "rectangle", "bsdf": {"type": "diffuse", "reflectance": {"type": "rgb", "value": 0.0}},
-                 "emitter": {"type": "area", "radiance": {"type": "bitmap", "filename": fixtures + "/mitsuba_ref.exr"}}},
+                 "emitter": {"type": "area", "radiance": {"type": "bitmap", "filename": fixtures + "/mitsuba_ref_"
+                                                              + ("barycentric" if interp == "default" else interp) + ".exr"}}},
     })
     a, b = np.array(mi.render(bsdf)), np.array(mi.render(emitter))
     mse = float(np.mean((a - b) ** 2))
@@ -46,10 +48,10 @@ SCENE = textwrap.dedent(
 )
 
 
-def run_scene(fixtures, variant, res, spp):
+def run_scene(fixtures, variant, res, spp, interp):
     # A process per variant: a Mitsuba variant and its registered plugins are process-wide.
     p = subprocess.run(
-        [sys.executable, "-c", SCENE, variant, str(fixtures), str(res), str(spp)], capture_output=True, text=True
+        [sys.executable, "-c", SCENE, variant, str(fixtures), str(res), str(spp), interp], capture_output=True, text=True
     )
     line = [l[l.index("RESULT"):] for l in p.stdout.splitlines() if "RESULT" in l]  # Mitsuba logs on stdout too
     if p.returncode != 0 or not line:
@@ -58,11 +60,14 @@ def run_scene(fixtures, variant, res, spp):
     return (psnr, mean_a, mean_b), ""
 
 
-@pytest.mark.parametrize("variant,res,spp", [("scalar_rgb", 24, 2), ("llvm_ad_rgb", 64, 16)])
-def test_bsdf_matches_an_emitter_of_tt_render(fixtures, variant, res, spp):
+@pytest.mark.parametrize(
+    "variant,res,spp,interp",
+    [("scalar_rgb", 24, 2, "default"), ("llvm_ad_rgb", 64, 16, "default"), ("llvm_ad_rgb", 32, 4, "auto")],
+)
+def test_bsdf_matches_an_emitter_of_tt_render(fixtures, variant, res, spp, interp):
     if variant not in mi.variants():
         pytest.skip(f"Mitsuba has no {variant}")
-    got, err = run_scene(fixtures, variant, res, spp)
+    got, err = run_scene(fixtures, variant, res, spp, interp)
     if got is None and variant.startswith("llvm") and "LLVM" in err:
         pytest.skip(f"Dr.Jit's LLVM backend is not available (install libllvm, set DRJIT_LIBLLVM_PATH): {err[-300:]}")
     assert got is not None, err

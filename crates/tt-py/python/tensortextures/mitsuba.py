@@ -8,8 +8,9 @@
     import tensortextures.mitsuba
     bsdf = {"type": "tensortexture", "filename": "coins.safetensors", "tile": 2.0}
 
-Properties: ``filename`` (the model), ``tile`` (float, default 1: uv × tile) and ``interp`` (optional, as
-``tt render --interp``).
+Properties: ``filename`` (the model), ``tile`` (float, default 1: uv × tile) and ``interp`` (as ``tt render
+--interp``; default ``barycentric``, the paper's blend: ``auto``, ``tt render``'s default, often resolves to the joint
+``halfvector`` interpolant, whose weights cost about 10× more per ray when every ray has its own light direction).
 
 Its value is the measured BTF: lit by a ``directional`` emitter of irradiance E, a point seen along ω_o has radiance
 E · BTF(uv, ω_i, ω_o) -- the measurement already holds the cosine, so ``eval`` returns the BTF value with no extra
@@ -64,11 +65,9 @@ def _make_class(mi, dr):
             self.tile = float(_prop(props, "tile", 1.0))
             if not (np.isfinite(self.tile) and self.tile > 0):
                 raise ValueError(f"tensortexture: `tile` must be a positive number, got {self.tile}")
-            interp = _prop(props, "interp", None)
-            self.interp = None if interp in (None, "") else str(interp)
-            if self.interp is not None:
-                # Checked now, so a bad name fails at load time with the CLI's message.
-                self.model.eval(np.zeros((0, 2)), np.zeros((0, 3)), np.zeros((0, 3)), interp=self.interp)
+            self.interp = str(_prop(props, "interp", "barycentric"))
+            # Checked now, so a bad name fails at load time with the CLI's message.
+            self.model.eval(np.zeros((0, 2)), np.zeros((0, 3)), np.zeros((0, 3)), interp=self.interp)
             if self.model.channels not in (1, 3):
                 raise ValueError(f"tensortexture: {self.filename}: {self.model.channels} channels (expected 1 or 3)")
             flags = mi.BSDFFlags.DiffuseReflection | mi.BSDFFlags.FrontSide | mi.BSDFFlags.SpatiallyVarying
