@@ -84,8 +84,8 @@ def mitsuba_figures(path):
     for label, symbolic, bsdf in [
         ("diffuse (Mitsuba's own, symbolic calls)", True, {"type": "diffuse"}),
         ("diffuse (evaluated calls, as the tensortexture scenes run)", False, {"type": "diffuse"}),
-        ("tensortexture auto", False, {"type": "tensortexture", "filename": path}),
-        ("tensortexture barycentric", False, {"type": "tensortexture", "filename": path, "interp": "barycentric"}),
+        ("tensortexture auto", False, {"type": "tensortexture", "filename": path, "interp": "auto"}),
+        ("tensortexture barycentric (the default)", False, {"type": "tensortexture", "filename": path}),
     ]:
         dr.set_flag(dr.JitFlag.SymbolicCalls, symbolic)
         dr.set_flag(dr.JitFlag.SymbolicLoops, symbolic)
