@@ -326,6 +326,7 @@ impl Model {
     /// orthographic camera (alpha last), as H × W × C float32 values in the model's stored encoding (what `tt
     /// render -o OUT.exr` writes).
     #[pyo3(signature = (view, light, interp=None, surface=None, size=None, tile=1.0))]
+    #[allow(clippy::too_many_arguments)] // the Python keyword arguments of `tt render`
     fn render<'py>(
         &self,
         py: Python<'py>,
