@@ -8,8 +8,8 @@
 //! (`tensortextures.mitsuba`). Errors are Python exceptions carrying the CLI's messages: `OSError` (or
 //! `FileNotFoundError`) when a file is missing, unreadable or corrupt, `ValueError` for bad arguments.
 //!
-//! The library is an extension module: its example is Python, run by `tests/test_model.py`
-//! (docs/python.md has more):
+//! The library is an extension module, so its example is Python (`tests/test_model.py` runs the same calls;
+//! docs/python.md has more):
 //!
 //! ```python
 //! import numpy as np, tensortextures as tt
