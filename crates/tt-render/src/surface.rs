@@ -31,6 +31,7 @@
 //! local horizon (only at a silhouette, by rounding) is clamped by the hemisphere lookup. Background pixels have
 //! alpha 0 and colour 0.
 
+use std::collections::HashMap;
 use std::f64::consts::PI;
 use std::str::FromStr;
 
@@ -386,19 +387,193 @@ impl Renderer<'_> {
                     last = Some((v_loc, l_loc));
                 }
                 let taps = bilinear_taps(sp.u * opts.tile, sp.v * opts.tile, tw, th);
-                for (ch, value) in px[..tc].iter_mut().enumerate() {
-                    let mut acc = 0.0f64;
-                    for &(c, r, bw) in &taps {
-                        if bw != 0.0 {
-                            let t = (r * tw + c) * tc + ch;
-                            acc += bw * f64::from(texel_value(basis, t, &s.w, &mut s.texel));
-                        }
-                    }
-                    *value = acc as f32;
-                }
+                blend_taps(basis, &taps, (tw, tc), &mut s, &mut px[..tc]);
             }
         });
         Ok(RenderImage { width: opts.width, height: opts.height, channels: oc, data })
+    }
+
+    /// The BTF at a batch of surface points: for each k, the model's value (`channels` values into
+    /// `out[k · channels..]`) at texture coordinate `uv[k]` (in texture repeats, the [module docs](self)' UV
+    /// convention: u along texture +x, v up the image; tiled outside [0, 1)) with local light direction `wi[k]` and
+    /// view direction `wo[k]` (vectors in the texture frame: +x along the image columns, +y up the image, +z the
+    /// normal; normalised here). Each value is what [`Renderer::render_surface`] computes for a pixel with those
+    /// local directions and coordinates: the basis contracted with the pair's weights at the 4 bilinear taps (bit for
+    /// bit, except for queries sharing one view among many lights under a separable interpolant, which contract the
+    /// view first and agree to float rounding). A direction at or below the horizon (z ≤ 0) gives 0. Runs in
+    /// parallel over chunks of the batch; a (light, view) pair or a view shared by many queries is contracted once.
+    ///
+    /// Errors when the slices' lengths disagree, or a coordinate or direction is not finite or is the zero vector
+    /// (naming the argument and the first bad index).
+    pub fn eval_into(
+        &self,
+        uv: &[[f64; 2]],
+        wi: &[[f64; 3]],
+        wo: &[[f64; 3]],
+        interp: Interp,
+        out: &mut [f32],
+    ) -> Result<()> {
+        let fmt = self.model().format;
+        let (tw, th, tc) = (fmt.width, fmt.height, fmt.channels);
+        let n = uv.len();
+        for (arg, len) in [("wi", wi.len()), ("wo", wo.len())] {
+            if len != n {
+                return Err(RenderError::Invalid { arg, detail: format!("{len} directions for {n} uv points") });
+            }
+        }
+        if out.len() != n * tc {
+            return Err(RenderError::Invalid {
+                arg: "out",
+                detail: format!("{} values for {n} points × {tc} channels", out.len()),
+            });
+        }
+        if let Some(k) = uv.iter().position(|p| !p.iter().all(|x| x.is_finite())) {
+            return Err(RenderError::Invalid {
+                arg: "uv",
+                detail: format!("point {k} is {:?} (must be finite)", uv[k]),
+            });
+        }
+        for (arg, dirs) in [("wi", wi), ("wo", wo)] {
+            if let Some(k) =
+                dirs.iter().position(|d| Direction::from_vector(*d).is_none() || d.iter().any(|x| !x.is_finite()))
+            {
+                return Err(RenderError::Invalid {
+                    arg,
+                    detail: format!("direction {k} is {:?} (must be a finite, non-zero vector)", dirs[k]),
+                });
+            }
+        }
+        // Cross-validate (on first use) before the chunks run in parallel.
+        self.resolve(interp);
+        let basis = &self.model().basis;
+        let tc1 = tc.max(1);
+        let above = |k: usize| wi[k][2] > 0.0 && wo[k][2] > 0.0;
+        // Pairs of directions shared by enough queries (a directional light seen by an orthographic camera on a
+        // plane) that contracting every texel once is cheaper than 4 taps per query: the texture of that pair is
+        // contracted with the same per-texel dot product, then sampled, so the values are the same bit for bit.
+        let key = |k: usize| {
+            let b = |x: f64| (x + 0.0).to_bits();
+            let (l, v) = (wi[k], wo[k]);
+            [b(l[0]), b(l[1]), b(l[2]), b(v[0]), b(v[1]), b(v[2])]
+        };
+        let mut counts: HashMap<[u64; 6], usize> = HashMap::new();
+        for k in (0..n).filter(|&k| above(k)) {
+            *counts.entry(key(k)).or_insert(0) += 1;
+        }
+        let mut planes: HashMap<[u64; 6], Vec<f32>> = HashMap::new();
+        for k in 0..n {
+            if !above(k) || planes.contains_key(&key(k)) || counts[&key(k)] * 4 * tc1 < basis.texels() {
+                continue;
+            }
+            let (Some(ld), Some(vd)) = (Direction::from_vector(wi[k]), Direction::from_vector(wo[k])) else {
+                continue;
+            };
+            let mut s = self.scratch();
+            self.weights_into(vd, ld, interp, &mut s);
+            let mut plane = vec![0.0f32; basis.texels()];
+            const TEXELS: usize = 4096;
+            plane.par_chunks_mut(TEXELS).enumerate().for_each(|(c, p)| {
+                let mut scratch = vec![0.0f32; basis.per_texel()];
+                for (j, x) in p.iter_mut().enumerate() {
+                    *x = texel_value(basis, c * TEXELS + j, &s.w, &mut scratch);
+                }
+            });
+            planes.insert(key(k), plane);
+        }
+        // Views shared by enough of the other queries (BSDF sampling under a fixed camera: one view, lights
+        // everywhere): with a separable interpolant the basis is contracted with the view once, and each query then
+        // blends R_illum values per tap (to float rounding the same values: the sums run in another order).
+        let vkey = |k: usize| {
+            let b = |x: f64| (x + 0.0).to_bits();
+            [b(wo[k][0]), b(wo[k][1]), b(wo[k][2])]
+        };
+        let mut vcounts: HashMap<[u64; 3], usize> = HashMap::new();
+        for k in (0..n).filter(|&k| above(k) && !planes.contains_key(&key(k))) {
+            *vcounts.entry(vkey(k)).or_insert(0) += 1;
+        }
+        let mut views: HashMap<[u64; 3], (Vec<f32>, Interp)> = HashMap::new();
+        for k in vcounts.iter().filter(|(_, &c)| c * 4 * tc1 >= basis.texels()).map(|(k, _)| *k) {
+            let first = (0..n).find(|&j| above(j) && !planes.contains_key(&key(j)) && vkey(j) == k);
+            let Some(vd) = first.and_then(|j| Direction::from_vector(wo[j])) else {
+                continue;
+            };
+            if let Some(c) = self.contract_view(vd, interp) {
+                views.insert(k, c);
+            }
+        }
+        let ri = self.illum_mode().rank();
+        const CHUNK: usize = 256;
+        out.par_chunks_mut(CHUNK * tc1).enumerate().for_each(|(c, out_chunk)| {
+            let mut s: Scratch = self.scratch();
+            let mut last: Option<([f64; 3], [f64; 3])> = None;
+            for (j, px) in out_chunk.chunks_exact_mut(tc1).enumerate() {
+                let k = c * CHUNK + j;
+                let (l, v) = (wi[k], wo[k]);
+                px.iter_mut().for_each(|x| *x = 0.0);
+                if !above(k) {
+                    continue;
+                }
+                if let Some(plane) = (!planes.is_empty()).then(|| planes.get(&key(k))).flatten() {
+                    let taps = bilinear_taps(uv[k][0], uv[k][1], tw, th);
+                    for (ch, value) in px.iter_mut().enumerate() {
+                        let mut acc = 0.0f64;
+                        for &(c, r, bw) in &taps {
+                            if bw != 0.0 {
+                                acc += bw * f64::from(plane[(r * tw + c) * tc + ch]);
+                            }
+                        }
+                        *value = acc as f32;
+                    }
+                    continue;
+                }
+                let (Some(ld), Some(vd)) = (Direction::from_vector(l), Direction::from_vector(v)) else {
+                    continue;
+                };
+                if let Some((p, il)) = (!views.is_empty()).then(|| views.get(&vkey(k))).flatten() {
+                    self.light_vector_into(ld, *il, &mut s);
+                    let taps = bilinear_taps(uv[k][0], uv[k][1], tw, th);
+                    for (ch, value) in px.iter_mut().enumerate() {
+                        let mut acc = 0.0f64;
+                        for &(c, r, bw) in &taps {
+                            if bw != 0.0 {
+                                let t = (r * tw + c) * tc + ch;
+                                acc += bw * f64::from(tt_core::contract::dot_f32(&p[t * ri..(t + 1) * ri], &s.l));
+                            }
+                        }
+                        *value = acc as f32;
+                    }
+                    last = None;
+                    continue;
+                }
+                if last != Some((v, l)) {
+                    self.weights_into(vd, ld, interp, &mut s);
+                    last = Some((v, l));
+                }
+                let taps = bilinear_taps(uv[k][0], uv[k][1], tw, th);
+                blend_taps(basis, &taps, (tw, tc), &mut s, px);
+            }
+        });
+        Ok(())
+    }
+}
+
+/// The bilinear blend of the basis contracted with `s.w` at `taps`, one value per channel into `px`.
+fn blend_taps(
+    basis: &tt_core::Basis,
+    taps: &[(usize, usize, f64); 4],
+    (tw, tc): (usize, usize),
+    s: &mut Scratch,
+    px: &mut [f32],
+) {
+    for (ch, value) in px.iter_mut().enumerate() {
+        let mut acc = 0.0f64;
+        for &(c, r, bw) in taps {
+            if bw != 0.0 {
+                let t = (r * tw + c) * tc + ch;
+                acc += bw * f64::from(texel_value(basis, t, &s.w, &mut s.texel));
+            }
+        }
+        *value = acc as f32;
     }
 }
 

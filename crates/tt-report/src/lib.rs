@@ -38,6 +38,7 @@ pub mod plot;
 pub mod progress;
 pub mod render;
 pub mod stored;
+pub mod summary_json;
 pub mod synth;
 
 pub use error::{ReportError, Result};
