@@ -15,22 +15,25 @@ fn small_dfmf() -> Vec<u8> {
 
 #[test]
 fn a_nonlinear_colour_model_is_decoded_and_says_why() {
-    // Colour model 11 (log Y, U/Y, V/Y) is not linear in the factors: the fit decodes every pass and says so, and
-    // at full rank still reproduces the file's samples.
+    // Colour model 11 (log Y, U/Y, V/Y) is not linear in the factors: the fit decodes, once into memory when the
+    // data fits the budget, else in every pass, says which and why, and at full rank still reproduces the samples.
     let dir = tempfile::tempdir().unwrap();
     let f = dir.path().join("cm11.btf");
     let mut sp = random_dfmf_spec([4, 5, 6, 5, 3], 3, 1.0, 0.25);
     sp.colour_model = 11;
     std::fs::write(&f, write_dfmf(&sp)).unwrap();
-    let m = dir.path().join("m.safetensors");
-    let o = tt(&["fit", f.to_str().unwrap(), "-o", m.to_str().unwrap()]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let out = String::from_utf8_lossy(&o.stdout);
-    assert!(out.contains("decoded block by block") && out.contains("colour model 11 is not linear"), "{out}");
-    let o = tt(&["eval", m.to_str().unwrap(), f.to_str().unwrap(), "--json"]);
-    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
-    let rms = v["rms"].as_f64().unwrap();
-    assert!(rms < 1e-5, "full-rank eval RMS {rms}");
+    let fs = f.to_str().unwrap();
+    for (memory, path) in [("1G", "decoded once into memory"), ("4K", "decoded block by block in every pass")] {
+        let m = dir.path().join(format!("m{memory}.safetensors"));
+        let o = tt(&["--memory", memory, "fit", fs, "-o", m.to_str().unwrap()]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let out = String::from_utf8_lossy(&o.stdout);
+        assert!(out.contains(path) && out.contains("colour model 11 is not linear"), "{memory}: {out}");
+        let o = tt(&["eval", m.to_str().unwrap(), fs, "--json"]);
+        let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        let rms = v["rms"].as_f64().unwrap();
+        assert!(rms < 1e-5, "{memory}: full-rank eval RMS {rms}");
+    }
 }
 
 #[test]

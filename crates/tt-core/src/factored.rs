@@ -18,7 +18,8 @@
 //!
 //! So the N-mode SVD (footnote 3) and HOOI run on E without decoding a texel ([`FactoredSource`] as
 //! [`crate::Source::Factored`]), and only the basis (eq. 7) passes over the pixels, as one GEMM per channel:
-//! `T[p·channels + c, ·] = S_c[p, ·] · (A_c ×₂ Û_2ᵀ ⋯ ×_N Û_Nᵀ)`, the basis of the small tensor A.
+//! `T[p·channels + c, ·] = S_c[p, ·] · (A_c ×₂ Û_2ᵀ ⋯ ×_N Û_Nᵀ)`, the basis of the small tensor A. This module sits
+//! below the Gram, HOOI and basis code that dispatch to it, and uses none of it.
 
 use std::sync::Mutex;
 
@@ -27,7 +28,6 @@ use faer::{Accum, Mat, MatMut, MatRef, Par};
 use nalgebra::DMatrix;
 use rayon::prelude::*;
 
-use crate::basis::tensortextures_basis;
 use crate::eig::sym_eig;
 use crate::error::{Result, TtError};
 use crate::model::{Basis, BasisValues};
@@ -199,10 +199,46 @@ impl<'a> FactoredSource<'a> {
         PIXEL_CHUNK * self.factors.channels()
     }
 
-    /// The basis of the factor rows, `A ×₂ Û_2ᵀ ⋯ ×_N Û_Nᵀ` (`Σ_c C_c` texels), from which D's basis is one GEMM
-    /// per channel ([`FactoredSource::fill_basis`]).
+    /// The basis of the factor rows, `A ×₂ Û_2ᵀ ⋯ ×_N Û_Nᵀ` (`Σ_c C_c` texels, texel-major), one mode product at a
+    /// time in f64 (the tensor is small), from which D's basis is one GEMM per channel
+    /// ([`FactoredSource::fill_basis`]).
     pub(crate) fn row_basis(&self, u: &[DMatrix<f64>]) -> Result<Basis> {
-        tensortextures_basis(crate::Source::Data(&self.rows), u)
+        let dims = self.factor_dims().to_vec();
+        if u.len() != dims.len() || u.iter().zip(&dims).any(|(m, &d)| m.nrows() != d || m.ncols() == 0 || m.ncols() > d)
+        {
+            return Err(TtError::Shape { arg: "u", detail: format!("mode matrices {u:?} for factor dims {dims:?}") });
+        }
+        let t = self.rows.texels();
+        let f: usize = dims.iter().product();
+        // [t, I_1, …, I_N] row-major from the factor-major rows (value [f·t + x]).
+        let src = self.rows.as_slice();
+        let mut cur = vec![0f64; t * f];
+        for (x, row) in cur.chunks_exact_mut(f).enumerate() {
+            for (fi, v) in row.iter_mut().enumerate() {
+                *v = f64::from(src[fi * t + x]);
+            }
+        }
+        let mut shape = dims;
+        for (n, un) in u.iter().enumerate() {
+            let (i, r) = (un.nrows(), un.ncols());
+            let inner: usize = shape[n + 1..].iter().product();
+            // Each outer index's I_n × inner slab becomes an R_n × inner one: out[b, ·] = Σ_a Û_n[a, b] · in[a, ·].
+            let mut next = vec![0f64; cur.len() / i * r];
+            next.par_chunks_mut(r * inner).zip(cur.par_chunks(i * inner)).for_each(|(out, slab)| {
+                for (a, srow) in slab.chunks_exact(inner).enumerate() {
+                    for (b, drow) in out.chunks_exact_mut(inner).enumerate() {
+                        let w = un[(a, b)];
+                        for (d, &x) in drow.iter_mut().zip(srow) {
+                            *d += w * x;
+                        }
+                    }
+                }
+            });
+            shape[n] = r;
+            cur = next;
+        }
+        let values: Vec<f32> = cur.iter().map(|&x| x as f32).collect();
+        Basis::new(t, shape, BasisValues::F32(std::sync::Arc::new(values)))
     }
 
     /// Writes D's basis for texels `t0 .. t0 + out.len() / p` (whole pixels; `p` values per texel) into `out`,

@@ -106,6 +106,12 @@ pub fn fit_need(dir: &Path, budget: &MemoryBudget) -> Result<FitNeed, DatasetErr
     Ok(FitNeed { dir: dir.to_path_buf(), first, info, images, dims, tensor, peak, pca_peak })
 }
 
+/// The in-memory TensorTextures fit's estimated peak for a data tensor of `tensor` bytes ([`FitNeed::peak`]), for
+/// sources other than a folder (a `.btf` file decoded into memory).
+pub fn in_memory_peak(tensor: u64) -> u64 {
+    fit_peaks(tensor).0
+}
+
 /// The in-memory fits' peaks for a data tensor of `tensor` bytes: TensorTextures ([`FitNeed::peak`]) and PCA
 /// ([`FitNeed::pca_peak`]).
 fn fit_peaks(tensor: u64) -> (u64, u64) {

@@ -30,8 +30,9 @@ use crate::{ILLUM, VIEW};
 ///
 /// A file whose decoding is linear in its factors (colour model 0, FMF without the dynamic range reduction) is
 /// fitted from the factors themselves ([`Source::Factored`]: no texel is decoded; one pass over the pixel factors
-/// for the Grams, one for the basis); any other is decoded block by block in every pass ([`Source::Blocks`]).
-/// Both give the same model. Each pass over the file is a counted progress stage.
+/// for the Grams, one for the basis); any other is decoded once into memory where its data tensor fits the memory
+/// budget, else block by block in every pass ([`Source::Blocks`]). All give the same model. Each pass over the file
+/// is a counted progress stage.
 pub fn fit_btf(job: &FitJob, progress: &dyn Progress) -> Result<ModelSummary> {
     if job.linearize {
         return Err(ReportError::BtfLinearize { path: job.dir.clone() });
@@ -73,6 +74,32 @@ pub fn fit_btf(job: &FitJob, progress: &dyn Progress) -> Result<ModelSummary> {
                  whitened factor rows and no texel was decoded); basis in one pass over the pixel factors, written \
                  to the model file as computed ({:.2} GB)",
                 job.dir.display(),
+                fit.basis_bytes as f64 / 1e9
+            ));
+            Ok(s)
+        }
+        // Decoded once into memory when the fit's peak (the tensor and the basis pieces beside it) fits the budget,
+        // so that no pass decodes again.
+        Err(why) if tt_io::fit_plan::in_memory_peak(info.decoded_bytes()) <= job.memory.bytes() => {
+            progress.begin("decoding into memory", None);
+            let d = file.to_tensor();
+            progress.end();
+            let d = d?;
+            let decode_s = start.elapsed().as_secs_f64() - load_s;
+            progress.begin("Gram matrices and N-mode SVD", None);
+            let fit = fit_to_file(Source::Data(&d), &names, &opts, fmt, dirs, job, start, Vec::new(), progress)?;
+            let stages = StageSeconds {
+                load: Some(load_s + decode_s),
+                decompose: fit.decompose,
+                basis: Some(fit.basis),
+                grams: fit.grams,
+                decode_threads: None,
+            };
+            let mut s = fit.summary(&job.output, start.elapsed().as_secs_f64(), stages);
+            s.data_path = Some(format!(
+                "decoded once into memory ({why}; {decoded_gb:.2} GB decoded fits the memory budget of {}), basis \
+                 written to the model file as computed ({:.2} GB)",
+                tt_io::budget::human(job.memory.bytes()),
                 fit.basis_bytes as f64 / 1e9
             ));
             Ok(s)

@@ -31,7 +31,11 @@ fn streamed_btf_fit_equals_the_in_memory_fit() {
         job.ranks = vec![(ILLUM.into(), 4), (VIEW.into(), 3)];
         job.f16 = f16;
         let s = fit_btf(&job, &NoProgress).unwrap();
-        assert!(s.data_path.as_deref().unwrap_or("").contains("basis written"), "{:?}", s.data_path);
+        assert!(
+            s.data_path.as_deref().unwrap_or("").contains("written to the model file as computed"),
+            "{:?}",
+            s.data_path
+        );
         let got = load_model(&out).unwrap().model;
 
         let d = BtfFile::open(&f).unwrap().to_tensor().unwrap();

@@ -6,8 +6,7 @@ use std::collections::BTreeMap;
 use safetensors::Dtype;
 
 use super::checksum::dtype_name;
-use super::save::META_ROOM;
-use super::spec::KEY_CHECKSUM;
+use super::spec::{KEY_CHECKSUM, META_ROOM};
 
 /// One tensor's entry in the header.
 pub(super) struct Entry {

@@ -22,8 +22,8 @@ use tt_core::TensorTexture;
 
 pub use error::ModelFileError;
 pub use load::{load_model, load_model_within};
-pub use save::{save_model, BasisPrecision, ModelHead, ModelWriter, META_ROOM};
-pub use spec::{FORMAT_TAG, FORMAT_VERSION};
+pub use save::{save_model, BasisPrecision, ModelHead, ModelWriter};
+pub use spec::{FORMAT_TAG, FORMAT_VERSION, META_ROOM};
 
 /// Descriptive metadata stored with a model, next to what [`TensorTexture`] itself holds.
 #[derive(Debug, Clone, PartialEq, Default)]

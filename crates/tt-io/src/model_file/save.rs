@@ -14,7 +14,9 @@ use xxhash_rust::xxh64::xxh64;
 
 use super::checksum::{checksum, chunk_hashes, scan_nonfinite, Digest};
 use super::header::{header_json, pad, provisional_header, Entry};
-use super::spec::{CHUNK, EXTRA_PREFIX, FORMAT_TAG, FORMAT_VERSION, KEY_CHECKSUM, KEY_FORMAT, KEY_MODES, KEY_VERSION};
+use super::spec::{
+    CHUNK, EXTRA_PREFIX, FORMAT_TAG, FORMAT_VERSION, KEY_CHECKSUM, KEY_FORMAT, KEY_MODES, KEY_VERSION, META_ROOM,
+};
 use super::{ModelFileError, ModelMeta};
 
 pub(super) fn f64_bytes(values: impl Iterator<Item = f64>) -> Vec<u8> {
@@ -102,11 +104,6 @@ pub fn save_model(model: &TensorTexture, path: &Path, extra: &ModelMeta) -> Resu
 
 /// Bytes per piece when [`save_model`] feeds a basis held in memory to the writer.
 const PIECE: usize = 64 * CHUNK;
-
-/// Bytes the header holds for the metadata: the header is the JSON padded with spaces to a length that depends on
-/// the tensors alone (their entries plus this room, rounded up to 8), so that a streamed writer can reserve it
-/// before the metadata it learns at the end (the fit time, the checksum) and rewrite it in place.
-pub const META_ROOM: usize = 16 * 1024;
 
 /// The precision a [`ModelWriter`] stores the basis in.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

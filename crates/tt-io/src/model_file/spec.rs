@@ -38,7 +38,7 @@
 //! tensors come first and the (possibly multi-gigabyte) basis last, at an 8-byte-aligned offset, which lets
 //! [`load_model`](super::load_model) use the mapped bytes in place. The metadata keys are sorted, and the header
 //! JSON is padded with spaces (as the safetensors format allows) to a length fixed by the tensors alone: their
-//! entries plus [`META_ROOM`](super::META_ROOM) bytes for the metadata, rounded up to 8. So a fit can write the
+//! entries plus [`META_ROOM`] bytes for the metadata, rounded up to 8. So a fit can write the
 //! header first, stream the basis as it computes it, and rewrite the header in place once its time and checksum
 //! are known ([`ModelWriter`](super::ModelWriter)); `save_model` writes the same bytes.
 //!
@@ -124,3 +124,8 @@ pub(super) const KEY_FORMAT: &str = "format";
 pub(super) const KEY_VERSION: &str = "format_version";
 pub(super) const KEY_MODES: &str = "modes";
 pub(super) const KEY_CHECKSUM: &str = "checksum";
+
+/// Bytes the header holds for the metadata: the header is the JSON padded with spaces to a length that depends on
+/// the tensors alone (their entries plus this room, rounded up to 8), so that a streamed writer can reserve it
+/// before the metadata it learns at the end (the fit time, the checksum) and rewrite it in place.
+pub const META_ROOM: usize = 16 * 1024;
