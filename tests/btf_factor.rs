@@ -44,22 +44,24 @@ fn factor_space_fit_equals_decoded_fit() {
     let n = b.stats.data_norm_sq;
     assert!((a.stats.data_norm_sq - n).abs() <= 1e-6 * n, "‖D‖² {} against {n}", a.stats.data_norm_sq);
     assert!((a.stats.error_sq - b.stats.error_sq).abs() <= 1e-6 * n);
-    // Eigenvector j of a Gram moves by about ‖ΔG‖ / gap_j under a perturbation ΔG; the decoded path's f32 Gram
-    // sums are within about 2e-8 ‖G‖ of exact, and a material's leading eigenvalue dominates (gaps of 3e-3 λ₀
-    // here), so each column is held to that bound, and to 1e-6 where its gap allows.
+    // Eigenvector j of a Gram moves by about ‖ΔG‖ / gap_j under a perturbation ΔG. The decoded path's f32 Gram
+    // sums are within about 2e-8 ‖G‖ of exact with the SIMD kernels and 2e-7 ‖G‖ with the scalar ones (CI's
+    // force-scalar pass), and a material's leading eigenvalue dominates (gaps of 3e-3 λ₀ here), so each column is
+    // held to that bound, and to 1e-6 where its gap allows.
     for (n, (ua, ub)) in a.u.iter().zip(&b.u).enumerate() {
         let ev = &b.svd.eigenvalues[n];
         for j in 0..ua.ncols() {
             let gap = (ev[j] - ev[j + 1]).min(if j > 0 { ev[j - 1] - ev[j] } else { f64::INFINITY });
-            let tol = 1e-6f64.max(2e-8 * ev[0] / gap);
+            let tol = 1e-6f64.max(2e-7 * ev[0] / gap);
             let e = (ua.column(j) - ub.column(j)).norm();
             eprintln!("mode {n} column {j}: {e:.2e} apart (bound {tol:.2e})");
             assert!(e <= tol, "mode {n} column {j}: {e:.2e} apart, bound {tol:.2e}");
         }
     }
     // The model's images D̂ = T ×₂ Û_illum ×₃ Û_view at every sampled pair depend on the mode matrices only
-    // through their projectors, so they agree to 1e-6 whatever the rotations within near-equal eigenvalues; the
-    // bases themselves carry those rotations.
+    // through their projectors, so they agree whatever the rotations within near-equal eigenvalues (6e-7 with the
+    // SIMD kernels, 2.4e-6 with the scalar ones, whose f32 Gram sums err more); the bases carry those rotations
+    // (1.6e-6 and 9.7e-6).
     let (nl, nv) = (17, 25);
     let (mut num, mut den) = (0.0, 0.0);
     for l in 0..nl {
@@ -72,10 +74,10 @@ fn factor_space_fit_equals_decoded_fit() {
     }
     let e = (num / den).sqrt();
     eprintln!("reconstructions {e:.2e} apart");
-    assert!(e <= 1e-6, "reconstructions {e:.2e} apart");
+    assert!(e <= 3e-6, "reconstructions {e:.2e} apart");
     let e = rel(&a.basis.to_f32_vec(), &b.basis.to_f32_vec());
     eprintln!("bases {e:.2e} apart");
-    assert!(e <= 1e-5, "bases {e:.2e} apart");
+    assert!(e <= 2e-5, "bases {e:.2e} apart");
 }
 
 #[test]
