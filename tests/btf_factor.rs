@@ -59,9 +59,8 @@ fn factor_space_fit_equals_decoded_fit() {
         }
     }
     // The model's images D̂ = T ×₂ Û_illum ×₃ Û_view at every sampled pair depend on the mode matrices only
-    // through their projectors, so they agree whatever the rotations within near-equal eigenvalues (6e-7 with the
-    // SIMD kernels, 2.4e-6 with the scalar ones, whose f32 Gram sums err more); the bases carry those rotations
-    // (1.6e-6 and 9.7e-6).
+    // through their projectors, so they agree whatever the rotations within near-equal eigenvalues (the bound
+    // allows for the scalar kernels, whose f32 Gram sums err more); the bases carry those rotations.
     let (nl, nv) = (17, 25);
     let (mut num, mut den) = (0.0, 0.0);
     for l in 0..nl {

@@ -202,7 +202,7 @@ impl<'a> FactoredSource<'a> {
     /// The basis of the factor rows, `A ×₂ Û_2ᵀ ⋯ ×_N Û_Nᵀ` (`Σ_c C_c` texels, texel-major), one mode product at a
     /// time in f64 (the tensor is small), from which D's basis is one GEMM per channel
     /// ([`FactoredSource::fill_basis`]).
-    pub(crate) fn row_basis(&self, u: &[DMatrix<f64>]) -> Result<Basis> {
+    pub(crate) fn row_basis(&self, u: &[DMatrix<f64>]) -> Result<RowBasis> {
         let dims = self.factor_dims().to_vec();
         if u.len() != dims.len() || u.iter().zip(&dims).any(|(m, &d)| m.nrows() != d || m.ncols() == 0 || m.ncols() > d)
         {
@@ -237,16 +237,15 @@ impl<'a> FactoredSource<'a> {
             shape[n] = r;
             cur = next;
         }
-        let values: Vec<f32> = cur.iter().map(|&x| x as f32).collect();
-        Basis::new(t, shape, BasisValues::F32(std::sync::Arc::new(values)))
+        Ok(RowBasis { values: cur.iter().map(|&x| x as f32).collect(), ranks: shape })
     }
 
     /// Writes D's basis for texels `t0 .. t0 + out.len() / p` (whole pixels; `p` values per texel) into `out`,
     /// texel-major: `T[p·channels + c, ·] = S_c[p, ·] · row_basis[offsets[c] .. offsets[c] + C_c, ·]`.
-    pub(crate) fn fill_basis(&self, row_basis: &Basis, t0: usize, out: &mut [f32]) -> Result<()> {
+    pub(crate) fn fill_basis(&self, row_basis: &RowBasis, t0: usize, out: &mut [f32]) -> Result<()> {
         let nch = self.factors.channels();
         let p = row_basis.per_texel();
-        let tb = row_basis.to_f32_vec();
+        let tb = &row_basis.values;
         let stride = nch * p;
         out.par_chunks_mut(PIXEL_CHUNK * stride).enumerate().try_for_each_init(
             || (Vec::new(), Vec::new()),
@@ -279,7 +278,20 @@ impl<'a> FactoredSource<'a> {
         let mut storage =
             crate::buffer::LargeF32::zeroed_tuned(self.texels() * p, tuning.basis_huge_pages, tuning.basis_populate);
         self.fill_basis(&rb, 0, storage.as_mut_slice())?;
-        Basis::new(self.texels(), rb.ranks().to_vec(), BasisValues::F32(std::sync::Arc::new(storage)))
+        Basis::new(self.texels(), rb.ranks, BasisValues::F32(std::sync::Arc::new(storage)))
+    }
+}
+
+/// The basis of the factor rows ([`FactoredSource::row_basis`]): texel-major values, `Σ_c C_c` texels.
+pub(crate) struct RowBasis {
+    values: Vec<f32>,
+    ranks: Vec<usize>,
+}
+
+impl RowBasis {
+    /// Values per texel, `R_1⋯R_N`.
+    pub(crate) fn per_texel(&self) -> usize {
+        self.ranks.iter().product()
     }
 }
 

@@ -11,12 +11,12 @@ use crate::dataset::{self, tensor_bytes, DatasetError, ImageInfo};
 
 /// The in-memory TensorTextures fit's peak resident memory, besides the basis pieces it holds while writing them
 /// ([`MAX_BASIS_PIECE`]), as a multiple of its data tensor (texels × images × 4 bytes): the tensor, and room for
-/// the decoders, the passes' scratch and the allocator (docs/benchmarks.md measured 1.06 × in all at the Bonn shape,
-/// at 27 × 61 and at full rank).
+/// the decoders, the passes' scratch and the allocator, a little above the peak docs/benchmarks.md records for the
+/// Bonn shape.
 pub const FIT_PEAK_FACTOR: f64 = 1.1;
 
 /// The PCA fit's peak as a multiple of its data tensor: it holds its basis images, up to the tensor's size, beside
-/// the tensor (2.02 × measured at full rank, docs/benchmarks.md "Other measurements").
+/// the tensor, a little above its full-rank peak in docs/benchmarks.md ("Other measurements").
 pub const PCA_PEAK_FACTOR: f64 = 2.1;
 
 /// The most bytes of the basis a fit computes and writes to the model file at a time ([`basis_piece_bytes`]).

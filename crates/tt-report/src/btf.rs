@@ -12,7 +12,7 @@ use std::sync::Mutex;
 
 use tt_core::fit::FitOptions;
 use tt_core::source::BlockSource;
-use tt_core::{FactoredSource, Source, TexelBlocks, TexelFactors};
+use tt_core::{FactoredSource, Source, TexelFactors};
 use tt_io::btf::BtfFile;
 use tt_io::budget::MemoryBudget;
 use tt_io::model_file::load_model_within;
@@ -105,10 +105,10 @@ pub fn fit_btf(job: &FitJob, progress: &dyn Progress) -> Result<ModelSummary> {
             Ok(s)
         }
         Err(why) => {
-            let timed = Timed::new(&file);
             let passes = PassBars::new(progress, info.texels(), "decoded");
-            let counted = CountedBlocks { blocks: &timed, bars: &passes };
-            let blocks = BlockSource::new(&counted);
+            let count = |n: usize| passes.add(n);
+            let timed = Timed::new(&file).counting(&count);
+            let blocks = BlockSource::new(&timed);
             passes.begin_pass();
             let fit = fit_to_file(Source::Blocks(&blocks), &names, &opts, fmt, dirs, job, start, Vec::new(), &passes)?;
             let stages = StageSeconds {
@@ -183,29 +183,6 @@ impl Progress for PassBars<'_> {
     }
     fn end(&self) {
         self.inner.end();
-    }
-}
-
-/// A block producer that counts its texels into [`PassBars`].
-struct CountedBlocks<'a> {
-    blocks: &'a dyn TexelBlocks,
-    bars: &'a PassBars<'a>,
-}
-
-impl TexelBlocks for CountedBlocks<'_> {
-    fn texels(&self) -> usize {
-        self.blocks.texels()
-    }
-    fn factor_dims(&self) -> &[usize] {
-        self.blocks.factor_dims()
-    }
-    fn chunk_floats(&self) -> Option<usize> {
-        self.blocks.chunk_floats()
-    }
-    fn read_block(&self, t0: usize, t1: usize, out: &mut [f32]) -> tt_core::Result<()> {
-        let r = self.blocks.read_block(t0, t1, out);
-        self.bars.add(t1 - t0);
-        r
     }
 }
 

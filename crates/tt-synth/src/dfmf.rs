@@ -65,9 +65,8 @@ pub struct DfmfOptions {
 }
 
 impl DfmfOptions {
-    /// C components under `colour_model`, with 8 sample rows and 8·C sample images (with 4·C the least-squares
-    /// step fits the sampled images' residual: on coins at 32², C = 24, it left 1.6× the best rank-C error, with
-    /// 8·C 1.2×).
+    /// C components under `colour_model`, with 8 sample rows and 8·C sample images (with fewer, the least-squares
+    /// step fits the sampled images' residual rather than the material).
     pub fn new(components: usize, colour_model: ColourModel) -> Self {
         Self { components, colour_model, sample_rows: 8, sample_images: 8 * components }
     }

@@ -124,16 +124,23 @@ impl tt_core::BasisSink for Sink<'_> {
     }
 }
 
-/// A block producer with the thread-seconds spent in its reads.
+/// A block producer with the thread-seconds spent in its reads, and optionally told the texels of each read (for a
+/// progress bar).
 pub(crate) struct Timed<'a> {
     blocks: &'a dyn TexelBlocks,
     nanos: AtomicU64,
+    on_read: Option<&'a (dyn Fn(usize) + Sync)>,
 }
 
 impl<'a> Timed<'a> {
     /// Wraps `blocks`, with no time spent yet.
     pub(crate) fn new(blocks: &'a dyn TexelBlocks) -> Self {
-        Self { blocks, nanos: AtomicU64::new(0) }
+        Self { blocks, nanos: AtomicU64::new(0), on_read: None }
+    }
+
+    /// Calls `on_read(texels)` after each block read.
+    pub(crate) fn counting(self, on_read: &'a (dyn Fn(usize) + Sync)) -> Self {
+        Self { on_read: Some(on_read), ..self }
     }
 
     /// Thread-seconds spent in `read_block` so far.
@@ -156,6 +163,9 @@ impl TexelBlocks for Timed<'_> {
         let start = Instant::now();
         let r = self.blocks.read_block(t0, t1, out);
         self.nanos.fetch_add(start.elapsed().as_nanos() as u64, Ordering::Relaxed);
+        if let Some(f) = self.on_read {
+            f(t1 - t0);
+        }
         r
     }
 }
