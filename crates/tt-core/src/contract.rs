@@ -101,6 +101,62 @@ pub fn contract(basis: &Basis, coeffs: &[&[f32]], out: &mut [f32]) -> Result<()>
     contract_weights(basis, &w, out)
 }
 
+/// The sum of outer products `out = Σ_g x_g ⊗ y_g` (row-major, rows × cols), for `x` holding the `inner` vectors x_g
+/// (each `rows` long) and `y` the `inner` vectors y_g (each `cols` long), one after the other: the product Xᵀ·Y in
+/// f32 with the register tiles of the mode products (each sum over g in order, from zero, with fused
+/// multiply-adds at every instruction-set level). This is the joint interpolant's W = Σ_g x_g ⊗ y_g over a pixel's
+/// groups of sampled pairs.
+///
+/// Errors when a slice's length is not its shape's.
+pub fn outer_sum_f32(x: &[f32], y: &[f32], (rows, inner, cols): (usize, usize, usize), out: &mut [f32]) -> Result<()> {
+    for (arg, len, want) in
+        [("x", x.len(), inner * rows), ("y", y.len(), inner * cols), ("out", out.len(), rows * cols)]
+    {
+        if len != want {
+            return Err(TtError::Shape {
+                arg,
+                detail: format!("{len} values for a sum of {inner} outer products of {rows} × {cols}, not {want}"),
+            });
+        }
+    }
+    if inner == 0 {
+        out.iter_mut().for_each(|v| *v = 0.0);
+        return Ok(());
+    }
+    crate::kernels::gemm::small_gemm_tn(Isa::active(), x, rows, inner, y, 0, cols, out, 0, cols, cols);
+    Ok(())
+}
+
+/// `out[r] += Σ_n b[n] · rows[n · m + r]` for `r < m = out.len()` in f64 (a matrix–vector product with the
+/// matrix stored by rows of the sum): the joint interpolant's cardinal functions at a query.
+///
+/// Errors when `rows` does not hold `b.len()` rows of `out.len()` values.
+pub fn weighted_rows_f64(rows: &[f64], b: &[f64], out: &mut [f64]) -> Result<()> {
+    if rows.len() != b.len() * out.len() {
+        return Err(TtError::Shape {
+            arg: "rows",
+            detail: format!("{} values for {} rows of {}", rows.len(), b.len(), out.len()),
+        });
+    }
+    crate::kernels::rows::weighted_rows_f64(Isa::active(), rows, b, out);
+    Ok(())
+}
+
+/// [`weighted_rows_f64`] for f32 rows, accumulated in f64 (each value widened before its multiply-add): the joint
+/// interpolant's cardinal functions, whose coefficients are stored in f32 to halve the bytes a query reads.
+///
+/// Errors when `rows` does not hold `b.len()` rows of `out.len()` values.
+pub fn weighted_rows_f32(rows: &[f32], b: &[f64], out: &mut [f64]) -> Result<()> {
+    if rows.len() != b.len() * out.len() {
+        return Err(TtError::Shape {
+            arg: "rows",
+            detail: format!("{} values for {} rows of {}", rows.len(), b.len(), out.len()),
+        });
+    }
+    crate::kernels::rows::weighted_rows_f32(Isa::active(), rows, b, out);
+    Ok(())
+}
+
 /// Eq. (9) for one texel: `Σ_r T[t, r] · w[r]`. `w` must have [`Basis::per_texel`] entries and `t < texels`
 /// (checked by debug assertions only: this is the inner loop of curved-surface rendering). `scratch` is reused for
 /// f16 conversion and must hold `per_texel` values.

@@ -27,6 +27,7 @@
 //! of the number of pairs. The free parameters (α, β, m, k) are chosen per model by cross-validation
 //! ([`crate::choose`]).
 
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::OnceLock;
 
 use nalgebra::DMatrix;
@@ -118,11 +119,20 @@ fn dist(a: &[f64; DIM], b: &[f64; DIM]) -> f64 {
 #[derive(Debug, Clone)]
 struct Node {
     pairs: Vec<usize>,
+    /// The pairs' embedded points by coordinate (coordinate d of pair n at `d · m + n`), so that a query's m
+    /// distances are computed a coordinate at a time over all pairs (vectorisable).
+    coords: Vec<f64>,
+    /// The pairs' squared norms |e_j|².
+    norms: Vec<f64>,
     /// Polynomial terms as coefficients over (1, x₁, …, x_D), orthonormal on the node's points; the constant is
     /// always kept, linear terms dependent on the others (a coordinate constant there) are dropped.
     poly: Vec<[f64; DIM + 1]>,
-    /// The first m rows of the inverse of `[[K, P], [Pᵀ, 0]]`, row-major (m × (m + q)).
-    rows: Vec<f64>,
+    /// The first m rows of the inverse of `[[K, P], [Pᵀ, 0]]`, stored transposed ((m + q) × m, row n holding the
+    /// n-th right-hand-side term's coefficient in each of the m cardinal functions), so that an evaluation is a sum
+    /// of m-long rows scaled by the right-hand side (vectorisable, no horizontal sums). Stored in f32 (summed in
+    /// f64): a query reads k of these, and in f64 they no longer fit the caches along a row of pixels; the
+    /// rounding moves each weight by about 1e-7, the order of the f32 render's own rounding.
+    cols: Vec<f32>,
 }
 
 fn poly_eval(c: &[f64; DIM + 1], x: &[f64; DIM]) -> f64 {
@@ -213,55 +223,80 @@ impl Node {
         let inv = a.lu().try_inverse().filter(|inv| inv.iter().all(|x| x.is_finite()));
         match inv {
             Some(inv) => {
-                let mut rows = Vec::with_capacity(m * (m + q));
-                for r in 0..m {
-                    rows.extend(inv.row(r).iter());
+                let mut cols = Vec::with_capacity(m * (m + q));
+                for n in 0..m + q {
+                    cols.extend(inv.column(n).iter().take(m).map(|&c| c as f32));
                 }
-                Self { pairs: idx.to_vec(), poly, rows }
+                Self { pairs: idx.to_vec(), coords: by_coordinate(points, idx), norms: norms(points, idx), poly, cols }
             }
             None => {
                 let mut constant = [0.0; DIM + 1];
                 constant[0] = 1.0;
-                Self { pairs: vec![s], poly: vec![constant], rows: vec![0.0, 1.0] }
+                let idx = [s];
+                Self {
+                    pairs: idx.to_vec(),
+                    coords: by_coordinate(points, &idx),
+                    norms: norms(points, &idx),
+                    poly: vec![constant],
+                    cols: vec![0.0, 1.0],
+                }
             }
         }
     }
 
-    /// Pushes `(pair, scale · a_j(x))` for every cardinal function a_j of the node (`b`: scratch).
-    fn eval(
-        &self,
-        points: &[[f64; DIM]],
-        x: &[f64; DIM],
-        kernel: Kernel,
-        scale: f64,
-        b: &mut Vec<f64>,
-        out: &mut Vec<(usize, f64)>,
-    ) {
-        let (m, q) = (self.pairs.len(), self.poly.len());
+    /// Adds `scale · a_j(x)` for every cardinal function a_j of the node into the query's accumulator `q`.
+    fn accumulate(&self, x: &[f64; DIM], kernel: Kernel, scale: f64, q: &mut Query) {
+        let m = self.pairs.len();
+        // b = [φ(|x − e_j|); p(x)], the squared distances as |e_j|² + |x|² − 2 Σ_d x_d e_j[d]: a sum of the
+        // coordinate rows, vectorised (the cancellation costs a few of f64's digits of distances near 0).
+        let b = &mut q.b;
+        let x2: f64 = x.iter().map(|v| v * v).sum();
         b.clear();
-        b.extend(self.pairs.iter().map(|&j| kernel.phi(dist(x, &points[j]))));
+        b.extend(self.norms.iter().map(|e2| e2 + x2));
+        let minus_2x = x.map(|v| -2.0 * v);
+        let sum = tt_core::contract::weighted_rows_f64(&self.coords, &minus_2x, b);
+        debug_assert!(sum.is_ok(), "a node's coordinates follow its pairs: {sum:?}");
+        if kernel == Kernel::Linear {
+            b.iter_mut().for_each(|d2| *d2 = d2.max(0.0).sqrt());
+        } else {
+            b.iter_mut().for_each(|d2| *d2 = kernel.phi(d2.max(0.0).sqrt()));
+        }
         b.extend(self.poly.iter().map(|c| poly_eval(c, x)));
-        for (row, &j) in self.rows.chunks_exact(m + q).zip(&self.pairs) {
-            let a: f64 = row.iter().zip(b.iter()).map(|(c, d)| c * d).sum();
-            out.push((j, scale * a));
+        q.a.clear();
+        q.a.resize(m, 0.0);
+        let sum = tt_core::contract::weighted_rows_f32(&self.cols, &q.b, &mut q.a);
+        debug_assert!(sum.is_ok(), "a node's rows follow its pairs and terms: {sum:?}");
+        // The cardinal functions sum to 1 (the constant term); rescaled so that they do to f64 rounding despite
+        // the coefficients' f32 storage, and the blend stays a partition of unity.
+        let total: f64 = q.a.iter().sum();
+        let scale = if total.is_finite() && total != 0.0 { scale / total } else { scale };
+        for (&j, &aj) in self.pairs.iter().zip(&q.a) {
+            if !std::mem::replace(&mut q.seen[j], true) {
+                q.touched.push(j);
+            }
+            q.weight[j] += scale * aj;
         }
     }
 }
 
-/// The terms of Σ_s ψ_s a_s(x) / Σ_s ψ_s over the blended nodes (see the module docs) into `out`, a pair possibly
-/// repeated (callers merge them).
-/// `nearest` holds the k + 1 nearest nodes as (squared distance, pair); `push(s, scale, out)` pushes node s's
-/// cardinal functions at x, scaled.
-fn blend(
-    nearest: &[(f64, usize)],
-    push: &mut impl FnMut(usize, f64, &mut Vec<(usize, f64)>),
-    out: &mut Vec<(usize, f64)>,
-) {
-    out.clear();
-    let Some(&(d0, s0)) = nearest.first() else { return };
+/// The squared norms of the points `points[idx]`.
+fn norms(points: &[[f64; DIM]], idx: &[usize]) -> Vec<f64> {
+    idx.iter().map(|&j| points[j].iter().map(|v| v * v).sum()).collect()
+}
+
+/// The points `points[idx]` by coordinate (see [`Node`]'s `coords`).
+fn by_coordinate(points: &[[f64; DIM]], idx: &[usize]) -> Vec<f64> {
+    (0..DIM).flat_map(|d| idx.iter().map(move |&j| points[j][d])).collect()
+}
+
+/// The blend of the module docs, Σ_s ψ_s a_s(x) / Σ_s ψ_s: from the k + 1 nearest nodes (squared distance, pair),
+/// either the pair the query sits on (`Err(s)`: weight 1 there, also when only one pair is accepted), or the
+/// blended nodes with their normalised weights ψ_s / Σ ψ into `nodes` (those of weight 0 left out).
+fn blend(nearest: &[(f64, usize)], nodes: &mut Vec<(usize, f64)>) -> Result<(), usize> {
+    nodes.clear();
+    let Some(&(d0, s0)) = nearest.first() else { return Ok(()) };
     if d0 == 0.0 || nearest.len() == 1 {
-        out.push((s0, 1.0));
-        return;
+        return Err(s0);
     }
     let (blended, outer) = nearest.split_at(nearest.len() - 1);
     let r = outer[0].0.sqrt();
@@ -279,9 +314,10 @@ fn blend(
     for &(d2, s) in blended {
         let ps = if equal { 1.0 } else { psi(d2) };
         if ps > 0.0 {
-            push(s, ps / total, out);
+            nodes.push((s, ps / total));
         }
     }
+    Ok(())
 }
 
 /// Sorts `out` by pair and adds the weights of repeated pairs.
@@ -311,6 +347,9 @@ pub struct PairSpace {
     nodes: Vec<OnceLock<Node>>,
     /// m actually used (at most the number of pairs).
     m: usize,
+    /// A number of its own (shared by clones, which hold the same pairs), so that scratch state built in one space
+    /// is never read in another.
+    id: u64,
 }
 
 impl std::fmt::Debug for PairSpace {
@@ -327,7 +366,9 @@ impl PairSpace {
         let tree = KdTree::new(&points);
         let m = params.local.clamp(1, points.len().max(1));
         let nodes = (0..points.len()).map(|_| OnceLock::new()).collect();
-        Self { params, n_view: views.len(), points, tree, nodes, m }
+        static NEXT_ID: AtomicU64 = AtomicU64::new(1);
+        let id = NEXT_ID.fetch_add(1, Ordering::Relaxed);
+        Self { params, n_view: views.len(), points, tree, nodes, m, id }
     }
 
     /// The parameters.
@@ -373,31 +414,72 @@ impl PairSpace {
         scratch: &mut JointScratch,
         out: &mut Vec<(usize, f64)>,
     ) {
-        let x = embed(&self.params, view, light);
-        scratch.best.resize(self.params.blend.max(2) + 1, (0.0, 0));
-        let found = self.tree.nearest(&x, &|_| true, &mut scratch.best);
-        let JointScratch { best, raw, dense, seen, rhs } = scratch;
-        let mut push = |s: usize, scale: f64, out: &mut Vec<(usize, f64)>| {
-            let node = self.nodes[s].get_or_init(|| self.fit_node(s, &|_| true));
-            node.eval(&self.points, &x, self.params.kernel, scale, rhs, out);
-        };
-        blend(&best[..found], &mut push, raw);
-        // Merge repeated pairs through a dense accumulator over the pairs (cheaper than sorting every term).
-        dense.resize(self.points.len(), 0.0);
-        seen.resize(self.points.len(), false);
-        out.clear();
-        for &(p, w) in raw.iter() {
-            if !seen[p] {
-                seen[p] = true;
-                out.push((p, 0.0));
-            }
-            dense[p] += w;
-        }
+        self.weights_unsorted_into(view, light, scratch, out);
         out.sort_unstable_by_key(|&(p, _)| p);
-        for e in out.iter_mut() {
-            e.1 = std::mem::take(&mut dense[e.0]);
-            seen[e.0] = false;
+    }
+
+    /// [`PairSpace::weights_into`] with the pairs in no particular order (each once). Consecutive queries that are
+    /// close (the pixels of a row) start their k-d tree search from the previous query's nearest pairs.
+    pub(crate) fn weights_unsorted_into(
+        &self,
+        view: [f64; 3],
+        light: [f64; 3],
+        scratch: &mut JointScratch,
+        out: &mut Vec<(usize, f64)>,
+    ) {
+        let x = embed(&self.params, view, light);
+        let JointScratch { best, nodes, query, shell } = scratch;
+        let found = self.nearest_blended(&x, shell, best);
+        out.clear();
+        if let Err(s) = blend(&best[..found], nodes) {
+            out.push((s, 1.0));
+            return;
         }
+        query.start(self.points.len());
+        for &(s, scale) in nodes.iter() {
+            let node = self.nodes[s].get_or_init(|| self.fit_node(s, &|_| true));
+            node.accumulate(&x, self.params.kernel, scale, query);
+        }
+        query.finish(out);
+    }
+
+    /// The k + 1 nearest pairs to `x` (the blend's nodes and its radius) into `best`, as [`KdTree::nearest`] finds
+    /// them, but from `shell` when it covers them: a query close to the shell's anchor scans the shell's few pairs
+    /// instead of searching the tree (the pixels of a row), and a query outside it re-anchors the shell.
+    fn nearest_blended(&self, x: &[f64; DIM], shell: &mut Shell, best: &mut Vec<(f64, usize)>) -> usize {
+        let k = (self.params.blend.max(2) + 1).min(self.points.len());
+        if k == 0 {
+            return 0;
+        }
+        if shell.space == self.id && best.len() == k {
+            // The scan's k-th distance d bounds the true one, so every pair nearer than d lies within d + δ of the
+            // anchor: inside the shell when d + δ ≤ its radius, and then the scan found the k nearest exactly.
+            let delta = dist(x, &shell.anchor);
+            let mut found = 0;
+            for (p, &j) in shell.points.iter().zip(&shell.members) {
+                KdTree::<DIM>::offer(best, &mut found, (crate::kdtree::dist2(x, p), j));
+            }
+            if found == k && best[k - 1].0.sqrt() + delta <= shell.radius * (1.0 - 1e-9) {
+                return found;
+            }
+        }
+        let found = if best.len() == k {
+            self.tree.nearest_from(x, best)
+        } else {
+            best.resize(k, (0.0, 0));
+            self.tree.nearest(x, &|_| true, best)
+        };
+        // Re-anchor: every pair within twice the k-th distance, so the next queries within about that distance of
+        // this one are answered from the shell.
+        let radius = 2.0 * best[found - 1].0.sqrt();
+        shell.members.clear();
+        self.tree.within(x, radius * radius, &mut shell.members);
+        shell.points.clear();
+        shell.points.extend(shell.members.iter().map(|&j| self.points[j]));
+        shell.anchor = *x;
+        shell.radius = radius;
+        shell.space = self.id;
+        found
     }
 
     /// The weights the interpolant built on the pairs `keep` accepts gives a query (cross-validation: a held-out
@@ -412,27 +494,72 @@ impl PairSpace {
         let x = embed(&self.params, view, light);
         let mut best = vec![(0.0, 0usize); self.params.blend.max(2) + 1];
         let found = self.tree.nearest(&x, keep, &mut best);
-        let mut push = |s: usize, scale: f64, out: &mut Vec<(usize, f64)>| {
-            let mut near = vec![(0.0, 0usize); self.m];
+        let mut nodes = Vec::new();
+        out.clear();
+        if let Err(s) = blend(&best[..found], &mut nodes) {
+            out.push((s, 1.0));
+            return;
+        }
+        let mut near = vec![(0.0, 0usize); self.m];
+        for (s, scale) in nodes {
             let f = self.tree.nearest(&self.points[s], keep, &mut near);
             let idx: Vec<usize> = near[..f].iter().map(|&(_, j)| j).collect();
             push_cardinals_at(&self.points, s, &idx, &self.params, &x, scale, out);
-        };
-        blend(&best[..found], &mut push, out);
+        }
         merge_sorted(out);
     }
+}
+
+/// One query's accumulators over the pairs: the weights summed so far, with the list of pairs touched so that
+/// resetting costs the touched pairs only.
+#[derive(Debug, Clone, Default)]
+struct Query {
+    /// Per pair, its summed weight (zero between queries).
+    weight: Vec<f64>,
+    /// Per pair, whether it has a weight in this query (false between queries).
+    seen: Vec<bool>,
+    /// Pairs with a weight, in first-touch order.
+    touched: Vec<usize>,
+    /// A local interpolant's right-hand side [φ(|x − e_j|); p(x)].
+    b: Vec<f64>,
+    /// A local interpolant's cardinal values.
+    a: Vec<f64>,
+}
+
+impl Query {
+    fn start(&mut self, pairs: usize) {
+        self.weight.resize(pairs, 0.0);
+        self.seen.resize(pairs, false);
+    }
+
+    /// The summed weights into `out` (in first-touch order), and the accumulators back to their empty state.
+    fn finish(&mut self, out: &mut Vec<(usize, f64)>) {
+        out.extend(self.touched.iter().map(|&p| (p, std::mem::take(&mut self.weight[p]))));
+        for p in self.touched.drain(..) {
+            self.seen[p] = false;
+        }
+    }
+}
+
+/// The pairs within `radius` of an earlier query, `anchor` (see [`PairSpace::nearest_blended`]).
+#[derive(Debug, Clone, Default)]
+struct Shell {
+    /// The [`PairSpace::id`] of the space it was built in (0: none yet).
+    space: u64,
+    anchor: [f64; DIM],
+    radius: f64,
+    /// The pairs, and their embedded points.
+    members: Vec<usize>,
+    points: Vec<[f64; DIM]>,
 }
 
 /// Reusable buffers for many [`PairSpace::weights_into`] calls.
 #[derive(Debug, Clone, Default)]
 pub struct JointScratch {
+    shell: Shell,
+    /// The previous query's k + 1 nearest pairs (the next search's seed).
     best: Vec<(f64, usize)>,
-    /// The blend's terms before repeated pairs are merged.
-    raw: Vec<(usize, f64)>,
-    /// Per pair, its merged weight while merging (zero between calls).
-    dense: Vec<f64>,
-    /// Per pair, whether it has a term in the current merge (false between calls).
-    seen: Vec<bool>,
-    /// A local interpolant's right-hand side.
-    rhs: Vec<f64>,
+    /// The blended nodes and their weights.
+    nodes: Vec<(usize, f64)>,
+    query: Query,
 }

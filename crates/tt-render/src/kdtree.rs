@@ -11,6 +11,8 @@ pub(crate) struct KdTree<const D: usize> {
     points: Vec<[f64; D]>,
     /// The original index of each point in tree order.
     index: Vec<usize>,
+    /// The tree-order position of each original index (the inverse of `index`).
+    position: Vec<usize>,
     /// Per node of the implicit tree over `points[lo..hi]` (median at `(lo + hi) / 2`): the split axis.
     axis: Vec<u8>,
 }
@@ -18,7 +20,8 @@ pub(crate) struct KdTree<const D: usize> {
 /// Leaves hold at most this many points and are scanned linearly.
 const LEAF: usize = 8;
 
-fn dist2<const D: usize>(a: &[f64; D], b: &[f64; D]) -> f64 {
+/// The squared Euclidean distance.
+pub(crate) fn dist2<const D: usize>(a: &[f64; D], b: &[f64; D]) -> f64 {
     a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum()
 }
 
@@ -30,7 +33,11 @@ impl<const D: usize> KdTree<D> {
         let mut axis = vec![0u8; n];
         Self::build(points, &mut order, 0, &mut axis);
         let points = order.iter().map(|&i| points[i]).collect();
-        Self { points, index: order, axis }
+        let mut position = vec![0; n];
+        for (t, &i) in order.iter().enumerate() {
+            position[i] = t;
+        }
+        Self { points, index: order, position, axis }
     }
 
     /// Splits `order` (a node's range, starting at `offset` of the tree array) at its median along the axis of
@@ -72,7 +79,77 @@ impl<const D: usize> KdTree<D> {
         found
     }
 
-    fn offer(best: &mut [(f64, usize)], found: &mut usize, cand: (f64, usize)) {
+    /// [`KdTree::nearest`] over all points, for `best.len()` neighbours, searched with `best`'s current entries (a
+    /// nearby query's neighbours) as the starting candidates: their distances to `q` bound the search from the
+    /// start, so a query close to the previous one visits few nodes. The result is the same as `nearest`'s. Seeds
+    /// that are not distinct valid indices fall back to a plain search.
+    pub(crate) fn nearest_from(&self, q: &[f64; D], best: &mut [(f64, usize)]) -> usize {
+        let (n, k) = (self.points.len(), best.len());
+        let valid =
+            k <= n && best.iter().enumerate().all(|(t, &(_, i))| i < n && best[..t].iter().all(|&(_, j)| j != i));
+        if k == 0 || !valid {
+            return self.nearest(q, &|_| true, best);
+        }
+        for e in best.iter_mut() {
+            e.0 = dist2(q, &self.points[self.position[e.1]]);
+        }
+        best.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        let mut found = k;
+        self.search_unique(q, 0, n, best, &mut found);
+        found
+    }
+
+    /// Appends to `out` the original index of every point within distance² `r2` of `q` (inclusive), in tree order.
+    pub(crate) fn within(&self, q: &[f64; D], r2: f64, out: &mut Vec<usize>) {
+        self.within_range(q, r2, 0, self.points.len(), out);
+    }
+
+    fn within_range(&self, q: &[f64; D], r2: f64, lo: usize, hi: usize, out: &mut Vec<usize>) {
+        if hi - lo <= LEAF {
+            out.extend((lo..hi).filter(|&t| dist2(q, &self.points[t]) <= r2).map(|t| self.index[t]));
+            return;
+        }
+        let mid = (lo + hi) / 2;
+        let a = self.axis[mid] as usize;
+        let delta = q[a] - self.points[mid][a];
+        if delta <= 0.0 || delta * delta <= r2 {
+            self.within_range(q, r2, lo, mid, out);
+        }
+        if dist2(q, &self.points[mid]) <= r2 {
+            out.push(self.index[mid]);
+        }
+        if delta >= 0.0 || delta * delta <= r2 {
+            self.within_range(q, r2, mid + 1, hi, out);
+        }
+    }
+
+    /// [`KdTree::search`] over every point, skipping candidates already in `best` (which is full).
+    fn search_unique(&self, q: &[f64; D], lo: usize, hi: usize, best: &mut [(f64, usize)], found: &mut usize) {
+        let offer = |t: usize, best: &mut [(f64, usize)], found: &mut usize| {
+            let cand = (dist2(q, &self.points[t]), self.index[t]);
+            if lt(cand, best[best.len() - 1]) && best.iter().all(|&(_, j)| j != cand.1) {
+                Self::offer(best, found, cand);
+            }
+        };
+        if hi - lo <= LEAF {
+            for t in lo..hi {
+                offer(t, best, found);
+            }
+            return;
+        }
+        let mid = (lo + hi) / 2;
+        let a = self.axis[mid] as usize;
+        let delta = q[a] - self.points[mid][a];
+        let (near, far) = if delta < 0.0 { ((lo, mid), (mid + 1, hi)) } else { ((mid + 1, hi), (lo, mid)) };
+        self.search_unique(q, near.0, near.1, best, found);
+        offer(mid, best, found);
+        if delta * delta <= best[best.len() - 1].0 {
+            self.search_unique(q, far.0, far.1, best, found);
+        }
+    }
+
+    /// Inserts `cand` into the sorted `best` (holding `found` entries) if it is among the `best.len()` best.
+    pub(crate) fn offer(best: &mut [(f64, usize)], found: &mut usize, cand: (f64, usize)) {
         let k = best.len();
         if *found == k && !lt(cand, best[k - 1]) {
             return;
@@ -155,6 +232,50 @@ mod tests {
                 assert_eq!(got, want, "query {qi}, k = {k}");
             }
         }
+    }
+
+    #[test]
+    fn a_seeded_search_matches_the_plain_one() {
+        let pts = points(500, 11);
+        let tree = KdTree::new(&pts);
+        let queries = points(60, 5);
+        for k in [1usize, 7, 17] {
+            let mut seeded = vec![(0.0, 0); k];
+            tree.nearest(&queries[0], &|_| true, &mut seeded);
+            for (qi, q) in queries.iter().enumerate() {
+                let mut want = vec![(0.0, 0); k];
+                tree.nearest(q, &|_| true, &mut want);
+                // Seeded by the previous query's neighbours (far from this one: the queries are independent).
+                assert_eq!(tree.nearest_from(q, &mut seeded), k);
+                assert_eq!(seeded, want, "query {qi}, k = {k}");
+            }
+            // An invalid seed (repeated or out-of-range indices) falls back to the plain search.
+            let mut bad = vec![(0.0, 3); k];
+            bad[0].1 = 9999;
+            assert_eq!(tree.nearest_from(&queries[1], &mut bad), k);
+            let mut want = vec![(0.0, 0); k];
+            tree.nearest(&queries[1], &|_| true, &mut want);
+            assert_eq!(bad, want);
+        }
+    }
+
+    #[test]
+    fn within_matches_a_brute_force_scan() {
+        let pts = points(500, 13);
+        let tree = KdTree::new(&pts);
+        for q in points(30, 17) {
+            for r2 in [0.0, 0.01, 0.2, 5.0] {
+                let mut got = Vec::new();
+                tree.within(&q, r2, &mut got);
+                got.sort_unstable();
+                let want: Vec<usize> = (0..pts.len()).filter(|&i| dist2(&q, &pts[i]) <= r2).collect();
+                assert_eq!(got, want, "r² = {r2}");
+            }
+        }
+        // A point's own position is within radius 0 of it.
+        let mut got = Vec::new();
+        tree.within(&pts[42], 0.0, &mut got);
+        assert_eq!(got, vec![42]);
     }
 
     #[test]

@@ -44,9 +44,12 @@ pub struct Renderer<'a> {
     /// What [`Interp::Auto`] and [`Interp::HalfVector`] stand for, cross-validated on first use.
     choice: OnceLock<Choice>,
     /// For a two-mode model, the mode matrices in the model's mode order, row-major (the joint blend's W).
-    mode_rows: [Vec<f64>; 2],
+    mode_rows: [Vec<f32>; 2],
     /// Their ranks.
     mode_ranks: [usize; 2],
+    /// Per sampled pair p = i · n_view + j, its (light i, view j): the per-pixel blends look them up instead of
+    /// dividing.
+    pair_samples: Vec<[u32; 2]>,
     /// Called after each window of texels is rendered (see [`Renderer::with_window_release`]).
     release: Option<Release>,
 }
@@ -181,13 +184,15 @@ impl<'a> Renderer<'a> {
         let (mode_rows, mode_ranks) = match layout {
             Layout::Pair { .. } => {
                 let row_major = |u: &DMatrix<f64>| {
-                    (0..u.nrows()).flat_map(|i| (0..u.ncols()).map(move |a| (i, a))).map(|ia| u[ia]).collect()
+                    (0..u.nrows()).flat_map(|i| (0..u.ncols()).map(move |a| (i, a))).map(|ia| u[ia] as f32).collect()
                 };
                 let m = &model.modes;
                 ([row_major(&m[0].u), row_major(&m[1].u)], [m[0].rank(), m[1].rank()])
             }
             Layout::Joint { .. } => ([Vec::new(), Vec::new()], [0, 0]),
         };
+        let (nl, nv) = (light_hemi.len(), view_hemi.len());
+        let pair_samples = (0..nl * nv).map(|p| [(p / nv) as u32, (p % nv) as u32]).collect();
         let r = Self {
             model,
             interp,
@@ -199,6 +204,7 @@ impl<'a> Renderer<'a> {
             choice: OnceLock::new(),
             mode_rows,
             mode_ranks,
+            pair_samples,
             release: None,
         };
         // Resolve the renderer's own interpolant now, outside any parallel render.
@@ -343,9 +349,11 @@ impl<'a> Renderer<'a> {
     pub fn pair_weights(&self, view: Direction, light: Direction, interp: Interp) -> Weights {
         let mut s = self.scratch();
         self.pair_weights_into(view, light, self.resolve(interp), &mut s);
+        s.pairs.sort_unstable_by_key(|&(p, _)| p);
         Weights(s.pairs)
     }
 
+    /// The weights over sampled pairs into `s.pairs`, each pair once, in no particular order.
     fn pair_weights_into(&self, view: Direction, light: Direction, resolved: Resolved, s: &mut Scratch) {
         s.pairs.clear();
         match resolved {
@@ -358,13 +366,12 @@ impl<'a> Renderer<'a> {
                         s.pairs.push((i * nv + j, a * b));
                     }
                 }
-                s.pairs.sort_unstable_by_key(|&(p, _)| p);
             }
             Resolved::Joint(_) => {
                 let v = self.view_hemi.clamp_to_hull(view, &mut s.view_hint);
                 let l = self.light_hemi.clamp_to_hull(light, &mut s.light_hint);
                 let space = &self.choice().space;
-                space.weights_into(v, l, &mut s.joint, &mut s.pairs);
+                space.weights_unsorted_into(v, l, &mut s.joint, &mut s.pairs);
             }
         }
     }
@@ -494,11 +501,12 @@ impl<'a> Renderer<'a> {
             w: vec![0.0; p],
             texel: vec![0.0; p],
             acc: vec![0.0; p],
-            y: vec![0.0; rv.max(ri)],
             pairs: Vec::new(),
-            y32: vec![0.0; rv.max(ri)],
-            grouped: Vec::new(),
-            mark: Vec::new(),
+            groups: Groups::default(),
+            own: Vec::new(),
+            other_rows: Vec::new(),
+            omega: Vec::new(),
+            summed: Vec::new(),
             joint: JointScratch::default(),
         }
     }
@@ -520,13 +528,13 @@ impl<'a> Renderer<'a> {
             }
             (Layout::Joint { light_stride, view_stride, rank, rows }, _) => {
                 self.pair_weights_into(view, light, resolved, s);
-                let nv = self.view_hemi.len();
                 let samples = rows.len() / (*rank).max(1);
                 s.acc.iter_mut().for_each(|a| *a = 0.0);
                 // Σ_ij w_ij C[row(i, j)] in f64, from the first term (a single weight 1 gives the row bit for bit).
                 let mut first = true;
                 for &(p, w) in &s.pairs {
-                    let r = (p / nv) * light_stride + (p % nv) * view_stride;
+                    let [i, j] = self.pair_samples[p];
+                    let r = i as usize * light_stride + j as usize * view_stride;
                     if w == 0.0 || r >= samples {
                         continue;
                     }
@@ -543,9 +551,11 @@ impl<'a> Renderer<'a> {
     }
 
     /// W = Σ_ij w_ij Û_illum[i] ⊗ Û_view[j] from `s.pairs` into `s.w` (model order: light first when
-    /// `light_first`). The pairs are grouped by whichever mode has fewer distinct samples among them, so the work
-    /// is (groups × R_illum·R_view) plus (pairs × the other rank) instead of (pairs × R_illum·R_view). A single pair
-    /// of weight 1 takes the separable path, so a sampled pair renders bit for bit as with any other interpolant.
+    /// `light_first`). The pairs are grouped by whichever mode has fewer distinct samples among them (G groups), so
+    /// that W = Σ_g x_g ⊗ y_g is one (R₁ × G) · (G × R₂) product in the register tiles of
+    /// [`tt_core::contract::outer_sum_f32`]: grouped by the first mode, x_f is its row Û₁[f] and y_f = Σ_g w_fg Û₂[g];
+    /// grouped by the second, x_g = Σ_f w_fg Û₁[f] and y_g is Û₂[g]. A single pair of weight 1 takes the
+    /// separable path, so a sampled pair renders bit for bit as with any other interpolant.
     fn joint_contraction(&self, light_first: bool, s: &mut Scratch) {
         let (ul, uv) = (&self.illum_mode.u, &self.view_mode.u);
         let nv = self.view_hemi.len();
@@ -558,75 +568,68 @@ impl<'a> Renderer<'a> {
                 return;
             }
         }
-        // (first, second) sample of each pair in the model's mode order, with the mode matrices' rows.
         let (rows, r1, r2) = (&self.mode_rows, self.mode_ranks[0], self.mode_ranks[1]);
-        let split = |p: usize| if light_first { (p / nv, p % nv) } else { (p % nv, p / nv) };
-        let distinct = |key: &dyn Fn(usize) -> usize, mark: &mut Vec<bool>| {
-            let mut n = 0;
-            for &(p, _) in &s.pairs {
-                let k = key(p);
-                if k >= mark.len() {
-                    mark.resize(k + 1, false);
-                }
-                n += usize::from(!std::mem::replace(&mut mark[k], true));
+        let samples_of = &self.pair_samples;
+        let split = |p: usize| {
+            let [i, j] = samples_of[p];
+            if light_first {
+                (i as usize, j as usize)
+            } else {
+                (j as usize, i as usize)
             }
-            for &(p, _) in &s.pairs {
-                mark[key(p)] = false;
-            }
-            n
         };
-        let n_first = distinct(&|p| split(p).0, &mut s.mark);
-        let n_second = distinct(&|p| split(p).1, &mut s.mark);
-        let by_first = n_first <= n_second;
-        s.grouped.clear();
-        s.grouped.extend(s.pairs.iter().map(|&(p, w)| {
-            let (f, g) = split(p);
-            if by_first {
-                (f, g, w)
-            } else {
-                (g, f, w)
-            }
-        }));
-        s.grouped.sort_unstable_by_key(|&(key, other, _)| (key, other));
-        s.w.iter_mut().for_each(|x| *x = 0.0);
-        let (first_rows, second_rows) = (&rows[0], &rows[1]);
-        let mut k = 0;
-        while k < s.grouped.len() {
-            let key = s.grouped[k].0;
-            // y = Σ w · (row of the other mode), over this group.
-            let ry = if by_first { r2 } else { r1 };
-            let y = &mut s.y[..ry];
-            y.iter_mut().for_each(|x| *x = 0.0);
-            while k < s.grouped.len() && s.grouped[k].0 == key {
-                let (_, other, w) = s.grouped[k];
-                let row = if by_first { &second_rows[other * r2..][..r2] } else { &first_rows[other * r1..][..r1] };
-                for (x, &u) in y.iter_mut().zip(row) {
-                    *x += w * u;
-                }
-                k += 1;
-            }
-            if by_first {
-                // W[a, :] += F[key, a] · y.
-                let y32 = &mut s.y32[..r2];
-                y32.iter_mut().zip(y.iter()).for_each(|(o, &x)| *o = x as f32);
-                for (a, &f) in first_rows[key * r1..][..r1].iter().enumerate() {
-                    let c = f as f32;
-                    for (x, &yb) in s.w[a * r2..(a + 1) * r2].iter_mut().zip(y32.iter()) {
-                        *x += c * yb;
-                    }
-                }
-            } else {
-                // W[a, :] += y[a] · S[key, :].
-                let srow = &mut s.y32[..r2];
-                srow.iter_mut().zip(&second_rows[key * r2..][..r2]).for_each(|(o, &x)| *o = x as f32);
-                for (a, &ya) in y.iter().enumerate() {
-                    let c = ya as f32;
-                    for (x, &sb) in s.w[a * r2..(a + 1) * r2].iter_mut().zip(srow.iter()) {
-                        *x += c * sb;
-                    }
+        // Each mode's distinct samples among the pairs, numbered in order of appearance.
+        let Groups { slot, samples } = &mut s.groups;
+        for k in 0..2 {
+            slot[k].resize(rows[k].len() / [r1, r2][k].max(1), usize::MAX);
+            samples[k].clear();
+        }
+        for &(p, _) in &s.pairs {
+            let fg = split(p);
+            for (k, x) in [fg.0, fg.1].into_iter().enumerate() {
+                if slot[k][x] == usize::MAX {
+                    slot[k][x] = samples[k].len();
+                    samples[k].push(x);
                 }
             }
         }
+        // Group by mode `by` (0: first); the other mode's rows are summed per group.
+        let by = usize::from(samples[1].len() < samples[0].len());
+        let g = samples[by].len();
+        let (rb, ro) = if by == 0 { (r1, r2) } else { (r2, r1) };
+        let (own, other_rows, omega, summed) = (&mut s.own, &mut s.other_rows, &mut s.omega, &mut s.summed);
+        own.clear();
+        for &x in &samples[by] {
+            own.extend_from_slice(&rows[by][x * rb..(x + 1) * rb]);
+        }
+        // The other mode's rows summed per group, Σ_o Ω[o, g] · Û_other[o] over its n_o samples: Ω (n_o × G) holds
+        // the pairs' weights, and the sum is one more product of the same kind.
+        let n_o = samples[1 - by].len();
+        other_rows.clear();
+        for &x in &samples[1 - by] {
+            other_rows.extend_from_slice(&rows[1 - by][x * ro..(x + 1) * ro]);
+        }
+        omega.clear();
+        omega.resize(n_o * g, 0.0);
+        for &(p, w) in &s.pairs {
+            let fg = split(p);
+            let (key, other) = if by == 0 { fg } else { (fg.1, fg.0) };
+            omega[slot[1 - by][other] * g + slot[by][key]] += w as f32;
+        }
+        summed.clear();
+        summed.resize(g * ro, 0.0);
+        let sum = tt_core::contract::outer_sum_f32(omega, other_rows, (g, n_o, ro), summed);
+        debug_assert!(sum.is_ok(), "the groups' shapes follow the scratch's: {sum:?}");
+        for k in 0..2 {
+            for &x in &samples[k] {
+                slot[k][x] = usize::MAX;
+            }
+        }
+        // `own` and `summed` hold G rows each, of the grouping mode's rank and of the other's: the x_g (R₁ long)
+        // and y_g (R₂ long) of W = Σ_g x_g ⊗ y_g.
+        let (x_rows, y_rows) = if by == 0 { (&*own, &*summed) } else { (&*summed, &*own) };
+        let product = tt_core::contract::outer_sum_f32(x_rows, y_rows, (r1, g, r2), &mut s.w);
+        debug_assert!(product.is_ok(), "W's shapes follow the scratch's: {product:?}");
     }
 }
 
@@ -640,6 +643,15 @@ fn outer((first, second): (&Vec<f32>, &Vec<f32>), out: &mut [f32]) {
     }
 }
 
+/// Per mode of a two-mode model, the distinct samples among a pixel's pairs and their group numbers.
+#[derive(Default)]
+pub(crate) struct Groups {
+    /// Per sample of the mode, its group (`usize::MAX` between pixels).
+    slot: [Vec<usize>; 2],
+    /// The samples in order of appearance.
+    samples: [Vec<usize>; 2],
+}
+
 /// Reusable per-row buffers for curved-surface rendering.
 pub(crate) struct Scratch {
     pub(crate) view_hint: Hint,
@@ -650,15 +662,17 @@ pub(crate) struct Scratch {
     pub(crate) texel: Vec<f32>,
     /// The f64 accumulator of a joint or PCA blend.
     pub(crate) acc: Vec<f64>,
-    /// Σ_j w_ij Û_view[j] of one light i.
-    pub(crate) y: Vec<f64>,
     /// Weights over sampled pairs.
     pub(crate) pairs: Vec<(usize, f64)>,
-    /// An f32 row while W is assembled.
-    pub(crate) y32: Vec<f32>,
-    /// The pairs as (group sample, other sample, weight) while W is assembled.
-    pub(crate) grouped: Vec<(usize, usize, f64)>,
-    /// Per sample, a mark while distinct samples are counted.
-    pub(crate) mark: Vec<bool>,
+    /// The joint blend's groups of pairs while W is assembled.
+    pub(crate) groups: Groups,
+    /// The grouping mode's rows, one per group.
+    pub(crate) own: Vec<f32>,
+    /// The other mode's rows, one per distinct sample.
+    pub(crate) other_rows: Vec<f32>,
+    /// The pairs' weights, (other mode's sample × group).
+    pub(crate) omega: Vec<f32>,
+    /// Per group, the other mode's rows summed with the pairs' weights.
+    pub(crate) summed: Vec<f32>,
     pub(crate) joint: JointScratch,
 }

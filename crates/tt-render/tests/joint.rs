@@ -10,7 +10,7 @@ use nalgebra::{DMatrix, DVector};
 use tt_core::fit::{fit, FitOptions};
 use tt_core::mode::{ILLUM, VIEW};
 use tt_core::{DataTensor, Direction, ImageFormat, TensorTexture, ValueEncoding};
-use tt_render::joint::{embed, JointParams, Kernel, PairSpace, DIM};
+use tt_render::joint::{embed, JointParams, JointScratch, Kernel, PairSpace, DIM};
 use tt_render::{Interp, Renderer, Resolved};
 
 /// Blinn–Phong radiance (cosine included) of a texel with normal tilt (a, b): a specular lobe of exponent `e`
@@ -180,8 +180,9 @@ fn weights_equal_a_dense_evaluation_of_the_formula() {
         for &(p, x) in got.entries() {
             dense[p] += x;
         }
+        // The local interpolants' coefficients are stored in f32 (summed in f64): a weight moves by up to ~2e-7.
         for (p, (a, b)) in dense.iter().zip(&want).enumerate() {
-            assert!((a - b).abs() < 1e-9, "query {k}, pair {p}: {a} vs {b}");
+            assert!((a - b).abs() < 3e-7, "query {k}, pair {p}: {a} vs {b}");
         }
     }
 }
@@ -238,4 +239,82 @@ fn auto_is_the_least_cross_validation_error_and_separable_wins_on_separable_data
     let (_, e) = r.scores().iter().find(|(c, _)| *c == chosen).copied().unwrap();
     assert_eq!(e, best);
     assert!(r.scores().iter().any(|(c, _)| matches!(c, Resolved::Joint(_))));
+}
+
+/// The analytic model fitted with its modes in either order (view first when `view_first`).
+fn blinn_phong_model_in_order(view_first: bool) -> TensorTexture {
+    let (views, lights) = paper();
+    let (dims, names) = if view_first {
+        ([views.len(), lights.len()], [VIEW, ILLUM])
+    } else {
+        ([lights.len(), views.len()], [ILLUM, VIEW])
+    };
+    let d = DataTensor::from_fn(TILTS.len(), &dims, |t, idx| {
+        let (l, v) = if view_first { (idx[1], idx[0]) } else { (idx[0], idx[1]) };
+        blinn_phong(views[v].to_unit(), lights[l].to_unit(), TILTS[t], 40.0)
+    })
+    .unwrap();
+    let format = ImageFormat { width: 2, height: 2, channels: 1, encoding: ValueEncoding::Float, linearized: false };
+    let dirs = |name: &str| if name == VIEW { views.clone() } else { lights.clone() };
+    fit(&d, &names, &FitOptions::default())
+        .unwrap()
+        .into_model(format, names.iter().map(|&n| (n.into(), dirs(n))).collect())
+        .unwrap()
+}
+
+#[test]
+fn w_is_the_pair_weights_sum_of_mode_row_products_in_either_mode_order() {
+    for view_first in [false, true] {
+        let model = blinn_phong_model_in_order(view_first);
+        let r = Renderer::with_resolved(&model, Resolved::Joint(PARAMS)).unwrap();
+        let (ul, uv) = (&model.mode(ILLUM).unwrap().u, &model.mode(VIEW).unwrap().u);
+        let nv = model.mode(VIEW).unwrap().directions.len();
+        for k in 0..30 {
+            let v = deg(4.0 + (k * 13 % 60) as f64, (k * 41 % 360) as f64);
+            let l = deg(2.0 + (k * 17 % 65) as f64, (k * 67 % 360) as f64);
+            let got = r.contraction_weights(v, l, Interp::Auto);
+            // W = Σ_ij w_ij Û_illum[i] ⊗ Û_view[j] in f64, laid out in the model's mode order.
+            let (ri, rv) = (ul.ncols(), uv.ncols());
+            let mut want = vec![0f64; ri * rv];
+            for &(p, w) in r.pair_weights(v, l, Interp::Auto).entries() {
+                let (i, j) = (p / nv, p % nv);
+                for a in 0..ri {
+                    for b in 0..rv {
+                        let at = if view_first { b * ri + a } else { a * rv + b };
+                        want[at] += w * ul[(i, a)] * uv[(j, b)];
+                    }
+                }
+            }
+            let scale = want.iter().fold(0f64, |m, x| m.max(x.abs()));
+            for (t, (&g, &w)) in got.iter().zip(&want).enumerate() {
+                // f32 sums of about a hundred terms.
+                assert!(
+                    (f64::from(g) - w).abs() <= 2e-6 * scale,
+                    "view first {view_first}, query {k}, W[{t}]: {g} vs {w}"
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn a_reused_scratch_gives_the_weights_of_a_fresh_one() {
+    // Consecutive queries reuse the previous one's neighbourhood (the k-d tree seed and the shell of nearby pairs):
+    // along a fine path, across jumps, and between two spaces, every result must be the fresh one, bit for bit.
+    let (lights, views) = (common::lights(), common::views());
+    let lu: Vec<[f64; 3]> = lights.iter().map(|d| d.to_unit()).collect();
+    let vu: Vec<[f64; 3]> = views.iter().map(|d| d.to_unit()).collect();
+    let spaces =
+        [PairSpace::new(PARAMS, &lu, &vu), PairSpace::new(JointParams { view_weight: 1.0, ..PARAMS }, &lu, &vu)];
+    let mut scratch = JointScratch::default();
+    let mut out = Vec::new();
+    for k in 0..2000 {
+        // A slow orbit, with a jump every 97 steps and the other space every 250.
+        let t = k as f64 * 0.002 + if k % 97 == 0 { 1.3 } else { 0.0 };
+        let v = deg(20.0 + 15.0 * t.sin(), (t * 90.0) % 360.0).to_unit();
+        let l = deg(35.0 + 20.0 * (1.7 * t).cos(), (200.0 + t * 140.0) % 360.0).to_unit();
+        let space = &spaces[(k / 250) % 2];
+        space.weights_into(v, l, &mut scratch, &mut out);
+        assert_eq!(out, space.weights(v, l).entries(), "step {k}");
+    }
 }

@@ -4,7 +4,7 @@
 
 use half::f16;
 
-use super::{dot, gemm, last_product, transpose, Isa};
+use super::{dot, gemm, last_product, rows, transpose, Isa};
 use crate::block::{self, BlockRef};
 
 /// A deterministic pseudo-random value in [-1, 1).
@@ -50,6 +50,13 @@ fn small_gemm_gives_the_scalar_reference_bits_at_every_level() {
                 gemm::small_gemm(isa, &m, j, i_n, &buf, src_off, src_stride, &mut dst, dst_off, dst_stride, width);
                 // Nothing written outside the rows' covered columns (they stay NaN in both).
                 assert!(same_bits(&dst, &want), "{isa:?}: j={j} i_n={i_n} width={width}");
+                // The transposed-matrix entry point, given mᵀ, gives the same bits.
+                let mt: Vec<f32> = (0..i_n * j).map(|k| m[(k % j) * i_n + k / j]).collect();
+                let mut dst_t = vec![f32::NAN; dst_off + j * dst_stride];
+                gemm::small_gemm_tn(
+                    isa, &mt, j, i_n, &buf, src_off, src_stride, &mut dst_t, dst_off, dst_stride, width,
+                );
+                assert!(same_bits(&dst_t, &want), "{isa:?} (transposed): j={j} i_n={i_n} width={width}");
             }
             // The reference against f64 sums.
             for r in 0..j {
@@ -141,6 +148,40 @@ fn last_product_gives_the_scalar_reference_bits_at_every_level() {
             let mut out = vec![f32::NAN; c * p];
             last_product::last_product(isa, &y, outer, i_n, &m, j, &mut out, &mut Vec::new());
             assert!(same_bits(&out, &want), "{isa:?}: {outer}×{i_n}→{j}, {c} texels, stride {rs}");
+        }
+    }
+}
+
+#[test]
+fn weighted_rows_match_the_reference_at_every_level() {
+    // Every tail: 16-wide blocks, 4-wide blocks and scalar lanes, with and without a start value in `out`.
+    for (m, n) in [(48usize, 49usize), (16, 3), (21, 7), (3, 5), (0, 4), (37, 0)] {
+        let rows: Vec<f64> = (0..m * n).map(|k| ((k * 37 % 101) as f64 - 50.0) / 7.0).collect();
+        let b: Vec<f64> = (0..n).map(|k| ((k * 13 % 29) as f64 - 14.0) / 3.0).collect();
+        let start: Vec<f64> = (0..m).map(|r| r as f64 * 0.25).collect();
+        // The exact sums (all terms are small rationals, so f64 sums of them in any order agree to rounding).
+        let want: Vec<f64> = (0..m).map(|r| start[r] + (0..n).map(|k| b[k] * rows[k * m + r]).sum::<f64>()).collect();
+        // The f32 rows hold the same values (multiples of 1/7 rounded to f32): their exact sums.
+        let rows32: Vec<f32> = rows.iter().map(|&x| x as f32).collect();
+        let want32: Vec<f64> =
+            (0..m).map(|r| start[r] + (0..n).map(|k| b[k] * f64::from(rows32[k * m + r])).sum::<f64>()).collect();
+        for isa in Isa::levels() {
+            let mut out = start.clone();
+            rows::weighted_rows_f64(isa, &rows, &b, &mut out);
+            let mut out32 = start.clone();
+            rows::weighted_rows_f32(isa, &rows32, &b, &mut out32);
+            for (r, (&o, &w)) in out.iter().zip(&want).enumerate() {
+                assert!(
+                    (o - w).abs() <= 1e-12 * (1.0 + w.abs()),
+                    "{isa:?}, m = {m}, n = {n}, out[{r}] = {o}, want {w}"
+                );
+            }
+            for (r, (&o, &w)) in out32.iter().zip(&want32).enumerate() {
+                assert!(
+                    (o - w).abs() <= 1e-12 * (1.0 + w.abs()),
+                    "{isa:?} (f32 rows), m = {m}, n = {n}, out[{r}] = {o}"
+                );
+            }
         }
     }
 }

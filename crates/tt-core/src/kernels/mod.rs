@@ -10,6 +10,7 @@
 //! - [`last_product`]: the basis's fused texel-major last product;
 //! - [`syrk`]: the lower-triangle SYRK of the Gram matrices, and its software prefetch;
 //! - [`dot`]: the dot products of the eq. (8) contraction, f32 and f16;
+//! - [`rows`]: weighted sums of f64 rows (the joint interpolant's cardinal functions);
 //! - [`transpose`]: f32 transposes between factor-major blocks and the texel-major basis;
 //! - [`view`]: the block view ([`view::BlockRef`]) and the 64-byte-aligned staging buffers they all read and write.
 //!
@@ -18,6 +19,7 @@
 pub(crate) mod dot;
 pub(crate) mod gemm;
 pub(crate) mod last_product;
+pub(crate) mod rows;
 pub(crate) mod syrk;
 pub(crate) mod tile;
 pub(crate) mod transpose;
