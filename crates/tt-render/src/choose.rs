@@ -11,6 +11,7 @@
 //! wins. No image is needed, and the cost is bounded: at most [`MAX_HELD_OUT`] held-out pairs and about
 //! 2²¹ reconstructed values in all.
 
+use nalgebra::DMatrix;
 use rayon::prelude::*;
 use tt_core::{BasisValues, FactorMode, TensorTexture};
 
@@ -99,16 +100,12 @@ impl Probe {
                         let (ul, uv) = (&set.illum.u, &set.view.u);
                         let (rl, rv) = (ul.ncols(), uv.ncols());
                         let at = |a: usize, b: usize| if light_first { a * rv + b } else { b * rl + a };
-                        // Z = T_t Û_viewᵀ (rl × nv), then Û_illum Z.
-                        let mut z = vec![0f64; rl * nv];
-                        for a in 0..rl {
-                            for j in 0..nv {
-                                z[a * nv + j] = (0..rv).map(|b| f64::from(row[at(a, b)]) * uv[(j, b)]).sum();
-                            }
-                        }
+                        // D̂ = Û_illum T_t Û_viewᵀ (nl × nv), as two matrix products.
+                        let t = DMatrix::<f64>::from_fn(rl, rv, |a, b| f64::from(row[at(a, b)]));
+                        let d = ul * (t * uv.transpose());
                         for i in 0..nl {
                             for j in 0..nv {
-                                col[i * nv + j] = (0..rl).map(|a| ul[(i, a)] * z[a * nv + j]).sum();
+                                col[i * nv + j] = d[(i, j)];
                             }
                         }
                     }
@@ -253,6 +250,8 @@ pub(crate) fn score(set: &Setting<'_>, candidates: &[Resolved]) -> Scores {
             separable.iter().all(|&(v, l)| find(&light_loo, l, i).is_some() && find(&view_loo, v, j).is_some())
         });
     }
+    // Per pair, its (light, view): the held-out test below runs for every pair a search visits.
+    let pair_samples: Vec<[u32; 2]> = (0..light_units.len() * nv).map(|p| [(p / nv) as u32, (p % nv) as u32]).collect();
     let scores = candidates
         .iter()
         .map(|&cand| {
@@ -277,7 +276,11 @@ pub(crate) fn score(set: &Setting<'_>, candidates: &[Resolved]) -> Scores {
                             }
                         }
                         (Resolved::Joint(_), Some(space)) => {
-                            let keep = |p: usize| p / nv != i && p % nv != j;
+                            let (li, vj) = (i as u32, j as u32);
+                            let keep = |p: usize| {
+                                let [a, b] = pair_samples[p];
+                                a != li && b != vj
+                            };
                             space.weights_without(view_units[j], light_units[i], &keep, &mut w);
                         }
                         (Resolved::Joint(_), None) => return 0.0,
