@@ -2,7 +2,7 @@
 
 use half::f16;
 
-use super::Isa;
+use super::isa::Isa;
 
 /// AVX2 dot product: 4 × 8 lanes, then one vector at a time, then a masked tail (no scalar loop).
 ///

@@ -1,6 +1,6 @@
 //! A small matrix times a strided block: the mode products of a block ([`crate::block::mode_dot_into`]).
 
-use super::Isa;
+use super::isa::Isa;
 
 /// `dst[dst_off + r·dst_stride + c] = Σ_i m[r·i_n + i] · src[src_off + i·src_stride + c]` for `r < j`, `c < width`
 /// (a small matrix times a strided block with unit column stride), with the tiles of `isa`: 6 rows × 64 columns

@@ -4,7 +4,8 @@
 
 use half::f16;
 
-use super::{dot, gemm, last_product, transpose, Isa};
+use super::isa::Isa;
+use super::{dot, gemm, last_product, transpose};
 use crate::block::{self, BlockRef};
 
 /// A deterministic pseudo-random value in [-1, 1).

@@ -1,9 +1,9 @@
 //! The last mode product of the basis (eq. 7), fused with its transpose: it writes the texel-major basis directly
 //! from the factor-major block of the products before it (see [`crate::basis`]).
 
+use super::isa::Isa;
 use super::tile;
 use super::view::{aligned, BlockRef};
-use super::Isa;
 
 /// Texels per staging tile: 16 rows of `p` floats are `64·p` bytes, so every tile of the basis starts on a
 /// cache line when the basis does, as non-temporal stores need.

@@ -7,7 +7,7 @@
 //! K range is split into pieces of at most [`KC`] so the MR rows of a tile stay in L1 while the NR rows stream from
 //! L2, and so no f32 partial sum covers more than KC products (pieces are added in f64 by the caller).
 
-use super::Isa;
+use super::isa::Isa;
 
 /// Texels per kernel call: f32 partial sums cover at most this many products, and an MR-row tile (6 × 4 KiB) stays
 /// in L1.

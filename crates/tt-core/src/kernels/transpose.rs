@@ -1,7 +1,7 @@
 //! Transposes between factor-major blocks and the texel-major basis: the portable tiled loop, and 8 × 8 AVX
 //! register transposes.
 
-use super::Isa;
+use super::isa::Isa;
 
 /// `dst[j * rows + i] = conv(src[i * cols + j])` for a `rows × cols` row-major `src`, in cache tiles.
 pub(crate) fn transpose_into<T: Copy>(src: &[T], rows: usize, cols: usize, dst: &mut [f32], conv: impl Fn(T) -> f32) {
