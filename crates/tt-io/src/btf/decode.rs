@@ -16,8 +16,9 @@ use memmap2::Mmap;
 use tt_core::source::TexelBlocks;
 use tt_core::{DataTensor, TtError};
 
+use super::error::BtfError;
 use super::header::{parse, ChannelLayout};
-use super::{BtfError, BtfFormat, BtfInfo};
+use super::info::{BtfFormat, BtfInfo};
 
 /// ε of the log colour models and of the dynamic range reduction (`undecorrelate.m:41`,
 /// `restore_dynamic_range.m:38`; `btf.hh:220`).

@@ -5,7 +5,8 @@ use std::path::{Path, PathBuf};
 
 use tt_core::Direction;
 
-use super::{BtfError, BtfFormat, BtfInfo, ChannelInfo};
+use super::error::BtfError;
+use super::info::{BtfFormat, BtfInfo, ChannelInfo};
 
 /// Signatures btflib knows (`ubo_btf_signatures.m:32-38`); the longest matching prefix wins
 /// (`identify_signature.m:40-58`).

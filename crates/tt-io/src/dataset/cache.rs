@@ -32,8 +32,9 @@ use tt_core::source::TexelBlocks;
 use tt_core::{Direction, ImageFormat, TtError};
 
 use super::decode::{self, read_image_into};
+use super::error::DatasetError;
 use super::plan::{image_format, plan, Plan};
-use super::{DatasetError, ImageInfo};
+use super::types::ImageInfo;
 use crate::budget::MemoryBudget;
 use crate::colour::ColourSpace;
 

@@ -19,8 +19,10 @@ use tt_core::{
 };
 
 use super::checksum::{checksum, chunk_hashes, dtype_name, scan_basis, Digest};
+use super::error::ModelFileError;
+use super::pages::{drop_pages, BasisPages};
 use super::spec::{EXTRA_PREFIX, FORMAT_TAG, FORMAT_VERSION, KEY_CHECKSUM, KEY_FORMAT, KEY_MODES, KEY_VERSION};
-use super::{BasisPages, LoadedModel, ModelFileError, ModelMeta};
+use super::types::{LoadedModel, ModelMeta};
 
 /// Values that can be viewed in place in a little-endian memory map.
 trait Pod: Copy + Send + Sync + 'static {}
@@ -90,20 +92,6 @@ fn map_file(file: &File) -> std::io::Result<Mmap> {
     // SAFETY: the mapping is read-only; we assume the file is not modified while mapped (module docs). Every
     // access to it is bounds-checked against the mapping's length.
     unsafe { Mmap::map(file) }
-}
-
-/// Drops the resident pages of `map[offset .. offset + len]` (they are read from the file again when touched).
-#[allow(unsafe_code)] // MADV_DONTNEED on a read-only file mapping, see the SAFETY note
-pub(super) fn drop_pages(map: &Mmap, offset: usize, len: usize) {
-    #[cfg(unix)]
-    {
-        // SAFETY: the mapping is read-only and file-backed (not private-writable), so dropping its pages loses
-        // nothing: a later access reads the same bytes from the file (or the page cache) again. The range lies
-        // within the mapping (callers pass a sub-range of a tensor in it). Failure is harmless and ignored.
-        let _ = unsafe { map.unchecked_advise_range(memmap2::UncheckedAdvice::DontNeed, offset, len) };
-    }
-    #[cfg(not(unix))]
-    let _ = (map, offset, len);
 }
 
 /// Reads a model file written by [`save_model`](super::save_model), through a memory map, and validates it completely.

@@ -13,11 +13,12 @@ use tt_core::{BasisValues, FactorMode, FitStats, ImageFormat, TensorTexture, TtE
 use xxhash_rust::xxh64::xxh64;
 
 use super::checksum::{checksum, chunk_hashes, scan_nonfinite, Digest};
+use super::error::ModelFileError;
 use super::header::{header_json, pad, provisional_header, Entry};
 use super::spec::{
     CHUNK, EXTRA_PREFIX, FORMAT_TAG, FORMAT_VERSION, KEY_CHECKSUM, KEY_FORMAT, KEY_MODES, KEY_VERSION, META_ROOM,
 };
-use super::{ModelFileError, ModelMeta};
+use super::types::ModelMeta;
 
 pub(super) fn f64_bytes(values: impl Iterator<Item = f64>) -> Vec<u8> {
     values.flat_map(f64::to_le_bytes).collect()

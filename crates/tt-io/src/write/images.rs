@@ -2,7 +2,8 @@
 
 use std::path::Path;
 
-use super::{write_atomic, WriteError};
+use super::atomic::write_atomic;
+use super::error::WriteError;
 
 /// The file format of an image output.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
