@@ -3,7 +3,9 @@
 
 use tt_core::{Direction, FactorMode};
 
-use super::{Hemisphere, Interp, Weights};
+use super::interp::Interp;
+use super::triangulation::Hemisphere;
+use super::weights::Weights;
 
 impl Hemisphere {
     /// The weights with which `interp` on the hemisphere of the *other* samples predicts sample i (indices into
@@ -81,7 +83,7 @@ impl Hemisphere {
 mod tests {
     use nalgebra::DMatrix;
 
-    use super::super::tests::{deg, rings};
+    use super::super::fixtures::{deg, rings};
     use super::*;
 
     /// A mode over `dirs` with rank-3 coefficients f(u) given per direction, and σ = (3, 2, 1).

@@ -2,10 +2,13 @@
 //! the clamping of query directions, barycentric coordinates in a triangle, the nearest point of a segment, and the
 //! collinearity test of the samples.
 
+use std::f64::consts::FRAC_PI_2;
+
 use nalgebra::Matrix2;
 use tt_core::Direction;
 
-use super::MAX_THETA;
+/// The largest θ used in a lookup (90° − 1e-6 rad); larger query angles are clamped to it.
+pub const MAX_THETA: f64 = FRAC_PI_2 - 1e-6;
 
 /// The stereographic projection from the south pole of a unit vector with z > −1: `(x/(1+z), y/(1+z))`.
 pub fn stereographic(u: [f64; 3]) -> [f64; 2] {
@@ -104,7 +107,7 @@ pub(super) fn collinear(points: &[[f64; 2]]) -> bool {
 
 #[cfg(test)]
 mod tests {
-    use super::super::tests::deg;
+    use super::super::fixtures::deg;
     use super::super::tps::dist3;
     use super::*;
 

@@ -3,7 +3,7 @@
 
 use nalgebra::DMatrix;
 
-use super::Weights;
+use super::weights::Weights;
 use crate::error::HemisphereError;
 
 /// Thin-plate-spline cardinal functions: `w(x) = (A⁻¹ [k(x); p(x)])[..n]` for the symmetric augmented system
@@ -107,8 +107,9 @@ impl Tps {
 
 #[cfg(test)]
 mod tests {
-    use super::super::tests::{deg, rings};
-    use super::super::{Hemisphere, Interp};
+    use super::super::fixtures::{deg, rings};
+    use super::super::interp::Interp;
+    use super::super::triangulation::Hemisphere;
     use tt_core::Direction;
 
     #[test]
