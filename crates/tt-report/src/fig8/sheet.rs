@@ -8,7 +8,7 @@ use tt_core::pca::Pca;
 use tt_core::TensorTexture;
 use tt_io::write::{write_image, ImageFileFormat};
 
-use super::mode_indices;
+use super::design::mode_indices;
 use crate::error::Result;
 use crate::metrics::{flip_map, magma, Rgb8};
 use crate::plot::{side_by_side, spectra_plot};

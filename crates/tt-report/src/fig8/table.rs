@@ -10,10 +10,11 @@ use tt_core::{Source, TensorTexture};
 use tt_render::hemisphere::Weights;
 use tt_render::Renderer;
 
-use super::heldout::{read_heldout, Heldout, Reference};
-use super::{mode_indices, pca_bytes, rank_pairs, training_subset, tt_bytes, Fig8Row, HeldOut, Method};
+use super::design::{mode_indices, pca_bytes, rank_pairs, training_subset, tt_bytes};
 #[allow(unused_imports)]
-use super::{HELDOUT_INTERP, TRAINING_SUBSET};
+use super::design::{HELDOUT_INTERP, TRAINING_SUBSET};
+use super::heldout::{read_heldout, Heldout, Reference};
+use super::types::{Fig8Row, HeldOut, Method};
 use crate::error::Result;
 use crate::metrics::{images, mean, perceptual, psnr, rms, squared_error};
 use crate::progress::Progress;

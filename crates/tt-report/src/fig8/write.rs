@@ -9,8 +9,10 @@ use tt_core::pca::pca_of_basis;
 use tt_core::TensorTexture;
 use tt_io::write::write_atomic_bytes;
 
+use super::design::{mode_indices, TRAINING_SUBSET};
 use super::sheet::{sample_images, write_pictures};
-use super::{fig8_table, mode_indices, Fig8Report, Fig8Row, TRAINING_SUBSET};
+use super::table::fig8_table;
+use super::types::{Fig8Report, Fig8Row};
 use crate::error::{ReportError, Result};
 use crate::json::Json;
 use crate::metrics::{flip_mean, images, ssim, Rgb8};
@@ -189,8 +191,8 @@ pub fn write_report(
 
 #[cfg(test)]
 mod tests {
+    use super::super::types::{HeldOut, Method};
     use super::*;
-    use crate::fig8::{HeldOut, Method};
 
     #[test]
     fn table_rows_print_views_by_illums() {

@@ -10,7 +10,9 @@ use tt_io::dataset::cache::{self, CacheOptions};
 use tt_io::dataset::Dataset;
 use tt_io::fit_plan::CachePlan;
 
-use super::{fit_to_file, FitJob, ModelSummary, StageSeconds, Timed};
+use super::job::FitJob;
+use super::streamed::{fit_to_file, Timed};
+use super::summary::{ModelSummary, StageSeconds};
 use crate::error::Result;
 use crate::progress::Progress;
 use crate::{ILLUM, VIEW};

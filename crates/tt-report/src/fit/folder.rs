@@ -8,8 +8,10 @@ use tt_io::dataset::Dataset;
 use tt_io::fit_plan::{self, FitPath};
 
 use super::cached::fit_cached;
+use super::job::FitJob;
 use super::memory::fit_in_memory;
-use super::{data_ranks, FitJob, ModelSummary};
+use super::ranks::data_ranks;
+use super::summary::ModelSummary;
 use crate::error::Result;
 use crate::progress::Progress;
 

@@ -6,7 +6,9 @@ use tt_core::fit::FitOptions;
 use tt_core::{Ranks, Source};
 use tt_io::dataset::{self, Dataset, LoadOptions};
 
-use super::{fit_to_file, FitJob, ModelSummary, StageSeconds};
+use super::job::FitJob;
+use super::streamed::fit_to_file;
+use super::summary::{ModelSummary, StageSeconds};
 use crate::error::Result;
 use crate::progress::Progress;
 use crate::{ILLUM, VIEW};

@@ -6,7 +6,9 @@ use std::time::Instant;
 use tt_core::TensorTexture;
 use tt_io::model_file::{save_model, ModelMeta};
 
-use super::{fit_seconds, FitJob, ModelSummary, StageSeconds};
+use super::job::FitJob;
+use super::stages::fit_seconds;
+use super::summary::{ModelSummary, StageSeconds};
 use crate::error::Result;
 use crate::progress::Progress;
 use crate::TOOL_VERSION;

@@ -12,7 +12,9 @@ use tt_io::budget::MemoryBudget;
 use tt_io::fit_plan;
 use tt_io::model_file::{BasisPrecision, ModelHead, ModelMeta, ModelWriter};
 
-use super::{ended, fit_seconds, stage_message, FitJob, ModelSummary, StageSeconds};
+use super::job::FitJob;
+use super::stages::{ended, fit_seconds, stage_message};
+use super::summary::{ModelSummary, StageSeconds};
 use crate::error::Result;
 use crate::progress::Progress;
 use crate::TOOL_VERSION;
