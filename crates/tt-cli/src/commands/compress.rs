@@ -8,7 +8,9 @@ use clap::Args;
 use tt_report::compress::{compress_model, CompressJob};
 use tt_report::pca::compress_model_pca;
 
-use super::{check_output_parent, interp, job_error, InterpArg, Method, ModelOptions};
+use super::args::check_output_parent;
+use super::job_error::job_error;
+use super::options::{interp, InterpArg, Method, ModelOptions};
 use crate::progress::Bars;
 
 /// `tt compress`.

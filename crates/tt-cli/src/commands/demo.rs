@@ -7,7 +7,7 @@ use anyhow::Result;
 use clap::Args;
 use tt_report::demo::{demo, DemoJob};
 
-use super::job_error;
+use super::job_error::job_error;
 use crate::progress::Bars;
 
 /// `tt demo`.

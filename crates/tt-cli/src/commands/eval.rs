@@ -8,7 +8,8 @@ use clap::Args;
 use tt_report::btf::evaluate_btf;
 use tt_report::eval::evaluate;
 
-use super::{interp, job_error, InterpArg};
+use super::job_error::job_error;
+use super::options::{interp, InterpArg};
 use crate::progress::Bars;
 
 /// `tt eval`.

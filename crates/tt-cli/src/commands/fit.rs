@@ -9,7 +9,9 @@ use tt_report::btf::fit_btf;
 use tt_report::fit::{fit_folder, FitJob};
 use tt_report::pca::fit_folder_pca;
 
-use super::{check_output_parent, job_error, Method, ModelOptions};
+use super::args::check_output_parent;
+use super::job_error::job_error;
+use super::options::{Method, ModelOptions};
 use crate::progress::Bars;
 
 /// `tt fit`.

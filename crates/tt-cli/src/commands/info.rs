@@ -7,7 +7,7 @@ use anyhow::Result;
 use clap::Args;
 use tt_report::info::describe;
 
-use super::job_error;
+use super::job_error::job_error;
 
 /// `tt info`.
 #[derive(Debug, Args)]

@@ -10,7 +10,9 @@ use tt_io::write::ImageFileFormat;
 use tt_render::Surface;
 use tt_report::render::{render_files, Orbit, RenderJob};
 
-use super::{check_output_parent, direction, interp, job_error, parse_angles, parse_size, InterpArg};
+use super::args::{check_output_parent, direction, parse_angles, parse_size};
+use super::job_error::job_error;
+use super::options::{interp, InterpArg};
 use crate::progress::Bars;
 
 /// `--surface`: what to render onto.

@@ -8,7 +8,7 @@ use tt_io::write::{ExrCompression, ImageFileFormat};
 use tt_report::synth::{synth_set, DirectionSet, SynthJob};
 use tt_synth::{Naming, Preset};
 
-use super::job_error;
+use super::job_error::job_error;
 use crate::progress::Bars;
 
 /// The surface preset.
