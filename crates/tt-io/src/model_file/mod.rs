@@ -1,5 +1,6 @@
-//! The model file: a fitted [`TensorTexture`] in the [safetensors](https://github.com/huggingface/safetensors)
-//! format, loaded through a memory map and validated before use.
+//! The model file: a fitted [`TensorTexture`](tt_core::TensorTexture) in the
+//! [safetensors](https://github.com/huggingface/safetensors) format, loaded through a memory map and validated
+//! before use.
 //!
 //! The layout, the metadata entries and the checksum are described in [`spec`]; [`save_model`] writes the file and
 //! [`load_model`] reads and validates it.
