@@ -1,7 +1,7 @@
 //! Weighted sums of rows, out = Σ_n b[n] · rows[n], accumulated in f64 from f64 or f32 rows: the joint
 //! interpolant's distances and cardinal functions.
 
-use super::Isa;
+use super::isa::Isa;
 
 /// `out[r] += Σ_n b[n] · rows[n · m + r]` for `r < m = out.len()`, `n < b.len()`, at level `isa`: the AVX2 kernel
 /// from [`Isa::Avx2Fma`] on, else [`weighted_rows_plain`]. Panics when `rows` is shorter than `b.len() · m` (an
