@@ -63,6 +63,7 @@ pub mod error;
 pub mod hemisphere;
 pub mod joint;
 mod kdtree;
+mod pair_sum;
 pub mod render;
 pub mod surface;
 

@@ -17,6 +17,7 @@ use crate::choose::{score, PairImages, Resolved, Scores, Setting, JOINT_CANDIDAT
 use crate::error::{RenderError, Result};
 use crate::hemisphere::{representation_into, Hemisphere, Hint, Interp, Weights};
 use crate::joint::{JointScratch, PairSpace};
+use crate::pair_sum::{PairRows, PairSumScratch};
 
 /// How the model's modes give the contraction weights of a (view, light) pair.
 #[derive(Debug, Clone)]
@@ -43,13 +44,8 @@ pub struct Renderer<'a> {
     view_hemi: Hemisphere,
     /// What [`Interp::Auto`] and [`Interp::HalfVector`] stand for, cross-validated on first use.
     choice: OnceLock<Choice>,
-    /// For a two-mode model, the mode matrices in the model's mode order, row-major (the joint blend's W).
-    mode_rows: [Vec<f32>; 2],
-    /// Their ranks.
-    mode_ranks: [usize; 2],
-    /// Per sampled pair p = i · n_view + j, its (light i, view j): the per-pixel blends look them up instead of
-    /// dividing.
-    pair_samples: Vec<[u32; 2]>,
+    /// The mode rows and per-pair samples that W of a blend over sampled pairs is assembled from.
+    pair_rows: PairRows,
     /// Called after each window of texels is rendered (see [`Renderer::with_window_release`]).
     release: Option<Release>,
 }
@@ -180,19 +176,11 @@ impl<'a> Renderer<'a> {
         let (layout, illum_mode, view_mode) = layout(model)?;
         let light_hemi = hemisphere(&illum_mode)?;
         let view_hemi = hemisphere(&view_mode)?;
-        // The mode matrices row-major in the model's mode order, for the joint blend's W.
-        let (mode_rows, mode_ranks) = match layout {
-            Layout::Pair { .. } => {
-                let row_major = |u: &DMatrix<f64>| {
-                    (0..u.nrows()).flat_map(|i| (0..u.ncols()).map(move |a| (i, a))).map(|ia| u[ia] as f32).collect()
-                };
-                let m = &model.modes;
-                ([row_major(&m[0].u), row_major(&m[1].u)], [m[0].rank(), m[1].rank()])
-            }
-            Layout::Joint { .. } => ([Vec::new(), Vec::new()], [0, 0]),
+        let modes = match layout {
+            Layout::Pair { illum, view } => Some((&model.modes[..], illum < view)),
+            Layout::Joint { .. } => None,
         };
-        let (nl, nv) = (light_hemi.len(), view_hemi.len());
-        let pair_samples = (0..nl * nv).map(|p| [(p / nv) as u32, (p % nv) as u32]).collect();
+        let pair_rows = PairRows::new(modes, light_hemi.len(), view_hemi.len());
         let r = Self {
             model,
             interp,
@@ -202,9 +190,7 @@ impl<'a> Renderer<'a> {
             light_hemi,
             view_hemi,
             choice: OnceLock::new(),
-            mode_rows,
-            mode_ranks,
-            pair_samples,
+            pair_rows,
             release: None,
         };
         // Resolve the renderer's own interpolant now, outside any parallel render.
@@ -502,11 +488,7 @@ impl<'a> Renderer<'a> {
             texel: vec![0.0; p],
             acc: vec![0.0; p],
             pairs: Vec::new(),
-            groups: Groups::default(),
-            own: Vec::new(),
-            other_rows: Vec::new(),
-            omega: Vec::new(),
-            summed: Vec::new(),
+            pair_sum: PairSumScratch::default(),
             joint: JointScratch::default(),
         }
     }
@@ -522,9 +504,9 @@ impl<'a> Renderer<'a> {
                 representation_into(self.illum_mode(), &wl, &mut s.l);
                 outer(if illum < iv { (&s.l, &s.v) } else { (&s.v, &s.l) }, &mut s.w);
             }
-            (&Layout::Pair { illum, view: iv }, Resolved::Joint(_)) => {
+            (&Layout::Pair { .. }, Resolved::Joint(_)) => {
                 self.pair_weights_into(view, light, resolved, s);
-                self.joint_contraction(illum < iv, s);
+                self.pair_rows.contract(&s.pairs, &mut s.pair_sum, &mut s.w);
             }
             (Layout::Joint { light_stride, view_stride, rank, rows }, _) => {
                 self.pair_weights_into(view, light, resolved, s);
@@ -533,7 +515,7 @@ impl<'a> Renderer<'a> {
                 // Σ_ij w_ij C[row(i, j)] in f64, from the first term (a single weight 1 gives the row bit for bit).
                 let mut first = true;
                 for &(p, w) in &s.pairs {
-                    let [i, j] = self.pair_samples[p];
+                    let [i, j] = self.pair_rows.samples(p);
                     let r = i as usize * light_stride + j as usize * view_stride;
                     if w == 0.0 || r >= samples {
                         continue;
@@ -549,88 +531,6 @@ impl<'a> Renderer<'a> {
             }
         }
     }
-
-    /// W = Σ_ij w_ij Û_illum[i] ⊗ Û_view[j] from `s.pairs` into `s.w` (model order: light first when
-    /// `light_first`). The pairs are grouped by whichever mode has fewer distinct samples among them (G groups), so
-    /// that W = Σ_g x_g ⊗ y_g is one (R₁ × G) · (G × R₂) product in the register tiles of
-    /// [`tt_core::contract::outer_sum_f32`]: grouped by the first mode, x_f is its row Û₁[f] and y_f = Σ_g w_fg Û₂[g];
-    /// grouped by the second, x_g = Σ_f w_fg Û₁[f] and y_g is Û₂[g]. A single pair of weight 1 takes the
-    /// separable path, so a sampled pair renders bit for bit as with any other interpolant.
-    fn joint_contraction(&self, light_first: bool, s: &mut Scratch) {
-        let (ul, uv) = (&self.illum_mode.u, &self.view_mode.u);
-        let nv = self.view_hemi.len();
-        if let [(p, w)] = s.pairs[..] {
-            if w == 1.0 {
-                let (i, j) = (p / nv, p % nv);
-                s.l.iter_mut().enumerate().for_each(|(a, x)| *x = ul[(i, a)] as f32);
-                s.v.iter_mut().enumerate().for_each(|(b, x)| *x = uv[(j, b)] as f32);
-                outer(if light_first { (&s.l, &s.v) } else { (&s.v, &s.l) }, &mut s.w);
-                return;
-            }
-        }
-        let (rows, r1, r2) = (&self.mode_rows, self.mode_ranks[0], self.mode_ranks[1]);
-        let samples_of = &self.pair_samples;
-        let split = |p: usize| {
-            let [i, j] = samples_of[p];
-            if light_first {
-                (i as usize, j as usize)
-            } else {
-                (j as usize, i as usize)
-            }
-        };
-        // Each mode's distinct samples among the pairs, numbered in order of appearance.
-        let Groups { slot, samples } = &mut s.groups;
-        for k in 0..2 {
-            slot[k].resize(rows[k].len() / [r1, r2][k].max(1), usize::MAX);
-            samples[k].clear();
-        }
-        for &(p, _) in &s.pairs {
-            let fg = split(p);
-            for (k, x) in [fg.0, fg.1].into_iter().enumerate() {
-                if slot[k][x] == usize::MAX {
-                    slot[k][x] = samples[k].len();
-                    samples[k].push(x);
-                }
-            }
-        }
-        // Group by mode `by` (0: first); the other mode's rows are summed per group.
-        let by = usize::from(samples[1].len() < samples[0].len());
-        let g = samples[by].len();
-        let (rb, ro) = if by == 0 { (r1, r2) } else { (r2, r1) };
-        let (own, other_rows, omega, summed) = (&mut s.own, &mut s.other_rows, &mut s.omega, &mut s.summed);
-        own.clear();
-        for &x in &samples[by] {
-            own.extend_from_slice(&rows[by][x * rb..(x + 1) * rb]);
-        }
-        // The other mode's rows summed per group, Σ_o Ω[o, g] · Û_other[o] over its n_o samples: Ω (n_o × G) holds
-        // the pairs' weights, and the sum is one more product of the same kind.
-        let n_o = samples[1 - by].len();
-        other_rows.clear();
-        for &x in &samples[1 - by] {
-            other_rows.extend_from_slice(&rows[1 - by][x * ro..(x + 1) * ro]);
-        }
-        omega.clear();
-        omega.resize(n_o * g, 0.0);
-        for &(p, w) in &s.pairs {
-            let fg = split(p);
-            let (key, other) = if by == 0 { fg } else { (fg.1, fg.0) };
-            omega[slot[1 - by][other] * g + slot[by][key]] += w as f32;
-        }
-        summed.clear();
-        summed.resize(g * ro, 0.0);
-        let sum = tt_core::contract::outer_sum_f32(omega, other_rows, (g, n_o, ro), summed);
-        debug_assert!(sum.is_ok(), "the groups' shapes follow the scratch's: {sum:?}");
-        for k in 0..2 {
-            for &x in &samples[k] {
-                slot[k][x] = usize::MAX;
-            }
-        }
-        // `own` and `summed` hold G rows each, of the grouping mode's rank and of the other's: the x_g (R₁ long)
-        // and y_g (R₂ long) of W = Σ_g x_g ⊗ y_g.
-        let (x_rows, y_rows) = if by == 0 { (&*own, &*summed) } else { (&*summed, &*own) };
-        let product = tt_core::contract::outer_sum_f32(x_rows, y_rows, (r1, g, r2), &mut s.w);
-        debug_assert!(product.is_ok(), "W's shapes follow the scratch's: {product:?}");
-    }
 }
 
 /// `out = first ⊗ second` (row-major, the second varying fastest), in f32.
@@ -641,15 +541,6 @@ fn outer((first, second): (&Vec<f32>, &Vec<f32>), out: &mut [f32]) {
             out[a * n2 + b] = x * y;
         }
     }
-}
-
-/// Per mode of a two-mode model, the distinct samples among a pixel's pairs and their group numbers.
-#[derive(Default)]
-pub(crate) struct Groups {
-    /// Per sample of the mode, its group (`usize::MAX` between pixels).
-    slot: [Vec<usize>; 2],
-    /// The samples in order of appearance.
-    samples: [Vec<usize>; 2],
 }
 
 /// Reusable per-row buffers for curved-surface rendering.
@@ -664,15 +555,7 @@ pub(crate) struct Scratch {
     pub(crate) acc: Vec<f64>,
     /// Weights over sampled pairs.
     pub(crate) pairs: Vec<(usize, f64)>,
-    /// The joint blend's groups of pairs while W is assembled.
-    pub(crate) groups: Groups,
-    /// The grouping mode's rows, one per group.
-    pub(crate) own: Vec<f32>,
-    /// The other mode's rows, one per distinct sample.
-    pub(crate) other_rows: Vec<f32>,
-    /// The pairs' weights, (other mode's sample × group).
-    pub(crate) omega: Vec<f32>,
-    /// Per group, the other mode's rows summed with the pairs' weights.
-    pub(crate) summed: Vec<f32>,
+    /// The buffers of W's assembly from `pairs`.
+    pub(crate) pair_sum: PairSumScratch,
     pub(crate) joint: JointScratch,
 }
