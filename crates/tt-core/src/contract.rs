@@ -157,6 +157,29 @@ pub fn weighted_rows_f32(rows: &[f32], b: &[f64], out: &mut [f64]) -> Result<()>
     Ok(())
 }
 
+/// The distances `out[n] = |x − e_n|` of a query to m points given by coordinate (`coords[d · m + n]` is coordinate
+/// d of point n, `m = out.len()`) with their squared norms `norms[n] = |e_n|²`, computed as
+/// √max(0, |e_n|² + |x|² − 2 x·e_n) (vectorised; the cancellation costs a few digits of distances near 0): the
+/// joint interpolant's kernel values at a query.
+///
+/// Errors when `coords` does not hold `x.len()` rows of `out.len()` values or `norms` is not `out.len()` long.
+pub fn distances_f64(coords: &[f64], norms: &[f64], x: &[f64], out: &mut [f64]) -> Result<()> {
+    if coords.len() != x.len() * out.len() || norms.len() != out.len() {
+        return Err(TtError::Shape {
+            arg: "coords",
+            detail: format!(
+                "{} coordinates and {} norms for {} points of dimension {}",
+                coords.len(),
+                norms.len(),
+                out.len(),
+                x.len()
+            ),
+        });
+    }
+    crate::kernels::rows::distances_f64(Isa::active(), coords, norms, x, out);
+    Ok(())
+}
+
 /// Eq. (9) for one texel: `Σ_r T[t, r] · w[r]`. `w` must have [`Basis::per_texel`] entries and `t < texels`
 /// (checked by debug assertions only: this is the inner loop of curved-surface rendering). `scratch` is reused for
 /// f16 conversion and must hold `per_texel` values.

@@ -130,8 +130,8 @@ struct Node {
     /// The first m rows of the inverse of `[[K, P], [Pᵀ, 0]]`, stored transposed ((m + q) × m, row n holding the
     /// n-th right-hand-side term's coefficient in each of the m cardinal functions), so that an evaluation is a sum
     /// of m-long rows scaled by the right-hand side (vectorisable, no horizontal sums). Stored in f32 (summed in
-    /// f64): a query reads k of these, and in f64 they no longer fit the caches along a row of pixels; the
-    /// rounding moves each weight by about 1e-7, the order of the f32 render's own rounding.
+    /// f64): a query reads k of these, which is bound by memory; the rounding moves each weight by about 1e-7, the
+    /// order of the f32 render's own rounding.
     cols: Vec<f32>,
 }
 
@@ -245,21 +245,16 @@ impl Node {
     }
 
     /// Adds `scale · a_j(x)` for every cardinal function a_j of the node into the query's accumulator `q`.
-    fn accumulate(&self, x: &[f64; DIM], kernel: Kernel, scale: f64, q: &mut Query) {
+    fn accumulate(&self, x: &[f64; DIM], kernel: Kernel, scale: f64, q: &mut Query, out: &mut Vec<(usize, f64)>) {
         let m = self.pairs.len();
-        // b = [φ(|x − e_j|); p(x)], the squared distances as |e_j|² + |x|² − 2 Σ_d x_d e_j[d]: a sum of the
-        // coordinate rows, vectorised (the cancellation costs a few of f64's digits of distances near 0).
+        // b = [φ(|x − e_j|); p(x)].
         let b = &mut q.b;
-        let x2: f64 = x.iter().map(|v| v * v).sum();
         b.clear();
-        b.extend(self.norms.iter().map(|e2| e2 + x2));
-        let minus_2x = x.map(|v| -2.0 * v);
-        let sum = tt_core::contract::weighted_rows_f64(&self.coords, &minus_2x, b);
-        debug_assert!(sum.is_ok(), "a node's coordinates follow its pairs: {sum:?}");
-        if kernel == Kernel::Linear {
-            b.iter_mut().for_each(|d2| *d2 = d2.max(0.0).sqrt());
-        } else {
-            b.iter_mut().for_each(|d2| *d2 = kernel.phi(d2.max(0.0).sqrt()));
+        b.resize(m, 0.0);
+        let distances = tt_core::contract::distances_f64(&self.coords, &self.norms, x, b);
+        debug_assert!(distances.is_ok(), "a node's coordinates follow its pairs: {distances:?}");
+        if kernel != Kernel::Linear {
+            b.iter_mut().for_each(|r| *r = kernel.phi(*r));
         }
         b.extend(self.poly.iter().map(|c| poly_eval(c, x)));
         q.a.clear();
@@ -271,10 +266,14 @@ impl Node {
         let total: f64 = q.a.iter().sum();
         let scale = if total.is_finite() && total != 0.0 { scale / total } else { scale };
         for (&j, &aj) in self.pairs.iter().zip(&q.a) {
-            if !std::mem::replace(&mut q.seen[j], true) {
-                q.touched.push(j);
+            let w = scale * aj;
+            match q.slot[j] {
+                NONE => {
+                    q.slot[j] = out.len() as u32;
+                    out.push((j, w));
+                }
+                at => out[at as usize].1 += w,
             }
-            q.weight[j] += scale * aj;
         }
     }
 }
@@ -438,7 +437,7 @@ impl PairSpace {
         query.start(self.points.len());
         for &(s, scale) in nodes.iter() {
             let node = self.nodes[s].get_or_init(|| self.fit_node(s, &|_| true));
-            node.accumulate(&x, self.params.kernel, scale, query);
+            node.accumulate(&x, self.params.kernel, scale, query, out);
         }
         query.finish(out);
     }
@@ -455,9 +454,20 @@ impl PairSpace {
             // The scan's k-th distance d bounds the true one, so every pair nearer than d lies within d + δ of the
             // anchor: inside the shell when d + δ ≤ its radius, and then the scan found the k nearest exactly.
             let delta = dist(x, &shell.anchor);
+            // Squared distances to every member from the coordinate rows (vectorised, off by rounding), then the
+            // exact distance of each member that may be among the k best.
+            let x2: f64 = x.iter().map(|v| v * v).sum();
+            let d2 = &mut shell.d2;
+            d2.clear();
+            d2.extend(shell.norms.iter().map(|e2| e2 + x2));
+            let minus_2x = x.map(|v| -2.0 * v);
+            let sum = tt_core::contract::weighted_rows_f64(&shell.coords, &minus_2x, d2);
+            debug_assert!(sum.is_ok(), "the shell's coordinates follow its members: {sum:?}");
             let mut found = 0;
-            for (p, &j) in shell.points.iter().zip(&shell.members) {
-                KdTree::<DIM>::offer(best, &mut found, (crate::kdtree::dist2(x, p), j));
+            for ((&approx, &j), p) in d2.iter().zip(&shell.members).zip(&shell.points) {
+                if found < k || approx <= best[k - 1].0 + 1e-12 * (1.0 + x2) {
+                    KdTree::<DIM>::offer(best, &mut found, (crate::kdtree::dist2(x, p), j));
+                }
             }
             if found == k && best[k - 1].0.sqrt() + delta <= shell.radius * (1.0 - 1e-9) {
                 return found;
@@ -476,6 +486,8 @@ impl PairSpace {
         self.tree.within(x, radius * radius, &mut shell.members);
         shell.points.clear();
         shell.points.extend(shell.members.iter().map(|&j| self.points[j]));
+        shell.coords = by_coordinate(&self.points, &shell.members);
+        shell.norms = norms(&self.points, &shell.members);
         shell.anchor = *x;
         shell.radius = radius;
         shell.space = self.id;
@@ -510,16 +522,15 @@ impl PairSpace {
     }
 }
 
-/// One query's accumulators over the pairs: the weights summed so far, with the list of pairs touched so that
-/// resetting costs the touched pairs only.
+/// No entry yet (see [`Query::slot`]).
+const NONE: u32 = u32::MAX;
+
+/// One query's accumulators: per pair, where its summed weight sits in the output, so that a pair shared by several
+/// local interpolants is summed in place and resetting costs the output's pairs only.
 #[derive(Debug, Clone, Default)]
 struct Query {
-    /// Per pair, its summed weight (zero between queries).
-    weight: Vec<f64>,
-    /// Per pair, whether it has a weight in this query (false between queries).
-    seen: Vec<bool>,
-    /// Pairs with a weight, in first-touch order.
-    touched: Vec<usize>,
+    /// Per pair, its index in the output ([`NONE`] between queries).
+    slot: Vec<u32>,
     /// A local interpolant's right-hand side [φ(|x − e_j|); p(x)].
     b: Vec<f64>,
     /// A local interpolant's cardinal values.
@@ -528,15 +539,13 @@ struct Query {
 
 impl Query {
     fn start(&mut self, pairs: usize) {
-        self.weight.resize(pairs, 0.0);
-        self.seen.resize(pairs, false);
+        self.slot.resize(pairs, NONE);
     }
 
-    /// The summed weights into `out` (in first-touch order), and the accumulators back to their empty state.
-    fn finish(&mut self, out: &mut Vec<(usize, f64)>) {
-        out.extend(self.touched.iter().map(|&p| (p, std::mem::take(&mut self.weight[p]))));
-        for p in self.touched.drain(..) {
-            self.seen[p] = false;
+    /// Every slot back to empty, for the pairs of the finished output.
+    fn finish(&mut self, out: &[(usize, f64)]) {
+        for &(p, _) in out {
+            self.slot[p] = NONE;
         }
     }
 }
@@ -548,9 +557,13 @@ struct Shell {
     space: u64,
     anchor: [f64; DIM],
     radius: f64,
-    /// The pairs, and their embedded points.
+    /// The pairs, and their embedded points (also by coordinate, with their squared norms).
     members: Vec<usize>,
     points: Vec<[f64; DIM]>,
+    coords: Vec<f64>,
+    norms: Vec<f64>,
+    /// A query's squared distances to the members.
+    d2: Vec<f64>,
 }
 
 /// Reusable buffers for many [`PairSpace::weights_into`] calls.

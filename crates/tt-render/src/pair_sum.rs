@@ -24,8 +24,10 @@ pub(crate) struct PairRows {
 /// Reusable buffers of [`PairRows::contract`].
 #[derive(Debug, Default)]
 pub(crate) struct PairSumScratch {
-    /// Per mode, per sample its group (`usize::MAX` between pixels).
-    slot: [Vec<usize>; 2],
+    /// Per mode, per sample its number among the distinct ones (`u32::MAX` between pixels).
+    slot: [Vec<u32>; 2],
+    /// Per pair, its samples in the model's mode order.
+    split: Vec<[u32; 2]>,
     /// Per mode, the distinct samples among the pairs, in order of appearance.
     distinct: [Vec<usize>; 2],
     /// The grouping mode's rows, one per group.
@@ -89,16 +91,21 @@ impl PairRows {
             }
         }
         // Each mode's distinct samples among the pairs, numbered in order of appearance.
-        let PairSumScratch { slot, distinct, own, other_rows, omega, summed } = s;
+        let PairSumScratch { slot, split, distinct, own, other_rows, omega, summed } = s;
         for k in 0..2 {
-            slot[k].resize(rows[k].len() / self.ranks[k].max(1), usize::MAX);
+            slot[k].resize(rows[k].len() / self.ranks[k].max(1), u32::MAX);
             distinct[k].clear();
         }
-        for &(p, _) in pairs {
-            let fg = self.split(p);
-            for (k, x) in [fg.0, fg.1].into_iter().enumerate() {
-                if slot[k][x] == usize::MAX {
-                    slot[k][x] = distinct[k].len();
+        split.clear();
+        split.extend(pairs.iter().map(|&(p, _)| {
+            let (f, g) = self.split(p);
+            [f as u32, g as u32]
+        }));
+        for fg in split.iter() {
+            for k in 0..2 {
+                let x = fg[k] as usize;
+                if slot[k][x] == u32::MAX {
+                    slot[k][x] = distinct[k].len() as u32;
                     distinct[k].push(x);
                 }
             }
@@ -119,10 +126,9 @@ impl PairRows {
         }
         omega.clear();
         omega.resize(n_o * g, 0.0);
-        for &(p, weight) in pairs {
-            let fg = self.split(p);
-            let (key, other) = if by == 0 { fg } else { (fg.1, fg.0) };
-            omega[slot[1 - by][other] * g + slot[by][key]] += weight as f32;
+        for (fg, &(_, weight)) in split.iter().zip(pairs) {
+            let (key, other) = (fg[by] as usize, fg[1 - by] as usize);
+            omega[slot[1 - by][other] as usize * g + slot[by][key] as usize] += weight as f32;
         }
         summed.clear();
         summed.resize(g * ro, 0.0);
@@ -130,7 +136,7 @@ impl PairRows {
         debug_assert!(sum.is_ok(), "the groups' shapes follow the scratch's: {sum:?}");
         for k in 0..2 {
             for &x in &distinct[k] {
-                slot[k][x] = usize::MAX;
+                slot[k][x] = u32::MAX;
             }
         }
         // `own` and `summed` hold G rows each, of the grouping mode's rank and of the other's: the x_g (R₁ long)

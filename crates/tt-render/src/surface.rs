@@ -362,34 +362,49 @@ impl Renderer<'_> {
         let basis = &model.basis;
         // Cross-validate (on first use) before the rows run in parallel.
         self.resolve(opts.interp);
-        data.par_chunks_mut(opts.width * oc).enumerate().for_each(|(row, out_row)| {
-            let mut s: Scratch = self.scratch();
-            // The local directions of the previous lit pixel: a plane's are the same everywhere, so its weights are
-            // looked up once per row.
-            let mut last: Option<(V3, V3)> = None;
-            for (col, px) in out_row.chunks_exact_mut(oc).enumerate() {
-                let (o, d) = pixel_ray_with(&cam, half, opts.width, opts.height, col, row);
-                let Some(sp) = intersect(opts.surface, o, d) else {
-                    continue;
-                };
-                px[tc] = 1.0;
-                let local = |w: V3| [dot(w, sp.tangent), dot(w, sp.bitangent), dot(w, sp.normal)];
-                let l_loc = local(light_w);
-                if l_loc[2].is_nan() || l_loc[2] <= 0.0 {
-                    continue;
+        // Bands of TILE rows in parallel, each walked in TILE × TILE tiles: neighbouring pixels have neighbouring
+        // local directions, so a tile reuses the joint interpolant's neighbourhood and local fits (and the basis's
+        // texels) while they are in cache. One scratch per rayon job.
+        const TILE: usize = 16;
+        let row_len = opts.width * oc;
+        data.par_chunks_mut(TILE * row_len).enumerate().for_each_init(
+            || self.scratch(),
+            |s, (band, rows)| {
+                // The local directions of the previous lit pixel (those of the weights in `s`): a plane's are the
+                // same everywhere, so its weights are looked up once per band.
+                let mut last: Option<(V3, V3)> = None;
+                for c0 in (0..opts.width).step_by(TILE) {
+                    for (r, out_row) in rows.chunks_exact_mut(row_len).enumerate() {
+                        let row = band * TILE + r;
+                        let cols = c0..(c0 + TILE).min(opts.width);
+                        for (col, px) in cols.clone().zip(out_row[cols.start * oc..cols.end * oc].chunks_exact_mut(oc))
+                        {
+                            let (o, d) = pixel_ray_with(&cam, half, opts.width, opts.height, col, row);
+                            let Some(sp) = intersect(opts.surface, o, d) else {
+                                continue;
+                            };
+                            px[tc] = 1.0;
+                            let local = |w: V3| [dot(w, sp.tangent), dot(w, sp.bitangent), dot(w, sp.normal)];
+                            let l_loc = local(light_w);
+                            if l_loc[2].is_nan() || l_loc[2] <= 0.0 {
+                                continue;
+                            }
+                            let v_loc = local(view_w);
+                            let (Some(vd), Some(ld)) = (Direction::from_vector(v_loc), Direction::from_vector(l_loc))
+                            else {
+                                continue;
+                            };
+                            if last != Some((v_loc, l_loc)) {
+                                self.weights_into(vd, ld, opts.interp, s);
+                                last = Some((v_loc, l_loc));
+                            }
+                            let taps = bilinear_taps(sp.u * opts.tile, sp.v * opts.tile, tw, th);
+                            blend_taps(basis, &taps, (tw, tc), s, &mut px[..tc]);
+                        }
+                    }
                 }
-                let v_loc = local(view_w);
-                let (Some(vd), Some(ld)) = (Direction::from_vector(v_loc), Direction::from_vector(l_loc)) else {
-                    continue;
-                };
-                if last != Some((v_loc, l_loc)) {
-                    self.weights_into(vd, ld, opts.interp, &mut s);
-                    last = Some((v_loc, l_loc));
-                }
-                let taps = bilinear_taps(sp.u * opts.tile, sp.v * opts.tile, tw, th);
-                blend_taps(basis, &taps, (tw, tc), &mut s, &mut px[..tc]);
-            }
-        });
+            },
+        );
         Ok(RenderImage { width: opts.width, height: opts.height, channels: oc, data })
     }
 

@@ -188,6 +188,28 @@ fn weighted_rows_match_the_reference_at_every_level() {
 }
 
 #[test]
+fn distances_match_the_reference_at_every_level() {
+    // Every tail of the 4-wide blocks; the points include the query itself (distance 0, clamped at 0).
+    for m in [1usize, 3, 4, 5, 48, 49] {
+        let dim = 9;
+        let point = |n: usize| -> Vec<f64> { (0..dim).map(|d| rnd(n * dim + d) as f64).collect() };
+        let x = point(0);
+        let coords: Vec<f64> = (0..dim).flat_map(|d| (0..m).map(move |n| rnd(n * dim + d) as f64)).collect();
+        let norms: Vec<f64> = (0..m).map(|n| point(n).iter().map(|v| v * v).sum()).collect();
+        let want: Vec<f64> =
+            (0..m).map(|n| point(n).iter().zip(&x).map(|(a, b)| (a - b) * (a - b)).sum::<f64>().sqrt()).collect();
+        for isa in Isa::levels() {
+            let mut out = vec![f64::NAN; m];
+            rows::distances_f64(isa, &coords, &norms, &x, &mut out);
+            for (n, (&o, &w)) in out.iter().zip(&want).enumerate() {
+                // |x|² + |e|² − 2x·e cancels to about 1e-15 of |x|², so a distance near 0 errs by about 3e-8.
+                assert!((o - w).abs() <= 1e-7, "{isa:?}, m = {m}, point {n}: {o} vs {w}");
+            }
+        }
+    }
+}
+
+#[test]
 fn dot_products_match_the_reference_at_every_level() {
     for n in [0usize, 1, 7, 8, 9, 15, 16, 17, 31, 32, 33, 63, 64, 65, 100, 1647] {
         let a: Vec<f32> = (0..n).map(|i| rnd(i + 3)).collect();
