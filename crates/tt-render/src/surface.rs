@@ -401,7 +401,10 @@ impl Renderer<'_> {
     /// local directions and coordinates: the basis contracted with the pair's weights at the 4 bilinear taps (bit for
     /// bit, except for queries sharing one view among many lights under a separable interpolant, which contract the
     /// view first and agree to float rounding). A direction at or below the horizon (z ≤ 0) gives 0. Runs in
-    /// parallel over chunks of the batch; a (light, view) pair or a view shared by many queries is contracted once.
+    /// parallel over chunks of the batch; a (light, view) pair or a view shared by many queries (at least texels /
+    /// (4 · channels)) is contracted once. Which are is counted exactly when every query above the horizon has the
+    /// same pair (or, for views, the same view), and otherwise estimated from every s-th query (s = that minimum / 8):
+    /// a contracted pair gives the same values bit for bit either way, so only the views' rounding depends on it.
     ///
     /// Errors when the slices' lengths disagree, or a coordinate or direction is not finite or is the zero vector
     /// (naming the argument and the first bad index).
@@ -434,9 +437,12 @@ impl Renderer<'_> {
             });
         }
         for (arg, dirs) in [("wi", wi), ("wo", wo)] {
-            if let Some(k) =
-                dirs.iter().position(|d| Direction::from_vector(*d).is_none() || d.iter().any(|x| !x.is_finite()))
-            {
+            // `Direction::from_vector`'s own test (a finite, non-zero norm), without its trigonometry.
+            let bad = |d: &[f64; 3]| {
+                let n = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+                !n.is_finite() || n <= 0.0 || d.iter().any(|x| !x.is_finite())
+            };
+            if let Some(k) = dirs.iter().position(bad) {
                 return Err(RenderError::Invalid {
                     arg,
                     detail: format!("direction {k} is {:?} (must be a finite, non-zero vector)", dirs[k]),
@@ -456,16 +462,12 @@ impl Renderer<'_> {
             let (l, v) = (wi[k], wo[k]);
             [b(l[0]), b(l[1]), b(l[2]), b(v[0]), b(v[1]), b(v[2])]
         };
-        let mut counts: HashMap<[u64; 6], usize> = HashMap::new();
-        for k in (0..n).filter(|&k| above(k)) {
-            *counts.entry(key(k)).or_insert(0) += 1;
-        }
-        let mut planes: HashMap<[u64; 6], Vec<f32>> = HashMap::new();
-        for k in 0..n {
-            if !above(k) || planes.contains_key(&key(k)) || counts[&key(k)] * 4 * tc1 < basis.texels() {
-                continue;
-            }
-            let (Some(ld), Some(vd)) = (Direction::from_vector(wi[k]), Direction::from_vector(wo[k])) else {
+        // A key is worth a contraction when count · 4 taps · channels ≥ texels.
+        let min = basis.texels().div_ceil(4 * tc1).max(1);
+        let counts = KeyCounts::new((0..n).filter(|&k| above(k)).map(|k| (key(k), k)), min);
+        let mut planes = KeyTable::default();
+        for (pk, _, first) in counts.entries() {
+            let (Some(ld), Some(vd)) = (Direction::from_vector(wi[first]), Direction::from_vector(wo[first])) else {
                 continue;
             };
             let mut s = self.scratch();
@@ -478,7 +480,7 @@ impl Renderer<'_> {
                     *x = texel_value(basis, c * TEXELS + j, &s.w, &mut scratch);
                 }
             });
-            planes.insert(key(k), plane);
+            planes.insert(pk, plane);
         }
         // Views shared by enough of the other queries (BSDF sampling under a fixed camera: one view, lights
         // everywhere): with a separable interpolant the basis is contracted with the view once, and each query then
@@ -487,18 +489,15 @@ impl Renderer<'_> {
             let b = |x: f64| (x + 0.0).to_bits();
             [b(wo[k][0]), b(wo[k][1]), b(wo[k][2])]
         };
-        let mut vcounts: HashMap<[u64; 3], usize> = HashMap::new();
-        for k in (0..n).filter(|&k| above(k) && !planes.contains_key(&key(k))) {
-            *vcounts.entry(vkey(k)).or_insert(0) += 1;
-        }
-        let mut views: HashMap<[u64; 3], (Vec<f32>, Interp)> = HashMap::new();
-        for k in vcounts.iter().filter(|(_, &c)| c * 4 * tc1 >= basis.texels()).map(|(k, _)| *k) {
-            let first = (0..n).find(|&j| above(j) && !planes.contains_key(&key(j)) && vkey(j) == k);
-            let Some(vd) = first.and_then(|j| Direction::from_vector(wo[j])) else {
+        let vcounts =
+            KeyCounts::new((0..n).filter(|&k| above(k) && planes.get(&key(k)).is_none()).map(|k| (vkey(k), k)), min);
+        let mut views = KeyTable::default();
+        for (vk, _, first) in vcounts.entries() {
+            let Some(vd) = Direction::from_vector(wo[first]) else {
                 continue;
             };
             if let Some(c) = self.contract_view(vd, interp) {
-                views.insert(k, c);
+                views.insert(vk, c);
             }
         }
         let ri = self.illum_mode().rank();
@@ -513,7 +512,7 @@ impl Renderer<'_> {
                 if !above(k) {
                     continue;
                 }
-                if let Some(plane) = (!planes.is_empty()).then(|| planes.get(&key(k))).flatten() {
+                if let Some(plane) = planes.get(&key(k)) {
                     let taps = bilinear_taps(uv[k][0], uv[k][1], tw, th);
                     for (ch, value) in px.iter_mut().enumerate() {
                         let mut acc = 0.0f64;
@@ -526,10 +525,10 @@ impl Renderer<'_> {
                     }
                     continue;
                 }
-                let (Some(ld), Some(vd)) = (Direction::from_vector(l), Direction::from_vector(v)) else {
+                let Some(ld) = Direction::from_vector(l) else {
                     continue;
                 };
-                if let Some((p, il)) = (!views.is_empty()).then(|| views.get(&vkey(k))).flatten() {
+                if let Some((p, il)) = views.get(&vkey(k)) {
                     self.light_vector_into(ld, *il, &mut s);
                     let taps = bilinear_taps(uv[k][0], uv[k][1], tw, th);
                     for (ch, value) in px.iter_mut().enumerate() {
@@ -545,6 +544,9 @@ impl Renderer<'_> {
                     last = None;
                     continue;
                 }
+                let Some(vd) = Direction::from_vector(v) else {
+                    continue;
+                };
                 if last != Some((v, l)) {
                     self.weights_into(vd, ld, interp, &mut s);
                     last = Some((v, l));
@@ -554,6 +556,94 @@ impl Renderer<'_> {
             }
         });
         Ok(())
+    }
+}
+
+/// The keys shared by at least `min` queries (worth a contraction), each with its count and first query. A batch
+/// whose keys are all equal (one light and one view for a whole wavefront) is counted exactly, by comparisons alone;
+/// any other batch from a sample of every s-th query (s = max(1, min / 8)), its counts estimated as s × the
+/// sample's, so a batch of distinct keys costs n / s hash insertions, not n.
+struct KeyCounts<K> {
+    entries: Vec<(K, usize, usize)>,
+}
+
+impl<K: Copy + Eq + std::hash::Hash> KeyCounts<K> {
+    /// Counts `(key, query index)` items.
+    fn new(items: impl Iterator<Item = (K, usize)> + Clone, min: usize) -> Self {
+        let mut it = items.clone();
+        let Some((k0, i0)) = it.next() else {
+            return Self { entries: Vec::new() };
+        };
+        let mut same = 1usize;
+        for (k, _) in it {
+            if k != k0 {
+                same = 0;
+                break;
+            }
+            same += 1;
+        }
+        if same > 0 {
+            let entries = if same >= min { vec![(k0, same, i0)] } else { Vec::new() };
+            return Self { entries };
+        }
+        let stride = (min / 8).max(1);
+        let mut index: HashMap<K, usize> = HashMap::new();
+        let mut entries: Vec<(K, usize, usize)> = Vec::new();
+        for (k, i) in items.step_by(stride) {
+            match index.get(&k) {
+                Some(&e) => entries[e].1 += stride,
+                None => {
+                    index.insert(k, entries.len());
+                    entries.push((k, stride, i));
+                }
+            }
+        }
+        entries.retain(|e| e.1 >= min);
+        Self { entries }
+    }
+
+    /// `(key, count, first query)` per key shared by at least `min` queries.
+    fn entries(&self) -> impl Iterator<Item = (K, usize, usize)> + '_ {
+        self.entries.iter().copied()
+    }
+}
+
+/// Up to this many keys, [`KeyTable`] compares instead of hashing (a wavefront's directions can differ in their
+/// last bits from pixel to pixel: two or three versions of one view).
+const FEW: usize = 4;
+
+/// A map from keys to contracted tables, looked up per query: no hashing while it holds at most [`FEW`] keys.
+enum KeyTable<K, V> {
+    Few(Vec<(K, V)>),
+    Many(HashMap<K, V>),
+}
+
+impl<K, V> Default for KeyTable<K, V> {
+    fn default() -> Self {
+        KeyTable::Few(Vec::new())
+    }
+}
+
+impl<K: Eq + std::hash::Hash, V> KeyTable<K, V> {
+    fn insert(&mut self, k: K, v: V) {
+        match self {
+            KeyTable::Few(few) if few.len() < FEW => few.push((k, v)),
+            KeyTable::Few(few) => {
+                let mut map: HashMap<K, V> = std::mem::take(few).into_iter().collect();
+                map.insert(k, v);
+                *self = KeyTable::Many(map);
+            }
+            KeyTable::Many(map) => {
+                map.insert(k, v);
+            }
+        }
+    }
+
+    fn get(&self, k: &K) -> Option<&V> {
+        match self {
+            KeyTable::Few(few) => few.iter().find(|(x, _)| x == k).map(|(_, v)| v),
+            KeyTable::Many(map) => map.get(k),
+        }
     }
 }
 

@@ -43,10 +43,10 @@ def _prop(props, name, default):
     return props[name] if props.has_property(name) else default
 
 
-def _to_numpy(x, k):
-    """A Mitsuba vector (scalar or JIT array) as an (N, k) float64 array."""
-    a = np.asarray(x, dtype=np.float64)
-    return np.ascontiguousarray(a.reshape(k, -1).T)
+def _rows(x, k):
+    """A Mitsuba vector (scalar or evaluated JIT array) as an (N, k) numpy view of its memory (no copy where the
+    array allows; :meth:`Model.eval` converts it to float64 rows in one pass)."""
+    return np.asarray(x).reshape(k, -1).T
 
 
 def _make_class(mi, dr):
@@ -76,26 +76,27 @@ def _make_class(mi, dr):
 
         def _btf(self, si, wo, active):
             """BTF(uv, ω_i = wo (towards the light), ω_o = si.wi (towards the viewer)), linear, as a Color3f."""
-            uv = _to_numpy(si.uv, 2)
-            light = _to_numpy(wo, 3)
-            view = _to_numpy(si.wi, 3)
+            # The frame flip and the masks run as one Dr.Jit kernel; numpy only sees the finished arrays.
             # Texture +y is −∂p/∂v: flip the shading frame's t when it runs along ∂p/∂v.
-            flip = _to_numpy(dr.sign(dr.dot(si.sh_frame.t, si.dp_dv)), 1)[:, 0]
-            flip = np.where(flip < 0, 1.0, -1.0)
-            light[:, 1] *= flip
-            view[:, 1] *= flip
-            tuv = np.empty_like(uv)
-            tuv[:, 0] = uv[:, 0] * self.tile
-            tuv[:, 1] = -uv[:, 1] * self.tile  # tt's v runs up the image; Mitsuba's row v·H counts from the top
-            ok = np.isfinite(tuv).all(axis=1) & np.isfinite(light).all(axis=1) & np.isfinite(view).all(axis=1)
-            ok &= (np.abs(light).sum(axis=1) > 0) & (np.abs(view).sum(axis=1) > 0)
-            act = _to_numpy(active, 1)[:, 0] > 0 if not isinstance(active, bool) else np.full(len(uv), active)
-            ok &= np.broadcast_to(act, ok.shape)
-            n, c = len(uv), self.model.channels
-            out = np.zeros((n, c), dtype=np.float32)
-            if ok.any():
-                # Radiance is not negative: a truncated model's slight undershoots are cut at 0.
-                out[ok] = np.maximum(self.model.eval(tuv[ok], light[ok], view[ok], interp=self.interp, linear=True), 0)
+            flip = dr.select(dr.dot(si.sh_frame.t, si.dp_dv) < 0, 1.0, -1.0)
+            light = mi.Vector3f(wo.x, wo.y * flip, wo.z)
+            view = mi.Vector3f(si.wi.x, si.wi.y * flip, si.wi.z)
+            uv = mi.Point2f(si.uv.x, -si.uv.y)  # tt's v runs up the image; Mitsuba's row v·H counts from the top
+            ok = active & dr.all(dr.isfinite(uv)) & dr.all(dr.isfinite(light)) & dr.all(dr.isfinite(view))
+            ok &= dr.any(light != 0) & dr.any(view != 0)
+            # Rows that are not evaluated get a light below the horizon (value 0) and finite, valid inputs.
+            light = dr.select(ok, light, mi.Vector3f(0, 0, -1))
+            view = dr.select(ok, view, mi.Vector3f(0, 0, 1))
+            uv = dr.select(ok, uv, mi.Point2f(0, 0))
+            if not scalar:
+                dr.eval(uv, light, view)
+            tuv = _rows(uv, 2)
+            if self.tile != 1.0:
+                tuv = tuv.astype(np.float64) * self.tile
+            n, c = len(tuv), self.model.channels
+            out = self.model.eval(tuv, _rows(light, 3), _rows(view, 3), interp=self.interp, linear=True)
+            # Radiance is not negative: a truncated model's slight undershoots are cut at 0.
+            np.maximum(out, 0, out=out)
             if mono:
                 value = out.mean(axis=1) if c == 3 else out[:, 0]
                 return mi.Color1f(value[0]) if scalar else mi.Color1f(value)

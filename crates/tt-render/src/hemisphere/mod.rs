@@ -29,11 +29,12 @@
 //!   vertex); the thin-plate spline is evaluated at the moved point.
 //!
 //! The files: the interpolants' names ([`Interp`]), the stereographic plane and its triangle geometry
-//! ([`plane`]), the thin-plate system (`tps`), and the leave-one-out choice of [`Interp::Auto`] (`loo`); the
+//! ([`plane`]), the grid of triangles behind the barycentric lookup (`grid`), the thin-plate system (`tps`), and the leave-one-out choice of [`Interp::Auto`] (`loo`); the
 //! triangulated [`Hemisphere`] and its lookups (`triangulation`), and the weights they return (`weights`).
 
 #[cfg(test)]
 mod fixtures;
+mod grid;
 mod interp;
 mod loo;
 pub mod plane;

@@ -7,6 +7,7 @@ use spade::handles::FixedVertexHandle;
 use spade::{DelaunayTriangulation, HasPosition, Point2, PositionInTriangulation, Triangulation};
 use tt_core::{Direction, FactorMode};
 
+use super::grid::FaceGrid;
 use super::interp::Interp;
 use super::plane::{
     clamped_unit, collinear, inverse_stereographic, nearest_on_segment, stereographic, triangle_weights,
@@ -59,6 +60,8 @@ pub struct Hemisphere {
     /// The thin-plate system; `None` only in the leave-one-out hemispheres of [`Hemisphere::loo_weights`], which
     /// are used for the triangulation alone.
     pub(super) tps: Option<Tps>,
+    /// The triangles bucketed over the plane, for barycentric lookups without a walk.
+    grid: FaceGrid,
 }
 
 impl std::fmt::Debug for Hemisphere {
@@ -129,7 +132,9 @@ impl Hemisphere {
         }
         let hull = tri.convex_hull().map(|e| (e.from().data().index, e.to().data().index)).collect();
         let tps = if with_tps { Some(Tps::new(&units)?) } else { None };
-        Ok(Self { directions: directions.to_vec(), points, tri, hull, tps })
+        let triangles: Vec<[usize; 3]> = tri.inner_faces().map(|f| f.vertices().map(|v| v.data().index)).collect();
+        let grid = FaceGrid::new(&points, &triangles);
+        Ok(Self { directions: directions.to_vec(), points, tri, hull, tps, grid })
     }
 
     /// Number of sampled directions.
@@ -247,8 +252,19 @@ impl Hemisphere {
     }
 
     /// [`Hemisphere::barycentric`], starting the point location at `hint` and updating it.
+    ///
+    /// A query certainly strictly inside a triangle is found in a grid over the plane without the walk (and leaves
+    /// the hint as it was); the weights are the walk's bit for bit.
     pub fn barycentric_with_hint(&self, d: Direction, hint: &mut Hint) -> Weights {
         let q = stereographic(clamped_unit(d));
+        if let Some(w) = self.grid.weights(q) {
+            return Weights(w.to_vec());
+        }
+        self.barycentric_walk(q, hint)
+    }
+
+    /// The barycentric weights of the projected query q by point location (the walk from `hint`).
+    fn barycentric_walk(&self, q: [f64; 2], hint: &mut Hint) -> Weights {
         match self.locate(q, hint) {
             PositionInTriangulation::OnVertex(v) => Weights(vec![(self.tri.vertex(v).data().index, 1.0)]),
             PositionInTriangulation::OnEdge(e) => self.edge_weights_at(e, q),
@@ -355,7 +371,46 @@ fn positive_part(w: Weights) -> Weights {
 #[cfg(test)]
 mod tests {
     use super::super::fixtures::{deg, rings};
+    use super::super::plane::{clamped_unit, inverse_stereographic, stereographic};
     use super::*;
+
+    /// The grid's weights against the walk's on many directions: random ones over the whole hemisphere (beyond
+    /// the hull too), the samples themselves, and points on the triangles' edges.
+    #[test]
+    fn grid_lookup_equals_the_walk() {
+        let mut dirs = rings();
+        dirs.push(deg(75.0, 100.0));
+        dirs.push(deg(45.0, 200.0));
+        let h = Hemisphere::new(&dirs).unwrap();
+        let mut queries: Vec<Direction> = dirs.clone();
+        let mut seed = 0x9e37_79b9_7f4a_7c15u64;
+        let mut next = || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for _ in 0..20000 {
+            let z: f64 = next();
+            let phi = 2.0 * std::f64::consts::PI * next();
+            let r = (1.0 - z * z).max(0.0).sqrt();
+            queries.push(Direction::from_vector([r * phi.cos(), r * phi.sin(), z]).unwrap());
+        }
+        for t in h.triangles() {
+            for (a, b) in [(t[0], t[1]), (t[1], t[2]), (t[2], t[0])] {
+                let m = [0, 1].map(|c| 0.5 * (h.points[a][c] + h.points[b][c]));
+                queries.push(Direction::from_vector(inverse_stereographic(m)).unwrap());
+            }
+        }
+        let mut hits = 0;
+        for &d in &queries {
+            let q = stereographic(clamped_unit(d));
+            hits += usize::from(h.grid.weights(q).is_some());
+            let walk = h.barycentric_walk(q, &mut Hint::default());
+            assert_eq!(h.barycentric(d), walk, "{d:?}");
+        }
+        assert!(hits > queries.len() / 3, "the grid answers the queries inside the hull ({hits} of {})", queries.len());
+    }
 
     #[test]
     fn positive_thin_plate_weights_are_convex_and_exact() {
