@@ -265,3 +265,54 @@ fn eval_into_is_the_planar_render_bilinearly_sampled() {
     bad(&uv[..1], &[[f64::NAN, 0.0, 1.0]], "wi");
     bad(&uv[..1], &[[0.0; 3]], "wi");
 }
+
+/// Batches mixing several shared pairs (fewer and more than the few keys compared without hashing, interleaved with
+/// queries of their own pair) and two shared views: each query's value is its value evaluated alone, bit for bit
+/// for the pairs (a contracted pair's texture gives the per-query values exactly) and to float rounding for the
+/// view-contracted queries.
+#[test]
+fn eval_into_mixed_batches_match_single_queries() {
+    let (m, _) = model(7, 5, 2);
+    let r = Renderer::new(&m, Interp::Barycentric).unwrap();
+    let c = m.format.channels;
+    let one = |uv: [f64; 2], l: [f64; 3], v: [f64; 3]| {
+        let mut out = vec![0.0f32; c];
+        r.eval_into(&[uv], &[l], &[v], Interp::Barycentric, &mut out).unwrap();
+        out
+    };
+    for pairs in [2usize, 3, 9] {
+        let n = 1200;
+        let pair = |k: usize| {
+            let p = k % (pairs + 1);
+            if p == pairs {
+                // A query of its own.
+                (
+                    deg(3.0 + (k % 80) as f64, 11.7 * k as f64).to_unit(),
+                    deg(1.0 + (k % 60) as f64, 5.1 * k as f64).to_unit(),
+                )
+            } else {
+                (deg(10.0 + 7.0 * p as f64, 40.0 * p as f64).to_unit(), deg(25.0, 100.0 + 13.0 * p as f64).to_unit())
+            }
+        };
+        let uv: Vec<[f64; 2]> = (0..n).map(|k| [(k as f64 * 0.37).sin() * 2.0, (k as f64 * 0.113).cos()]).collect();
+        let (wi, wo): (Vec<[f64; 3]>, Vec<[f64; 3]>) = (0..n).map(pair).unzip();
+        let mut out = vec![0.0f32; n * c];
+        r.eval_into(&uv, &wi, &wo, Interp::Barycentric, &mut out).unwrap();
+        for k in (0..n).step_by(7) {
+            assert_eq!(one(uv[k], wi[k], wo[k])[..], out[k * c..(k + 1) * c], "{pairs} pairs, query {k}");
+        }
+    }
+    // Two views, each with a light per query.
+    let n = 800;
+    let views = [deg(20.0, 250.0).to_unit(), deg(40.0, 30.0).to_unit()];
+    let uv: Vec<[f64; 2]> = (0..n).map(|k| [(k as f64 * 0.21).cos(), (k as f64 * 0.05).sin() * 3.0]).collect();
+    let wi: Vec<[f64; 3]> = (0..n).map(|k| deg(5.0 + (k % 70) as f64, 9.1 * k as f64).to_unit()).collect();
+    let wo: Vec<[f64; 3]> = (0..n).map(|k| views[k % 2]).collect();
+    let mut out = vec![0.0f32; n * c];
+    r.eval_into(&uv, &wi, &wo, Interp::Barycentric, &mut out).unwrap();
+    for k in (0..n).step_by(11) {
+        for (a, b) in one(uv[k], wi[k], wo[k]).iter().zip(&out[k * c..]) {
+            assert!((a - b).abs() <= 1e-5 * a.abs().max(1.0), "query {k}: {a} vs {b}");
+        }
+    }
+}

@@ -10,7 +10,7 @@
 
 Properties: ``filename`` (the model), ``tile`` (float, default 1: uv × tile) and ``interp`` (as ``tt render
 --interp``; default ``barycentric``, the paper's blend: ``auto``, ``tt render``'s default, often resolves to the joint
-``halfvector`` interpolant, whose weights cost about 10× more per ray when every ray has its own light direction).
+``halfvector`` interpolant, whose weights cost over 10× as much per ray when every ray has its own light direction).
 
 Its value is the measured BTF: lit by a ``directional`` emitter of irradiance E, a point seen along ω_o has radiance
 E · BTF(uv, ω_i, ω_o) -- the measurement already holds the cosine, so ``eval`` returns the BTF value with no extra
