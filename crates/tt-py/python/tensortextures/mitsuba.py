@@ -93,7 +93,7 @@ def _make_class(mi, dr):
             tuv = _rows(uv, 2)
             if self.tile != 1.0:
                 tuv = tuv.astype(np.float64) * self.tile
-            n, c = len(tuv), self.model.channels
+            c = self.model.channels
             out = self.model.eval(tuv, _rows(light, 3), _rows(view, 3), interp=self.interp, linear=True)
             # Radiance is not negative: a truncated model's slight undershoots are cut at 0.
             np.maximum(out, 0, out=out)
