@@ -450,10 +450,10 @@ impl PairSpace {
         if k == 0 {
             return 0;
         }
-        if shell.space == self.id && best.len() == k {
+        let delta = dist(x, &shell.anchor);
+        if shell.space == self.id && best.len() == k && delta < shell.radius {
             // The scan's k-th distance d bounds the true one, so every pair nearer than d lies within d + δ of the
             // anchor: inside the shell when d + δ ≤ its radius, and then the scan found the k nearest exactly.
-            let delta = dist(x, &shell.anchor);
             // Squared distances to every member from the coordinate rows (vectorised, off by rounding), then the
             // exact distance of each member that may be among the k best.
             let x2: f64 = x.iter().map(|v| v * v).sum();
@@ -470,6 +470,7 @@ impl PairSpace {
                 }
             }
             if found == k && best[k - 1].0.sqrt() + delta <= shell.radius * (1.0 - 1e-9) {
+                shell.hits += 1;
                 return found;
             }
         }
@@ -479,6 +480,17 @@ impl PairSpace {
             best.resize(k, (0.0, 0));
             self.tree.nearest(x, &|_| true, best)
         };
+        // Queries that do not follow each other (a renderer's random rays): when the last shell answered none, the
+        // next SKIP queries search the tree only, so building shells costs them little.
+        if shell.skip > 0 {
+            shell.skip -= 1;
+            return found;
+        }
+        if shell.space == self.id && shell.hits == 0 {
+            shell.space = 0;
+            shell.skip = SKIP;
+            return found;
+        }
         // Re-anchor: every pair within twice the k-th distance, so the next queries within about that distance of
         // this one are answered from the shell.
         let radius = 2.0 * best[found - 1].0.sqrt();
@@ -491,6 +503,7 @@ impl PairSpace {
         shell.anchor = *x;
         shell.radius = radius;
         shell.space = self.id;
+        shell.hits = 0;
         found
     }
 
@@ -564,7 +577,14 @@ struct Shell {
     norms: Vec<f64>,
     /// A query's squared distances to the members.
     d2: Vec<f64>,
+    /// Queries it answered since it was anchored.
+    hits: usize,
+    /// Queries left that search the tree without building a shell.
+    skip: usize,
 }
+
+/// Queries that search the tree only after a shell answered none (see [`PairSpace::nearest_blended`]).
+const SKIP: usize = 16;
 
 /// Reusable buffers for many [`PairSpace::weights_into`] calls.
 #[derive(Debug, Clone, Default)]

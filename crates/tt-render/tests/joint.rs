@@ -309,8 +309,10 @@ fn a_reused_scratch_gives_the_weights_of_a_fresh_one() {
     let mut scratch = JointScratch::default();
     let mut out = Vec::new();
     for k in 0..2000 {
-        // A slow orbit, with a jump every 97 steps and the other space every 250.
-        let t = k as f64 * 0.002 + if k % 97 == 0 { 1.3 } else { 0.0 };
+        // A slow orbit, with a jump every 97 steps, the other space every 250, and a stretch of random queries
+        // (shells that answer nothing, then queries that search the tree only).
+        let jump = if (1500..1600).contains(&k) { (k * 7919 % 1000) as f64 * 0.037 } else { 0.0 };
+        let t = k as f64 * 0.002 + if k % 97 == 0 { 1.3 } else { 0.0 } + jump;
         let v = deg(20.0 + 15.0 * t.sin(), (t * 90.0) % 360.0).to_unit();
         let l = deg(35.0 + 20.0 * (1.7 * t).cos(), (200.0 + t * 140.0) % 360.0).to_unit();
         let space = &spaces[(k / 250) % 2];
