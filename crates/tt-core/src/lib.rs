@@ -12,6 +12,7 @@
 //!   without decoding a texel;
 //! - [`basis`]: the TensorTextures basis T = D ×₂ Û_illumᵀ ×₃ Û_viewᵀ (eq. 7);
 //! - [`contract`]: the rendering kernel d = T ×₂ lᵀ ×₃ vᵀ (eqs. 8 and 9);
+//! - [`dfmf`]: decoding three channels stored as low-rank products (a DFMF `.btf` block) into RGB texel rows;
 //! - [`pca`]: the eigentextures baseline (Fig. 8);
 //! - [`fit`]: the whole offline stage, and `compress` for stored models;
 //! - [`model`]: the fitted TensorTexture (basis, mode matrices, directions);
@@ -28,8 +29,9 @@
 //! the paper's equations count the texel mode as mode 1 (so its `×₂` is factor mode 0), and an ndarray view puts
 //! it on axis 0 ([`unfold::TensorMode::axis`]).
 //!
-//! The SIMD kernels (AVX2 with FMA and F16C, AVX-512) are chosen once per process from the CPU; the `force-scalar`
-//! feature makes every routine take its portable path instead, with the same results up to f32 rounding.
+//! The SIMD kernels (AVX2 with FMA and F16C, AVX-512) are chosen once per process from the CPU ([`Isa::active`]);
+//! the `force-scalar` feature makes every routine take its portable path instead, with the same results up to f32
+//! rounding.
 //!
 //! ```
 //! use tt_core::{fit::{fit, FitOptions}, mode::{ILLUM, VIEW}, tensor::DataTensor, Ranks};
@@ -73,6 +75,7 @@ pub mod basis;
 mod block;
 mod buffer;
 pub mod contract;
+pub mod dfmf;
 pub mod direction;
 pub mod eig;
 pub mod error;
@@ -94,6 +97,7 @@ pub use basis::BasisSink;
 pub use direction::Direction;
 pub use error::{Result, TtError};
 pub use factored::{FactoredSource, TexelFactors};
+pub use kernels::Isa;
 pub use mode::Ranks;
 pub use model::{Basis, BasisValues, FactorMode, FitStats, ImageFormat, MergedMode, TensorTexture, ValueEncoding};
 /// The ndarray version the array conversions use.

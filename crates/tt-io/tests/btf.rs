@@ -175,6 +175,47 @@ fn fmf_interleaved_rows_and_log_range() {
     check_round_trip(&sp, &write_fmf(&sp), 2e-6);
 }
 
+/// The fused AVX2 decoder (colour model, cosine scale and interleave in the GEMM's tile epilogue) against the GEMM
+/// path with the scalar colour model, on blocks cutting pixels at either edge, every colour transform: within the
+/// f32 sums' rounding carried through exp_fast (2e-7 relative) and the colour matrix.
+#[test]
+fn fused_decoder_matches_the_scalar_path() {
+    use tt_core::Isa;
+    if !Isa::host().runs() || Isa::host() < Isa::Avx2Fma {
+        eprintln!("no AVX2 here: only the scalar path exists");
+        return;
+    }
+    let mut cm11 = dfmf_spec(5, 7, 13, 5, 24, 4);
+    cm11.colour_model = 11;
+    cm11.cosine = 1;
+    let cm0 = dfmf_spec(6, 5, 11, 6, 19, 2);
+    let f = factors(1, 3 * 3 * 4, 9 * 5, 7, 4, 5).remove(0);
+    let mut fmf = Spec::dfmf(dirs(3, 1.0, 0.3), dirs(4, 1.1, 0.0), 9, 5, vec![f]);
+    fmf.channel_names = vec!["R".into(), "G".into(), "B".into()];
+    fmf.signature = "!FMF12FCER".into();
+    fmf.scalar = 4;
+    fmf.drr = 1;
+    for (name, bytes) in [("colour model 11", write_dfmf(&cm11)), ("colour model 0", write_dfmf(&cm0)), ("FMF", write_fmf(&fmf))] {
+        let (_d, p) = write(&bytes);
+        let f = BtfFile::open(&p).unwrap();
+        let (t, n) = (f.texels(), f.factor_dims().iter().product::<usize>());
+        for (t0, t1) in [(0, t), (1, t - 1), (2, 50), (50, 51), (3, (3 + 48 * 3 + 1).min(t)), (t - 5, t)] {
+            let (mut fused, mut scalar) = (vec![f32::NAN; n * (t1 - t0)], vec![f32::NAN; n * (t1 - t0)]);
+            f.decode_block_at(Isa::host(), t0, t1, &mut fused).unwrap();
+            f.decode_block_at(Isa::Scalar, t0, t1, &mut scalar).unwrap();
+            let max = scalar.iter().fold(0f32, |a, x| a.max(x.abs()));
+            for (i, (&a, &b)) in fused.iter().zip(&scalar).enumerate() {
+                assert!(
+                    (a - b).abs() <= 4e-7 * b.abs() + 1e-6 * max,
+                    "{name}, block {t0}..{t1}: row {} texel {}: fused {a} against {b}",
+                    i / (t1 - t0),
+                    i % (t1 - t0)
+                );
+            }
+        }
+    }
+}
+
 fn open_err(bytes: &[u8]) -> BtfError {
     let (_d, p) = write(bytes);
     BtfFile::open(&p).unwrap_err()

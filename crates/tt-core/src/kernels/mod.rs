@@ -9,12 +9,14 @@
 //! - [`gemm`]: a small matrix times a strided block, in those tiles;
 //! - [`last_product`]: the basis's fused texel-major last product;
 //! - [`syrk`]: the lower-triangle SYRK of the Gram matrices, and its software prefetch;
+//! - [`dfmf`]: three low-rank channels decoded, colour-transformed and interleaved in one pass;
 //! - [`dot`]: the dot products of the eq. (8) contraction, f32 and f16;
 //! - [`transpose`]: f32 transposes between factor-major blocks and the texel-major basis;
 //! - [`view`]: the block view ([`view::BlockRef`]) and the 64-byte-aligned staging buffers they all read and write.
 //!
 //! `unsafe` code lives here (and in the basis buffer's memory map): every block carries a SAFETY comment.
 
+pub(crate) mod dfmf;
 pub(crate) mod dot;
 pub(crate) mod gemm;
 pub(crate) mod last_product;

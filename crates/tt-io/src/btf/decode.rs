@@ -1,6 +1,9 @@
-//! Decoding a memory-mapped `.btf` file by texel blocks: a small GEMM per channel and block, then the colour model
-//! and the cosine flag. U (rows × C per channel) is held as f32 in the data tensor's factor order; SxV is read from
-//! the map only for the block's pixels, so the payload is never decoded whole.
+//! Decoding a memory-mapped `.btf` file by texel blocks: per channel and block the product U_c · SxV_cᵀ, then the
+//! colour model and the cosine flag. U (rows × C per channel) is held as f32 in the data tensor's factor order; SxV
+//! is read from the map only for the block's pixels, so the payload is never decoded whole. A three-channel block
+//! with AVX2 goes through [`tt_core::dfmf`]'s fused kernel (products, colour model, scale and RGB interleave in one
+//! pass over L1-resident tiles, U packed once per file in row groups); otherwise a faer GEMM per channel and row
+//! tile, then the colour model on the tile.
 //!
 //! Row order: btflib's pixel index is `y·W + x` (`decode_dfmf_texel.m:47`, `sub2ind([w, h], x, y)`) and its images
 //! are `img(y, x)` (`decode_dfmf_texture.m:62`), so the file's pixel row 0 is the image's top row, as here; btf.hh
@@ -9,19 +12,21 @@
 
 use std::fs::File;
 use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
 
 use faer::linalg::matmul::matmul;
 use faer::{Accum, MatMut, MatRef, Par};
 use memmap2::Mmap;
+use tt_core::dfmf::{decode_rgb, exp_fast, log_yuv_to_rgb, PackedRows, RgbBlock, Transform};
 use tt_core::source::TexelBlocks;
-use tt_core::{DataTensor, TtError};
+use tt_core::{DataTensor, Isa, TtError};
 
 use super::header::{parse, ChannelLayout};
 use super::{BtfError, BtfFormat, BtfInfo};
 
 /// ε of the log colour models and of the dynamic range reduction (`undecorrelate.m:41`,
 /// `restore_dynamic_range.m:38`; `btf.hh:220`).
-const DRR_EPS: f32 = 1e-5;
+const DRR_EPS: f32 = tt_core::dfmf::LOG_EPS;
 
 /// An opened `.btf` file: its header, the U matrices, and a memory map of the payload.
 pub struct BtfFile {
@@ -34,6 +39,11 @@ pub struct BtfFile {
     u: Vec<Vec<f32>>,
     /// 1 / cos θ_l per light when the cosine flag is set (btflib divides by L_z, `@btf/btf.m:617-618`), else empty.
     inv_cos: Vec<f32>,
+    /// `inv_cos` per row `l·nV + v` (the fused decoder's per-row scale), else empty.
+    row_scale: Vec<f32>,
+    /// The three channels' U packed for [`decode_rgb`], built on the first block the fused decoder decodes (`None`
+    /// where it cannot be allocated: the decoder then runs the GEMM path).
+    packed: OnceLock<Option<PackedRows>>,
     dims: [usize; 2],
 }
 
@@ -95,7 +105,9 @@ impl BtfFile {
             Vec::new()
         };
         let dims = [nl, nv];
-        Ok(Self { path: path.to_path_buf(), info, map, layout, u, inv_cos, dims })
+        let row_scale = inv_cos.iter().flat_map(|&s| std::iter::repeat_n(s, nv)).collect();
+        let packed = OnceLock::new();
+        Ok(Self { path: path.to_path_buf(), info, map, layout, u, inv_cos, row_scale, packed, dims })
     }
 
     /// The header.
@@ -114,7 +126,18 @@ impl BtfFile {
 
     /// Fills `out` (`nL·nV × (t1 − t0)`, factor-major: `out[(l·nV + v)·(t1 − t0) + t − t0]`) with texels `t0..t1`.
     pub fn decode_block(&self, t0: usize, t1: usize, out: &mut [f32]) -> Result<(), BtfError> {
-        self.decode(None, t0, t1, out)
+        self.decode(Isa::active(), None, t0, t1, out)
+    }
+
+    /// [`BtfFile::decode_block`] at instruction-set level `isa` (which the CPU must run, see [`Isa::runs`]): with
+    /// AVX2 and FMA a three-channel file is decoded by the fused kernel of [`tt_core::dfmf`], at [`Isa::Scalar`] by
+    /// a GEMM per channel and the colour model after it. For comparing the two; the results agree within the f32
+    /// sums' rounding carried through the colour model.
+    pub fn decode_block_at(&self, isa: Isa, t0: usize, t1: usize, out: &mut [f32]) -> Result<(), BtfError> {
+        if !isa.runs() {
+            return Err(self.core_err(format!("this CPU does not run {isa:?}")));
+        }
+        self.decode(isa, None, t0, t1, out)
     }
 
     /// Fills `out` (all texels) with the image under light `l` and view `v` (file order).
@@ -131,7 +154,7 @@ impl BtfFile {
         let step = 4096 * self.info.channel_names.len();
         for t0 in (0..t).step_by(step) {
             let t1 = (t0 + step).min(t);
-            self.decode(Some(&[l * nv + v]), t0, t1, &mut out[t0..t1])?;
+            self.decode(Isa::active(), Some(&[l * nv + v]), t0, t1, &mut out[t0..t1])?;
         }
         Ok(())
     }
@@ -154,7 +177,7 @@ impl BtfFile {
         for t0 in (0..t).step_by(block) {
             let t1 = (t0 + block).min(t);
             let c = t1 - t0;
-            self.decode(None, t0, t1, &mut buf[..n * c])?;
+            self.decode(Isa::active(), None, t0, t1, &mut buf[..n * c])?;
             for f in 0..n {
                 data[f * t + t0..f * t + t1].copy_from_slice(&buf[f * c..(f + 1) * c]);
             }
@@ -162,9 +185,20 @@ impl BtfFile {
         DataTensor::from_vec(data, t, &self.dims).map_err(|source| BtfError::Core { path: self.path.clone(), source })
     }
 
+    /// The packed U of a three-channel file, packed on first use (`None` where that allocation fails).
+    fn packed_rows(&self) -> Option<&PackedRows> {
+        self.packed
+            .get_or_init(|| {
+                let k: [usize; 3] = std::array::from_fn(|c| self.layout[c].components);
+                PackedRows::new([&self.u[0], &self.u[1], &self.u[2]], k, self.dims[0] * self.dims[1]).ok()
+            })
+            .as_ref()
+    }
+
     /// Texels `t0..t1` under the flat factor indices `rows` (all, in order, for `None`) into `out`
-    /// (`rows × (t1 − t0)`).
-    fn decode(&self, rows: Option<&[usize]>, t0: usize, t1: usize, out: &mut [f32]) -> Result<(), BtfError> {
+    /// (`rows × (t1 − t0)`), at level `isa`: every row of a three-channel file by the fused kernel where `isa` has
+    /// AVX2, else a GEMM per channel and row tile, then the colour model.
+    fn decode(&self, isa: Isa, rows: Option<&[usize]>, t0: usize, t1: usize, out: &mut [f32]) -> Result<(), BtfError> {
         let nch = self.info.channel_names.len();
         let texels = self.info.texels();
         let n_all = self.dims[0] * self.dims[1];
@@ -185,7 +219,7 @@ impl BtfFile {
         let inner = (t0.div_ceil(nch) - p0)..((t1 / nch).max(t0.div_ceil(nch)) - p0);
         // The buffers are kept per thread: a pass decodes thousands of blocks.
         let mut bufs = SCRATCH.with(|s| s.take());
-        let DecodeScratch { tmp, sxv, gathered } = &mut bufs;
+        let DecodeScratch { tmp, sxv, gathered, fused } = &mut bufs;
         // Each channel's SxV rows for the block's pixels, converted once: sxv[c·np·C_max + p·C_c + k].
         let kmax = self.layout.iter().map(|ly| ly.components).max().unwrap_or(0);
         sxv.resize(nch * np * kmax, 0.0);
@@ -196,6 +230,22 @@ impl BtfFile {
                 let at = c * np * kmax + p * k;
                 scalars(&self.map[off..off + k * s], s, &mut sxv[at..at + k]);
             }
+        }
+        let fused_path = rows.is_none() && nch == 3 && self.layout.len() == 3 && isa >= Isa::Avx2Fma;
+        if let Some(packed) = fused_path.then(|| self.packed_rows()).flatten() {
+            let slice = |c: usize| &sxv[c * np * kmax..c * np * kmax + np * self.layout[c].components];
+            let block = RgbBlock {
+                rows: packed,
+                sxv: [slice(0), slice(1), slice(2)],
+                first: t0 - p0 * nch,
+                texels: b,
+                scale: (!self.row_scale.is_empty()).then_some(&self.row_scale[..]),
+                transform: if model == 11 { Transform::LogYuv } else { Transform::Linear },
+                exp_after: drr,
+            };
+            let done = decode_rgb(isa, &block, out, fused).map_err(|e| self.core_err(e.to_string()));
+            SCRATCH.with(|s| s.set(bufs));
+            return done;
         }
         // Rows in tiles, so that a tile's products (tmp[c][r·np + p], before the colour model) stay in the cache
         // between the GEMMs that write them and the colour model that reads them.
@@ -281,30 +331,6 @@ impl BtfFile {
 
 /// Floats of a row tile's products (all channels), about 128 KiB: well inside a core's L2.
 const TILE_FLOATS: usize = 32 << 10;
-
-/// eˣ in f32 for the decoders' loops, without a libm call, so that a loop of it vectorises: n = round(x·log₂e)
-/// (with the 1.5·2²³ trick), f = x − n·ln 2 in two parts (Cody & Waite, so f keeps its bits for large |x|),
-/// e^f ∈ [e^−0.35, e^0.35] by its degree-7 Taylor polynomial (truncation below 1e-8), and 2ⁿ put into the exponent
-/// bits: within a few f32 roundings of eˣ. x is clamped to [−87, 88], where eˣ is a normal f32; NaN stays NaN.
-#[inline(always)]
-fn exp_fast(x: f32) -> f32 {
-    // t + MAGIC rounds t to a whole number, held in the low mantissa bits of the sum (no float-to-int conversion,
-    // whose saturating `as` would keep the loop scalar).
-    const MAGIC: f32 = 12_582_912.0;
-    const MAGIC_BITS: u32 = 0x4B40_0000;
-    // ln 2 = LN2_HI + LN2_LO, LN2_HI with few enough bits that n·LN2_HI is exact.
-    const LN2_HI: f32 = 0.693_359_4;
-    const LN2_LO: f32 = -2.121_944_4e-4;
-    let x = x.clamp(-87.0, 88.0);
-    let sum = x * std::f32::consts::LOG2_E + MAGIC;
-    let n = sum - MAGIC;
-    let f = (x - n * LN2_HI) - n * LN2_LO;
-    let p = 1.0
-        + f * (1.0
-            + f * (0.5
-                + f * (1.0 / 6.0 + f * (1.0 / 24.0 + f * (1.0 / 120.0 + f * (1.0 / 720.0 + f * (1.0 / 5040.0)))))));
-    p * f32::from_bits(sum.to_bits().wrapping_sub(MAGIC_BITS).wrapping_add(127) << 23)
-}
 
 /// Why a file's data cannot be fitted from its own factors (see [`BtfFile::factors`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -406,25 +432,19 @@ struct DecodeScratch {
     tmp: Vec<f32>,
     sxv: Vec<f32>,
     gathered: Vec<f32>,
+    fused: tt_core::dfmf::DecodeScratch,
 }
 
 thread_local! {
     static SCRATCH: std::cell::Cell<DecodeScratch> = std::cell::Cell::new(DecodeScratch::default());
 }
 
-/// Colour model 11 (`undecorrelate.m:93-97`) on a row of pixels, in place: Y = exp(c₀) − ε, U = c₁·(Y + ε),
-/// V = c₂·(Y + ε), then YUV → RGB with `undecorrelate.m:50`'s matrix. btf.hh:233-237 writes `c₁·Y + ε` and clamps
-/// to [0, 1]; btflib (the writer's authors) is followed here, unclamped, since BTF values are radiance ratios that
-/// may exceed 1.
+/// Colour model 11 ([`log_yuv_to_rgb`]: btflib's `undecorrelate.m:93-97`) on a row of pixels, in place. btf.hh:233-237
+/// writes `c₁·Y + ε` and clamps to [0, 1]; btflib (the writer's authors) is followed here, unclamped, since BTF
+/// values are radiance ratios that may exceed 1.
 fn undecorrelate_11(c0: &mut [f32], c1: &mut [f32], c2: &mut [f32]) {
     for ((a, b), c) in c0.iter_mut().zip(c1.iter_mut()).zip(c2.iter_mut()) {
-        let e = exp_fast(*a);
-        let y = e - DRR_EPS;
-        let u = *b * e;
-        let v = *c * e;
-        *a = y + 1.13983 * v;
-        *b = y - 0.39465 * u - 0.5806 * v;
-        *c = y + 2.03211 * u;
+        [*a, *b, *c] = log_yuv_to_rgb([*a, *b, *c]);
     }
 }
 
@@ -458,21 +478,6 @@ fn map_file(file: &File) -> std::io::Result<Mmap> {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn exp_fast_is_exp_to_f32_rounding() {
-        // Over the whole range a log colour model stores (and past its clamps), against the f64 exponential.
-        let mut worst = 0f64;
-        for i in -193_000..=195_000 {
-            let x = i as f32 * 4.5e-4;
-            let want = f64::from(x).exp();
-            let got = f64::from(exp_fast(x));
-            worst = worst.max((got - want).abs() / want);
-        }
-        assert!(worst < 2e-7, "relative error {worst:e}");
-        assert!((f64::from(exp_fast(-100.0)) / (-87f64).exp() - 1.0).abs() < 1e-6);
-        assert!(exp_fast(f32::NAN).is_nan());
-    }
 
     #[test]
     fn colour_model_11_inverts_its_encoding() {
