@@ -15,7 +15,8 @@
 //!                               `coins`, the tt-synth preset at 32² texels under the Bonn directions, repeated to T texels)
 //! perf_probe contract T RI RV  eq. 8 GB/s / parallel read-sum GB/s, f16 speed-up over f32
 //! perf_probe decode FILE.btf   one thread decoding a `.btf` file's blocks (the fit's block size) / the 1-thread
-//!                               GEMM reference, as GFLOP/s of the decode GEMM ($TT_REPS blocks, default 24)
+//!                               GEMM reference, as GFLOP/s of the decode GEMM ($TT_REPS blocks, default 24), in
+//!                               $TT_ROUNDS rounds (default 3) alternating the active level and the scalar one
 //! perf_probe kernel            SYRK kernel on cache-resident data (Gram of 81 × 2·2048)
 //! perf_probe gemm1t            the faer 1-thread 1024³ GEMM reference alone (GFLOP/s), to bracket a `tt fit` run
 //! perf_probe load DIR...       `tt_io::dataset::load` of each folder, $TT_REPS (default 5) rounds alternating
@@ -158,7 +159,9 @@ fn main() {
         }
         Some("decode") => {
             // One thread decoding a `.btf` file's blocks as a fit's pass cuts them, against the 1-thread GEMM
-            // reference measured before and after (ratio of the decode GEMM's flop rate).
+            // reference measured before and after each arm (ratio of the decode GEMM's flop rate), in $TT_ROUNDS
+            // rounds alternating between the active level (the fused AVX2 decoder where the CPU has it) and the
+            // scalar level (a faer GEMM per channel, then the colour model).
             let Some(path) = std::env::args().nth(2) else {
                 eprintln!("usage: perf_probe decode FILE.btf");
                 std::process::exit(2);
@@ -171,23 +174,42 @@ fn main() {
             let comps: usize = info.channels.iter().map(|c| c.components).sum();
             let nch = info.channel_names.len();
             let blocks = reps(24);
+            let rounds = std::env::var("TT_ROUNDS").ok().and_then(|s| s.parse().ok()).unwrap_or(3usize).max(1);
             let mut out = vec![0f32; rows * block];
-            let g0 = support::gemm_1t_rate(1024, 5);
-            let st = Instant::now();
-            for b in 0..blocks {
-                let t0 = (b * 7919 * block) % (info.texels() - block);
-                f.read_block(t0, t0 + block, &mut out).expect("decodes");
+            let levels = [tt_core::Isa::active(), tt_core::Isa::Scalar];
+            // One untimed block per level first (the fused path packs the file's U on its first block).
+            for &isa in &levels {
+                f.decode_block_at(isa, 0, block, &mut out).expect("decodes");
             }
-            let secs = st.elapsed().as_secs_f64();
-            let g1 = support::gemm_1t_rate(1024, 5);
             // Per block: C_c components per channel over the block's pixels, 2 flops per multiply-add.
             let flops = 2.0 * rows as f64 * (block as f64 / nch as f64) * comps as f64 * blocks as f64;
-            let rate = flops / secs / 1e9;
+            let mut ratios = vec![Vec::new(); levels.len()];
+            let mut line = String::new();
+            for _ in 0..rounds {
+                for (&isa, r) in levels.iter().zip(&mut ratios) {
+                    let g0 = support::gemm_1t_rate(1024, 3);
+                    let st = Instant::now();
+                    for b in 0..blocks {
+                        let t0 = (b * 7919 * block) % (info.texels() - block);
+                        f.decode_block_at(isa, t0, t0 + block, &mut out).expect("decodes");
+                    }
+                    let secs = st.elapsed().as_secs_f64();
+                    let g1 = support::gemm_1t_rate(1024, 3);
+                    let rate = flops / secs / 1e9;
+                    r.push(rate / (0.5 * (g0 + g1)));
+                    line += &format!(
+                        " {isa:?} {secs:.3}s {rate:.1} GFLOP/s (GEMM {g0:.1}/{g1:.1}) {:.3};",
+                        r.last().unwrap()
+                    );
+                }
+            }
             println!(
-                "decode {blocks} blocks of {block} texels × {rows} images: {:.3} s, {rate:.2} GFLOP/s; \
-                 1-thread GEMM {g0:.2} / {g1:.2} GFLOP/s => RATIO decode/gemm1t = {:.3}",
-                secs,
-                rate / (0.5 * (g0 + g1))
+                "decode {blocks} blocks of {block} texels × {rows} images, {rounds} rounds:{line} => RATIO \
+                 decode/gemm1t median {:?} {:.3}, {:?} {:.3}",
+                levels[0],
+                median(&ratios[0]),
+                levels[1],
+                median(&ratios[1])
             );
         }
         Some("gemm1t") => println!("faer 1-thread GEMM reference: {:.2} GFLOP/s", support::gemm_1t_rate(1024, 5)),

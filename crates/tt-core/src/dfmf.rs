@@ -86,12 +86,20 @@ pub fn log_yuv_to_rgb([a, b, c]: [f32; 3]) -> [f32; 3] {
 
 /// The U matrices of three channels (rows × C_c each, row-major), packed for [`decode_rgb`]: in groups of 6 rows,
 /// each group holding its rows of channel 0, then 1, then 2, so that a group is one contiguous read (rows past the
-/// last repeat it).
+/// last repeat it). Held as f16 where every value is one exactly (a file storing half floats), which halves the
+/// bytes a block's decode streams from memory; the decoder widens one group at a time.
 #[derive(Clone, Debug)]
 pub struct PackedRows {
-    pub(crate) data: Vec<f32>,
+    pub(crate) data: Packed,
     pub(crate) rows: usize,
     pub(crate) k: [usize; 3],
+}
+
+/// The values of [`PackedRows`].
+#[derive(Clone, Debug)]
+pub(crate) enum Packed {
+    F32(Vec<f32>),
+    F16(Vec<half::f16>),
 }
 
 impl PackedRows {
@@ -108,19 +116,30 @@ impl PackedRows {
         let mr = kernels::dfmf::MR;
         let kt = k[0] + k[1] + k[2];
         let groups = rows.div_ceil(mr);
-        let mut data = Vec::new();
-        data.try_reserve_exact(groups * mr * kt).map_err(|_| TtError::Invalid {
+        let exact = u.iter().all(|m| m.iter().all(|&x| half::f16::from_f32(x).to_f32().to_bits() == x.to_bits()));
+        let too_big = |bytes: usize| TtError::Invalid {
             arg: "packed rows",
-            detail: format!("{:.1} MB could not be allocated", (groups * mr * kt * 4) as f64 / 1e6),
-        })?;
-        for g in 0..groups {
-            for c in 0..3 {
-                for r in 0..mr {
+            detail: format!("{:.1} MB could not be allocated", (groups * mr * kt * bytes) as f64 / 1e6),
+        };
+        let rows_of = |g: usize| {
+            (0..3).flat_map(move |c| {
+                (0..mr).map(move |r| {
                     let row = (g * mr + r).min(rows.saturating_sub(1));
-                    data.extend_from_slice(&u[c][row * k[c]..(row + 1) * k[c]]);
-                }
-            }
-        }
+                    &u[c][row * k[c]..(row + 1) * k[c]]
+                })
+            })
+        };
+        let data = if exact {
+            let mut data = Vec::new();
+            data.try_reserve_exact(groups * mr * kt).map_err(|_| too_big(2))?;
+            (0..groups).flat_map(rows_of).for_each(|row| data.extend(row.iter().map(|&x| half::f16::from_f32(x))));
+            Packed::F16(data)
+        } else {
+            let mut data = Vec::new();
+            data.try_reserve_exact(groups * mr * kt).map_err(|_| too_big(4))?;
+            (0..groups).flat_map(rows_of).for_each(|row| data.extend_from_slice(row));
+            Packed::F32(data)
+        };
         Ok(Self { data, rows, k })
     }
 
@@ -134,12 +153,20 @@ impl PackedRows {
         self.k
     }
 
+    /// Whether the values are held as f16.
+    pub fn is_half(&self) -> bool {
+        matches!(self.data, Packed::F16(_))
+    }
+
     /// Row `r` of channel `c`'s U.
-    pub(crate) fn row(&self, c: usize, r: usize) -> &[f32] {
+    pub(crate) fn row(&self, c: usize, r: usize) -> Vec<f32> {
         let mr = kernels::dfmf::MR;
         let (k, kt) = (self.k, self.k[0] + self.k[1] + self.k[2]);
         let at = r / mr * mr * kt + mr * k[..c].iter().sum::<usize>() + r % mr * k[c];
-        &self.data[at..at + k[c]]
+        match &self.data {
+            Packed::F32(d) => d[at..at + k[c]].to_vec(),
+            Packed::F16(d) => d[at..at + k[c]].iter().map(|x| x.to_f32()).collect(),
+        }
     }
 }
 
@@ -240,9 +267,14 @@ mod tests {
     fn packed_rows_keep_every_row_and_shapes_are_checked() {
         let u: Vec<Vec<f32>> = (0..3).map(|c| (0..13 * (c + 2)).map(|i| (i * 10 + c) as f32).collect()).collect();
         let p = PackedRows::new([&u[0], &u[1], &u[2]], [2, 3, 4], 13).unwrap();
+        let halves: Vec<Vec<f32>> = u.iter().map(|m| m.iter().map(|&x| x + 1.0 / 4096.0).collect()).collect();
+        let q = PackedRows::new([&halves[0], &halves[1], &halves[2]], [2, 3, 4], 13).unwrap();
+        // Small whole numbers are f16 values; x + 2⁻¹² is not for x ≥ 2.
+        assert!(p.is_half() && !q.is_half());
         for c in 0..3 {
             for r in 0..13 {
                 assert_eq!(p.row(c, r), &u[c][r * (c + 2)..(r + 1) * (c + 2)]);
+                assert_eq!(q.row(c, r), &halves[c][r * (c + 2)..(r + 1) * (c + 2)]);
             }
         }
         assert!(PackedRows::new([&u[0], &u[1], &u[2]], [2, 3, 5], 13).is_err());

@@ -195,7 +195,9 @@ fn fused_decoder_matches_the_scalar_path() {
     fmf.signature = "!FMF12FCER".into();
     fmf.scalar = 4;
     fmf.drr = 1;
-    for (name, bytes) in [("colour model 11", write_dfmf(&cm11)), ("colour model 0", write_dfmf(&cm0)), ("FMF", write_fmf(&fmf))] {
+    for (name, bytes) in
+        [("colour model 11", write_dfmf(&cm11)), ("colour model 0", write_dfmf(&cm0)), ("FMF", write_fmf(&fmf))]
+    {
         let (_d, p) = write(&bytes);
         let f = BtfFile::open(&p).unwrap();
         let (t, n) = (f.texels(), f.factor_dims().iter().product::<usize>());

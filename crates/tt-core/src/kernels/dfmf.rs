@@ -6,7 +6,7 @@
 //! channel (`k` multiply-adds deep, broadcasting U from the packed row groups, loading the block's SxV packed
 //! k-major per strip), leaves the three tiles in L1, and applies the transform, the scale and the interleave to
 //! them there (8 pixels at a time: eˣ as [`crate::dfmf::exp_fast`], 8 lanes), so that no decoded value goes
-//! through memory before its texel row. A group's rows are staged (a few KiB) and copied to the output at once.
+//! through memory before its texel row. The interleaved vectors are stored straight into the output rows.
 //! [`Isa::Scalar`] runs [`decode_scalar`], the reference: the same sums, one value at a time.
 
 use super::Isa;
@@ -16,14 +16,16 @@ use crate::dfmf::{exp_fast, log_yuv_to_rgb, RgbBlock, Transform, LOG_EPS};
 pub(crate) const MR: usize = 6;
 /// Pixels per strip (the register tile's width: two 8-lane vectors).
 const NR: usize = 16;
+/// Row groups decoded strip by strip together.
+const SG: usize = 2;
 
 /// Buffers of [`decode`], reused across blocks.
 #[derive(Default)]
 pub(crate) struct Buffers {
     /// The block's SxV, k-major per 16-pixel strip, zero past the last pixel.
     packed: Vec<f32>,
-    /// One row group's texel rows.
-    stage: Vec<f32>,
+    /// One row group's U widened from f16.
+    wide: Vec<f32>,
 }
 
 /// Decodes `job` into `out` (`rows × texels`) at `isa`. The shapes are checked by [`crate::dfmf::decode_rgb`].
@@ -35,10 +37,11 @@ pub(crate) fn decode(isa: Isa, job: &RgbBlock<'_>, out: &mut [f32], bufs: &mut B
         // (`crate::dfmf::decode_rgb`): every SxV row, packed row group, scale and output row read or written lies
         // inside its slice.
         unsafe {
+            let f16c = isa >= Isa::Avx2FmaF16c;
             if job.scale.is_some() {
-                avx2::decode::<true>(job, out, bufs)
+                avx2::decode::<true>(job, out, bufs, f16c)
             } else {
-                avx2::decode::<false>(job, out, bufs)
+                avx2::decode::<false>(job, out, bufs, f16c)
             }
         }
         return;
@@ -54,10 +57,11 @@ pub(crate) fn decode_scalar(job: &RgbBlock<'_>, out: &mut [f32]) {
     let np = job.pixels();
     for r in 0..job.rows.rows {
         let s = job.scale.map_or(1.0, |s| s[r]);
+        let urows: [Vec<f32>; 3] = std::array::from_fn(|c| job.rows.row(c, r));
         for p in 0..np {
             let mut v = [0f32; 3];
             for (c, x) in v.iter_mut().enumerate() {
-                let (u, sx) = (job.rows.row(c, r), &job.sxv[c][p * k[c]..(p + 1) * k[c]]);
+                let (u, sx) = (&urows[c], &job.sxv[c][p * k[c]..(p + 1) * k[c]]);
                 *x = u.iter().zip(sx).fold(0.0, |a, (&x, &y)| a + x * y);
             }
             if job.transform == Transform::LogYuv {
@@ -76,10 +80,11 @@ pub(crate) fn decode_scalar(job: &RgbBlock<'_>, out: &mut [f32]) {
 
 #[cfg(target_arch = "x86_64")]
 mod avx2 {
-    use super::{Buffers, MR, NR};
+    use super::{Buffers, MR, NR, SG};
     use crate::dfmf::exp_consts::{LN2_HI, LN2_LO, MAGIC, MAGIC_BITS};
-    use crate::dfmf::{RgbBlock, Transform, LOG_EPS};
+    use crate::dfmf::{Packed, RgbBlock, Transform, LOG_EPS};
     use crate::kernels::view::aligned_start;
+    use half::slice::HalfFloatSliceExt;
     use std::arch::x86_64::*;
 
     /// 8 lanes of [`crate::dfmf::exp_fast`]: the same clamp, Cody–Waite reduction and degree-7 polynomial, with
@@ -150,6 +155,22 @@ mod avx2 {
         ]
     }
 
+    /// `dst = src` widened, 8 values per F16C conversion.
+    ///
+    /// # Safety
+    /// The CPU runs AVX2 and F16C; `dst` is as long as `src`.
+    #[target_feature(enable = "avx2,fma,f16c")]
+    unsafe fn widen_f16c(src: &[half::f16], dst: &mut [f32]) {
+        let n8 = src.len() / 8 * 8;
+        for i in (0..n8).step_by(8) {
+            let h = _mm_loadu_si128(src.as_ptr().add(i).cast::<__m128i>());
+            _mm256_storeu_ps(dst.as_mut_ptr().add(i), _mm256_cvtph_ps(h));
+        }
+        for (d, h) in dst[n8..].iter_mut().zip(&src[n8..]) {
+            *d = h.to_f32();
+        }
+    }
+
     /// The three channels' tiles, one cache line apart.
     #[repr(C, align(64))]
     struct Tiles([[f32; MR * NR]; 3]);
@@ -157,10 +178,15 @@ mod avx2 {
     /// See [`super::decode`]; `SCALE`: whether `job.scale` is set.
     ///
     /// # Safety
-    /// The CPU runs AVX2 and FMA, and `job`'s shapes are those [`crate::dfmf::decode_rgb`] checks, with
-    /// `out.len() == rows · texels`.
+    /// The CPU runs AVX2 and FMA, and F16C where `f16c` is set; `job`'s shapes are those
+    /// [`crate::dfmf::decode_rgb`] checks, with `out.len() == rows · texels`.
     #[target_feature(enable = "avx2,fma")]
-    pub(super) unsafe fn decode<const SCALE: bool>(job: &RgbBlock<'_>, out: &mut [f32], bufs: &mut Buffers) {
+    pub(super) unsafe fn decode<const SCALE: bool>(
+        job: &RgbBlock<'_>,
+        out: &mut [f32],
+        bufs: &mut Buffers,
+        f16c: bool,
+    ) {
         let (b, first, rows, k) = (job.texels, job.first, job.rows.rows, job.rows.k);
         let np = job.pixels();
         let strips = np.div_ceil(NR);
@@ -179,86 +205,114 @@ mod avx2 {
             }
         }
         let pk = packed.as_ptr();
-        // One group's texel rows, plus room for the last row's overflowing vectors.
-        let stage_len = MR * b + 3 * 8 + 16;
-        let st_at = aligned_start(&mut bufs.stage, stage_len);
-        let st = bufs.stage.as_mut_ptr().add(st_at);
+        let ob = out.as_mut_ptr();
+        let last = rows * b;
         let mut tiles = Tiles([[0.0; MR * NR]; 3]);
         let tp: [*mut f32; 3] = std::array::from_fn(|c| tiles.0[c].as_mut_ptr());
         let eps = _mm256_set1_ps(LOG_EPS);
         let group_floats = MR * (k[0] + k[1] + k[2]);
         let coff = [0, MR * k[0], MR * (k[0] + k[1])];
-        for (g, r0) in (0..rows).step_by(MR).enumerate() {
-            let mr = (rows - r0).min(MR);
-            let gp = job.rows.data.as_ptr().add(g * group_floats);
-            let scales: [f32; MR] = std::array::from_fn(|r| job.scale.map_or(1.0, |s| s[(r0 + r).min(rows - 1)]));
-            // Right to left, so that a row's last vectors, which may run past its end into the next row's first
+        let wide_at = aligned_start(&mut bufs.wide, SG * group_floats);
+        let groups = rows.div_ceil(MR);
+        for g0 in (0..groups).step_by(SG) {
+            let ng = (groups - g0).min(SG);
+            let r0 = g0 * MR;
+            let nrows = (rows - r0).min(ng * MR);
+            let mut gps = [std::ptr::null::<f32>(); SG];
+            for (sg, gp) in gps.iter_mut().enumerate().take(ng) {
+                let g = g0 + sg;
+                *gp = match &job.rows.data {
+                    Packed::F32(d) => d.as_ptr().add(g * group_floats),
+                    Packed::F16(d) => {
+                        // Widened into L1 once per group.
+                        let at = wide_at + sg * group_floats;
+                        let wide = &mut bufs.wide[at..at + group_floats];
+                        let src = &d[g * group_floats..(g + 1) * group_floats];
+                        if f16c {
+                            widen_f16c(src, wide);
+                        } else {
+                            src.convert_to_f32_slice(wide);
+                        }
+                        wide.as_ptr()
+                    }
+                };
+            }
+            let scales: [f32; SG * MR] = std::array::from_fn(|r| job.scale.map_or(1.0, |s| s[(r0 + r).min(rows - 1)]));
+            // Strip by strip, each over the SG groups (so that a strip's packed SxV stays in L1 while they use it),
+            // right to left, so that a row's last vectors, which may run past its end into the next row's first
             // texels, are overwritten by that row's own values later.
             for j in (0..strips).rev() {
-                for c in 0..3 {
-                    tile6x16(gp.add(coff[c]), k[c], pk.add(off[c] + j * k[c] * NR), tp[c]);
-                }
-                for (r, &sr) in scales.iter().enumerate().take(mr) {
-                    let s = _mm256_set1_ps(sr);
-                    let row = st.add(r * b);
-                    for v in 0..NR / 8 {
-                        let p = j * NR + v * 8;
-                        if p >= np {
-                            break;
-                        }
-                        let q = r * NR + v * 8;
-                        let (c0, c1, c2) =
-                            (_mm256_load_ps(tp[0].add(q)), _mm256_load_ps(tp[1].add(q)), _mm256_load_ps(tp[2].add(q)));
-                        let (x, y, z) = match job.transform {
-                            Transform::LogYuv => {
-                                // The scale folded into eˣ where nothing nonlinear follows.
-                                let folded = SCALE && !job.exp_after;
-                                let e = if folded { _mm256_mul_ps(exp8(c0), s) } else { exp8(c0) };
-                                let yy = _mm256_sub_ps(e, if folded { _mm256_mul_ps(eps, s) } else { eps });
-                                let (uu, vv) = (_mm256_mul_ps(c1, e), _mm256_mul_ps(c2, e));
-                                let x = _mm256_fmadd_ps(_mm256_set1_ps(1.13983), vv, yy);
-                                let y = _mm256_fnmadd_ps(
-                                    _mm256_set1_ps(0.5806),
-                                    vv,
-                                    _mm256_fnmadd_ps(_mm256_set1_ps(0.39465), uu, yy),
-                                );
-                                (x, y, _mm256_fmadd_ps(_mm256_set1_ps(2.03211), uu, yy))
+                for (sg, &gp) in gps.iter().enumerate().take(ng) {
+                    for c in 0..3 {
+                        tile6x16(gp.add(coff[c]), k[c], pk.add(off[c] + j * k[c] * NR), tp[c]);
+                    }
+                    let mr = (nrows - sg * MR).min(MR);
+                    for (r, &sr) in scales[sg * MR..].iter().enumerate().take(mr) {
+                        let row0 = (r0 + sg * MR + r) * b;
+                        let row = ob.add(row0);
+                        let s = _mm256_set1_ps(sr);
+                        for v in 0..NR / 8 {
+                            let p = j * NR + v * 8;
+                            if p >= np {
+                                break;
                             }
-                            Transform::Linear => (c0, c1, c2),
-                        };
-                        let (x, y, z) = if job.exp_after {
-                            (_mm256_sub_ps(exp8(x), eps), _mm256_sub_ps(exp8(y), eps), _mm256_sub_ps(exp8(z), eps))
-                        } else {
-                            (x, y, z)
-                        };
-                        let scaled_late = SCALE && (job.exp_after || job.transform == Transform::Linear);
-                        let o = if scaled_late {
-                            interleave(_mm256_mul_ps(x, s), _mm256_mul_ps(y, s), _mm256_mul_ps(z, s))
-                        } else {
-                            interleave(x, y, z)
-                        };
-                        let t = p * 3;
-                        if t >= first {
-                            // Whole vectors: past the row's end they land in the next row (rewritten later) or in
-                            // the stage's slack (t − first < b, so at most 23 floats past the row).
-                            let d = row.add(t - first);
-                            _mm256_storeu_ps(d, o[0]);
-                            _mm256_storeu_ps(d.add(8), o[1]);
-                            _mm256_storeu_ps(d.add(16), o[2]);
-                        } else {
-                            // The block's first pixel is cut: only its texels from `first` on.
-                            let mut tmp = [0f32; 24];
-                            for (w, &ov) in o.iter().enumerate() {
-                                _mm256_storeu_ps(tmp.as_mut_ptr().add(8 * w), ov);
+                            let q = r * NR + v * 8;
+                            let (c0, c1, c2) = (
+                                _mm256_load_ps(tp[0].add(q)),
+                                _mm256_load_ps(tp[1].add(q)),
+                                _mm256_load_ps(tp[2].add(q)),
+                            );
+                            let (x, y, z) = match job.transform {
+                                Transform::LogYuv => {
+                                    // The scale folded into eˣ where nothing nonlinear follows.
+                                    let folded = SCALE && !job.exp_after;
+                                    let e = if folded { _mm256_mul_ps(exp8(c0), s) } else { exp8(c0) };
+                                    let yy = _mm256_sub_ps(e, if folded { _mm256_mul_ps(eps, s) } else { eps });
+                                    let (uu, vv) = (_mm256_mul_ps(c1, e), _mm256_mul_ps(c2, e));
+                                    let x = _mm256_fmadd_ps(_mm256_set1_ps(1.13983), vv, yy);
+                                    let y = _mm256_fnmadd_ps(
+                                        _mm256_set1_ps(0.5806),
+                                        vv,
+                                        _mm256_fnmadd_ps(_mm256_set1_ps(0.39465), uu, yy),
+                                    );
+                                    (x, y, _mm256_fmadd_ps(_mm256_set1_ps(2.03211), uu, yy))
+                                }
+                                Transform::Linear => (c0, c1, c2),
+                            };
+                            let (x, y, z) = if job.exp_after {
+                                (_mm256_sub_ps(exp8(x), eps), _mm256_sub_ps(exp8(y), eps), _mm256_sub_ps(exp8(z), eps))
+                            } else {
+                                (x, y, z)
+                            };
+                            let scaled_late = SCALE && (job.exp_after || job.transform == Transform::Linear);
+                            let o = if scaled_late {
+                                interleave(_mm256_mul_ps(x, s), _mm256_mul_ps(y, s), _mm256_mul_ps(z, s))
+                            } else {
+                                interleave(x, y, z)
+                            };
+                            let t = p * 3;
+                            if t >= first && row0 + t - first + 24 <= last {
+                                // Whole vectors: past the row's end they land in the next row's first texels,
+                                // which that row writes later (strips go right to left, rows upwards).
+                                let d = row.add(t - first);
+                                _mm256_storeu_ps(d, o[0]);
+                                _mm256_storeu_ps(d.add(8), o[1]);
+                                _mm256_storeu_ps(d.add(16), o[2]);
+                            } else {
+                                // The block's first pixel cut (texels from `first` on only), or the vector past the
+                                // end of the last row (texels up to `b` only).
+                                let mut tmp = [0f32; 24];
+                                for (w, &ov) in o.iter().enumerate() {
+                                    _mm256_storeu_ps(tmp.as_mut_ptr().add(8 * w), ov);
+                                }
+                                let (skip, to) = (first.saturating_sub(t), t.saturating_sub(first));
+                                let n = (24 - skip).min(b - to);
+                                std::ptr::copy_nonoverlapping(tmp.as_ptr().add(skip), row.add(to), n);
                             }
-                            std::ptr::copy_nonoverlapping(tmp.as_ptr().add(first), row, (24 - first).min(b));
                         }
                     }
                 }
             }
-            // The group's rows are contiguous in `out`.
-            let n = mr * b;
-            out[r0 * b..r0 * b + n].copy_from_slice(std::slice::from_raw_parts(st, n));
         }
     }
 }
@@ -271,17 +325,21 @@ mod tests {
     /// A block of `rows` rows with components `k`, pixels covering `first .. first + texels`, values of either sign
     /// (colour model 11's c₀ is a log, so kept in [−6, 1]).
     fn case(rows: usize, k: [usize; 3], first: usize, texels: usize, seed: u64) -> (PackedRows, Vec<Vec<f32>>) {
+        // Even seeds round U to f16 values, so that it is packed as f16.
+        let to_half = |x: f32| if seed % 2 == 0 { half::f16::from_f32(x).to_f32() } else { x };
         let mut s = seed;
         let mut rnd = move || {
             s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
             (s >> 40) as f32 / (1u64 << 24) as f32 - 0.5
         };
         let np = (first + texels).div_ceil(3);
-        let u: Vec<Vec<f32>> = (0..3).map(|c| (0..rows * k[c]).map(|_| rnd() * 0.6).collect()).collect();
+        let u: Vec<Vec<f32>> = (0..3).map(|c| (0..rows * k[c]).map(|_| to_half(rnd() * 0.6)).collect()).collect();
         let sxv: Vec<Vec<f32>> = (0..3)
             .map(|c| (0..np * k[c]).map(|i| rnd() * 0.6 + if c == 0 && i % k[0] == 0 { -2.5 } else { 0.0 }).collect())
             .collect();
-        (PackedRows::new([&u[0], &u[1], &u[2]], k, rows).unwrap(), sxv)
+        let packed = PackedRows::new([&u[0], &u[1], &u[2]], k, rows).unwrap();
+        assert_eq!(packed.is_half(), seed % 2 == 0);
+        (packed, sxv)
     }
 
     /// Each value as an f64 evaluation of the same formula, and a bound on an f32 evaluation's error: the f32
@@ -325,7 +383,8 @@ mod tests {
     fn every_level_matches_the_f64_formula_and_the_scalar_path() {
         // Cut pixels at either end, strips with 1..16 pixels in the last one, row groups with a short last one,
         // unequal component counts, both transforms, with and without the scale and exp_after.
-        let shapes = [(13, [64, 64, 64], 0, 183), (7, [5, 3, 9], 1, 47), (6, [64, 64, 64], 2, 176), (1, [8, 8, 8], 2, 1)];
+        let shapes =
+            [(13, [64, 64, 64], 0, 183), (7, [5, 3, 9], 1, 47), (6, [64, 64, 64], 2, 176), (1, [8, 8, 8], 2, 1)];
         for (n, &(rows, k, first, texels)) in shapes.iter().enumerate() {
             let (u, sxv) = case(rows, k, first, texels, n as u64 + 1);
             let scale: Vec<f32> = (0..rows).map(|r| 1.0 + r as f32 * 0.37).collect();
