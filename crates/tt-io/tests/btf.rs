@@ -181,7 +181,7 @@ fn fmf_interleaved_rows_and_log_range() {
 #[test]
 fn fused_decoder_matches_the_scalar_path() {
     use tt_core::Isa;
-    if !Isa::host().runs() || Isa::host() < Isa::Avx2Fma {
+    if Isa::host() < Isa::Avx2Fma {
         eprintln!("no AVX2 here: only the scalar path exists");
         return;
     }

@@ -326,7 +326,7 @@ mod tests {
     /// (colour model 11's c₀ is a log, so kept in [−6, 1]).
     fn case(rows: usize, k: [usize; 3], first: usize, texels: usize, seed: u64) -> (PackedRows, Vec<Vec<f32>>) {
         // Even seeds round U to f16 values, so that it is packed as f16.
-        let to_half = |x: f32| if seed % 2 == 0 { half::f16::from_f32(x).to_f32() } else { x };
+        let to_half = |x: f32| if seed.is_multiple_of(2) { half::f16::from_f32(x).to_f32() } else { x };
         let mut s = seed;
         let mut rnd = move || {
             s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
@@ -338,7 +338,7 @@ mod tests {
             .map(|c| (0..np * k[c]).map(|i| rnd() * 0.6 + if c == 0 && i % k[0] == 0 { -2.5 } else { 0.0 }).collect())
             .collect();
         let packed = PackedRows::new([&u[0], &u[1], &u[2]], k, rows).unwrap();
-        assert_eq!(packed.is_half(), seed % 2 == 0);
+        assert_eq!(packed.is_half(), seed.is_multiple_of(2));
         (packed, sxv)
     }
 
