@@ -16,8 +16,9 @@ use crate::dfmf::{exp_fast, log_yuv_to_rgb, RgbBlock, Transform, LOG_EPS};
 pub(crate) const MR: usize = 6;
 /// Pixels per strip (the register tile's width: two 8-lane vectors).
 const NR: usize = 16;
-/// Row groups decoded strip by strip together.
-const SG: usize = 2;
+/// Row groups decoded strip by strip together: their widened U (4 × 6 rows × 3 × 64 floats, 18 KiB) and one strip
+/// of the packed SxV (3 × 64 × 16 floats, 12 KiB) stay in L1 together.
+const SG: usize = 4;
 
 /// Buffers of [`decode`], reused across blocks.
 #[derive(Default)]
