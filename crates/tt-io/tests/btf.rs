@@ -176,8 +176,8 @@ fn fmf_interleaved_rows_and_log_range() {
 }
 
 /// The fused AVX2 decoder (colour model, cosine scale and interleave in the GEMM's tile epilogue) against the GEMM
-/// path with the scalar colour model, on blocks cutting pixels at either edge, every colour transform: within the
-/// f32 sums' rounding carried through exp_fast (2e-7 relative) and the colour matrix.
+/// path with the scalar colour model, on blocks cutting pixels at either edge, both nonlinear transforms (the ones
+/// it decodes): within the f32 sums' rounding carried through exp_fast (2e-7 relative) and the colour matrix.
 #[test]
 fn fused_decoder_matches_the_scalar_path() {
     use tt_core::Isa;
@@ -188,16 +188,21 @@ fn fused_decoder_matches_the_scalar_path() {
     let mut cm11 = dfmf_spec(5, 7, 13, 5, 24, 4);
     cm11.colour_model = 11;
     cm11.cosine = 1;
-    let cm0 = dfmf_spec(6, 5, 11, 6, 19, 2);
     let f = factors(1, 3 * 3 * 4, 9 * 5, 7, 4, 5).remove(0);
     let mut fmf = Spec::dfmf(dirs(3, 1.0, 0.3), dirs(4, 1.1, 0.0), 9, 5, vec![f]);
     fmf.channel_names = vec!["R".into(), "G".into(), "B".into()];
     fmf.signature = "!FMF12FCER".into();
     fmf.scalar = 4;
     fmf.drr = 1;
-    for (name, bytes) in
-        [("colour model 11", write_dfmf(&cm11)), ("colour model 0", write_dfmf(&cm0)), ("FMF", write_fmf(&fmf))]
-    {
+    // Half floats, so that U is packed as f16.
+    let mut cm11_half = dfmf_spec(4, 6, 9, 7, 16, 2);
+    cm11_half.colour_model = 11;
+    let files = [
+        ("colour model 11", write_dfmf(&cm11)),
+        ("colour model 11, half floats", write_dfmf(&cm11_half)),
+        ("FMF", write_fmf(&fmf)),
+    ];
+    for (name, bytes) in files {
         let (_d, p) = write(&bytes);
         let f = BtfFile::open(&p).unwrap();
         let (t, n) = (f.texels(), f.factor_dims().iter().product::<usize>());

@@ -1,9 +1,10 @@
 //! Decoding a memory-mapped `.btf` file by texel blocks: per channel and block the product U_c · SxV_cᵀ, then the
 //! colour model and the cosine flag. U (rows × C per channel) is held as f32 in the data tensor's factor order; SxV
 //! is read from the map only for the block's pixels, so the payload is never decoded whole. A three-channel block
-//! with AVX2 goes through [`tt_core::dfmf`]'s fused kernel (products, colour model, scale and RGB interleave in one
-//! pass over L1-resident tiles, U packed once per file in row groups); otherwise a faer GEMM per channel and row
-//! tile, then the colour model on the tile.
+//! whose colour transform is nonlinear (colour model 11, the FMF dynamic range reduction) goes through
+//! [`tt_core::dfmf`]'s fused kernel where the CPU has AVX2 (products, colour model, scale and RGB interleave in one
+//! pass over L1-resident tiles, U packed once per file in row groups, as f16 where the file stores halves);
+//! otherwise a faer GEMM per channel and row tile, then the colour model on the tile.
 //!
 //! Row order: btflib's pixel index is `y·W + x` (`decode_dfmf_texel.m:47`, `sub2ind([w, h], x, y)`) and its images
 //! are `img(y, x)` (`decode_dfmf_texture.m:62`), so the file's pixel row 0 is the image's top row, as here; btf.hh
@@ -130,8 +131,9 @@ impl BtfFile {
     }
 
     /// [`BtfFile::decode_block`] at instruction-set level `isa` (which the CPU must run, see [`Isa::runs`]): with
-    /// AVX2 and FMA a three-channel file is decoded by the fused kernel of [`tt_core::dfmf`], at [`Isa::Scalar`] by
-    /// a GEMM per channel and the colour model after it. For comparing the two; the results agree within the f32
+    /// AVX2 and FMA a three-channel file with a nonlinear colour transform (colour model 11, the FMF dynamic range
+    /// reduction) is decoded by the fused kernel of [`tt_core::dfmf`]; otherwise, and at [`Isa::Scalar`], by a
+    /// GEMM per channel and the colour model after it. For comparing the two; the results agree within the f32
     /// sums' rounding carried through the colour model.
     pub fn decode_block_at(&self, isa: Isa, t0: usize, t1: usize, out: &mut [f32]) -> Result<(), BtfError> {
         if !isa.runs() {
@@ -196,8 +198,9 @@ impl BtfFile {
     }
 
     /// Texels `t0..t1` under the flat factor indices `rows` (all, in order, for `None`) into `out`
-    /// (`rows × (t1 − t0)`), at level `isa`: every row of a three-channel file by the fused kernel where `isa` has
-    /// AVX2, else a GEMM per channel and row tile, then the colour model.
+    /// (`rows × (t1 − t0)`), at level `isa`: every row of a three-channel file with a nonlinear colour transform
+    /// (colour model 11, the dynamic range reduction) by the fused kernel where `isa` has AVX2, else a GEMM per
+    /// channel and row tile, then the colour model.
     fn decode(&self, isa: Isa, rows: Option<&[usize]>, t0: usize, t1: usize, out: &mut [f32]) -> Result<(), BtfError> {
         let nch = self.info.channel_names.len();
         let texels = self.info.texels();
@@ -231,7 +234,10 @@ impl BtfFile {
                 scalars(&self.map[off..off + k * s], s, &mut sxv[at..at + k]);
             }
         }
-        let fused_path = rows.is_none() && nch == 3 && self.layout.len() == 3 && isa >= Isa::Avx2Fma;
+        // The fused kernel where a nonlinear colour transform follows the products (measured: its products alone are
+        // slower than faer's GEMM, its vectorised epilogue faster than the GEMM path's scalar colour model).
+        let nonlinear = model == 11 || drr;
+        let fused_path = rows.is_none() && nch == 3 && self.layout.len() == 3 && nonlinear && isa >= Isa::Avx2Fma;
         if let Some(packed) = fused_path.then(|| self.packed_rows()).flatten() {
             let slice = |c: usize| &sxv[c * np * kmax..c * np * kmax + np * self.layout[c].components];
             let block = RgbBlock {
