@@ -110,7 +110,10 @@ mod avx2 {
         _mm256_mul_ps(p, _mm256_castsi256_ps(bits))
     }
 
-    /// One 6 × 16 tile of one channel: `tile[r·16 + l] = Σ_i u[r][i] · s[i·16 + l]`, `k` deep.
+    /// One 6 × 16 tile of one channel: `tile[r·16 + l] = Σ_i u[r·k + i] · s[i·16 + l]`, `k` deep.
+    ///
+    /// Safety: the CPU runs AVX2 and FMA; `u` holds 6 · k floats, `s` 16 · k floats from a 32-byte boundary, and
+    /// `tile` 96 from a 32-byte boundary.
     #[inline(always)]
     unsafe fn tile6x16(u: *const f32, k: usize, s: *const f32, tile: *mut f32) {
         let mut a0 = [_mm256_setzero_ps(); MR];
