@@ -9,6 +9,7 @@
 //! - [`gemm`]: a small matrix times a strided block, in those tiles;
 //! - [`last_product`]: the basis's fused texel-major last product;
 //! - [`syrk`]: the lower-triangle SYRK of the Gram matrices, and its software prefetch;
+//! - [`dfmf`]: three low-rank channels decoded, colour-transformed and interleaved in one pass;
 //! - [`dot`]: the dot products of the eq. (8) contraction, f32 and f16;
 //! - [`rows`]: weighted sums of rows summed in f64 (the joint interpolant's distances and cardinal functions);
 //! - [`transpose`]: f32 transposes between factor-major blocks and the texel-major basis;
@@ -16,6 +17,7 @@
 //!
 //! `unsafe` code lives here (and in the basis buffer's memory map): every block carries a SAFETY comment.
 
+pub(crate) mod dfmf;
 pub(crate) mod dot;
 pub(crate) mod gemm;
 mod isa;
