@@ -9,7 +9,7 @@
 //! through memory before its texel row. The interleaved vectors are stored straight into the output rows.
 //! [`Isa::Scalar`] runs [`decode_scalar`], the reference: the same sums, one value at a time.
 
-use super::Isa;
+use super::isa::Isa;
 use crate::dfmf::{exp_fast, log_yuv_to_rgb, RgbBlock, Transform, LOG_EPS};
 
 /// Rows per group of the packed rows (the register tile's height).
