@@ -237,6 +237,10 @@ impl Hemisphere {
     pub fn clamp_to_hull(&self, d: Direction, hint: &mut Hint) -> [f64; 3] {
         let u = clamped_unit(d);
         let q = stereographic(u);
+        // Certainly strictly inside a triangle: inside the hull, without the walk.
+        if self.grid.weights(q).is_some() {
+            return u;
+        }
         match self.locate(q, hint) {
             PositionInTriangulation::OutsideOfConvexHull(_) | PositionInTriangulation::NoTriangulation => {
                 inverse_stereographic(self.nearest_hull_point(q).3)
