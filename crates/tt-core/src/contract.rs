@@ -127,22 +127,8 @@ pub fn outer_sum_f32(x: &[f32], y: &[f32], (rows, inner, cols): (usize, usize, u
     Ok(())
 }
 
-/// `out[r] += Σ_n b[n] · rows[n · m + r]` for `r < m = out.len()` in f64 (a matrix–vector product with the
-/// matrix stored by rows of the sum): the joint interpolant's cardinal functions at a query.
-///
-/// Errors when `rows` does not hold `b.len()` rows of `out.len()` values.
-pub fn weighted_rows_f64(rows: &[f64], b: &[f64], out: &mut [f64]) -> Result<()> {
-    if rows.len() != b.len() * out.len() {
-        return Err(TtError::Shape {
-            arg: "rows",
-            detail: format!("{} values for {} rows of {}", rows.len(), b.len(), out.len()),
-        });
-    }
-    crate::kernels::rows::weighted_rows_f64(Isa::active(), rows, b, out);
-    Ok(())
-}
-
-/// [`weighted_rows_f64`] for f32 rows, accumulated in f64 (each value widened before its multiply-add): the joint
+/// `out[r] += Σ_n b[n] · rows[n · m + r]` for `r < m = out.len()` (a matrix–vector product with the matrix stored
+/// by rows of the sum), from f32 rows accumulated in f64 (each value widened before its multiply-add): the joint
 /// interpolant's cardinal functions, whose coefficients are stored in f32 to halve the bytes a query reads.
 ///
 /// Errors when `rows` does not hold `b.len()` rows of `out.len()` values.

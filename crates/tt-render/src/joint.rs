@@ -227,7 +227,13 @@ impl Node {
                 for n in 0..m + q {
                     cols.extend(inv.column(n).iter().take(m).map(|&c| c as f32));
                 }
-                Self { pairs: idx.to_vec(), coords: by_coordinate(points, idx), norms: norms(points, idx), poly, cols }
+                Self {
+                    pairs: idx.to_vec(),
+                    coords: by_coordinate(points, idx).collect(),
+                    norms: norms(points, idx).collect(),
+                    poly,
+                    cols,
+                }
             }
             None => {
                 let mut constant = [0.0; DIM + 1];
@@ -235,8 +241,8 @@ impl Node {
                 let idx = [s];
                 Self {
                     pairs: idx.to_vec(),
-                    coords: by_coordinate(points, &idx),
-                    norms: norms(points, &idx),
+                    coords: by_coordinate(points, &idx).collect(),
+                    norms: norms(points, &idx).collect(),
                     poly: vec![constant],
                     cols: vec![0.0, 1.0],
                 }
@@ -279,13 +285,13 @@ impl Node {
 }
 
 /// The squared norms of the points `points[idx]`.
-fn norms(points: &[[f64; DIM]], idx: &[usize]) -> Vec<f64> {
-    idx.iter().map(|&j| points[j].iter().map(|v| v * v).sum()).collect()
+fn norms<'a>(points: &'a [[f64; DIM]], idx: &'a [usize]) -> impl Iterator<Item = f64> + 'a {
+    idx.iter().map(|&j| points[j].iter().map(|v| v * v).sum())
 }
 
 /// The points `points[idx]` by coordinate (see [`Node`]'s `coords`).
-fn by_coordinate(points: &[[f64; DIM]], idx: &[usize]) -> Vec<f64> {
-    (0..DIM).flat_map(|d| idx.iter().map(move |&j| points[j][d])).collect()
+fn by_coordinate<'a>(points: &'a [[f64; DIM]], idx: &'a [usize]) -> impl Iterator<Item = f64> + 'a {
+    (0..DIM).flat_map(move |d| idx.iter().map(move |&j| points[j][d]))
 }
 
 /// The blend of the module docs, Σ_s ψ_s a_s(x) / Σ_s ψ_s: from the k + 1 nearest nodes (squared distance, pair),
@@ -454,18 +460,17 @@ impl PairSpace {
         if shell.space == self.id && best.len() == k && delta < shell.radius {
             // The scan's k-th distance d bounds the true one, so every pair nearer than d lies within d + δ of the
             // anchor: inside the shell when d + δ ≤ its radius, and then the scan found the k nearest exactly.
-            // Squared distances to every member from the coordinate rows (vectorised, off by rounding), then the
-            // exact distance of each member that may be among the k best.
+            // Distances to every member from the coordinate rows (vectorised, off by rounding), then the exact
+            // distance of each member that may be among the k best.
             let x2: f64 = x.iter().map(|v| v * v).sum();
-            let d2 = &mut shell.d2;
-            d2.clear();
-            d2.extend(shell.norms.iter().map(|e2| e2 + x2));
-            let minus_2x = x.map(|v| -2.0 * v);
-            let sum = tt_core::contract::weighted_rows_f64(&shell.coords, &minus_2x, d2);
+            let d = &mut shell.d;
+            d.clear();
+            d.resize(shell.members.len(), 0.0);
+            let sum = tt_core::contract::distances_f64(&shell.coords, &shell.norms, x, d);
             debug_assert!(sum.is_ok(), "the shell's coordinates follow its members: {sum:?}");
             let mut found = 0;
-            for ((&approx, &j), p) in d2.iter().zip(&shell.members).zip(&shell.points) {
-                if found < k || approx <= best[k - 1].0 + 1e-12 * (1.0 + x2) {
+            for ((&approx, &j), p) in d.iter().zip(&shell.members).zip(&shell.points) {
+                if found < k || approx * approx <= best[k - 1].0 + 1e-12 * (1.0 + x2) {
                     KdTree::<DIM>::offer(best, &mut found, (crate::kdtree::dist2(x, p), j));
                 }
             }
@@ -498,8 +503,10 @@ impl PairSpace {
         self.tree.within(x, radius * radius, &mut shell.members);
         shell.points.clear();
         shell.points.extend(shell.members.iter().map(|&j| self.points[j]));
-        shell.coords = by_coordinate(&self.points, &shell.members);
-        shell.norms = norms(&self.points, &shell.members);
+        shell.coords.clear();
+        shell.coords.extend(by_coordinate(&self.points, &shell.members));
+        shell.norms.clear();
+        shell.norms.extend(norms(&self.points, &shell.members));
         shell.anchor = *x;
         shell.radius = radius;
         shell.space = self.id;
@@ -575,8 +582,8 @@ struct Shell {
     points: Vec<[f64; DIM]>,
     coords: Vec<f64>,
     norms: Vec<f64>,
-    /// A query's squared distances to the members.
-    d2: Vec<f64>,
+    /// A query's distances to the members.
+    d: Vec<f64>,
     /// Queries it answered since it was anchored.
     hits: usize,
     /// Queries left that search the tree without building a shell.

@@ -74,7 +74,7 @@ impl<const D: usize> KdTree<D> {
     pub(crate) fn nearest(&self, q: &[f64; D], keep: &impl Fn(usize) -> bool, best: &mut [(f64, usize)]) -> usize {
         let mut found = 0usize;
         if !best.is_empty() {
-            self.search(q, keep, 0, self.points.len(), best, &mut found);
+            self.search(q, keep, false, 0, self.points.len(), best, &mut found);
         }
         found
     }
@@ -95,7 +95,7 @@ impl<const D: usize> KdTree<D> {
         }
         best.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
         let mut found = k;
-        self.search_unique(q, 0, n, best, &mut found);
+        self.search(q, &|_| true, true, 0, n, best, &mut found);
         found
     }
 
@@ -123,31 +123,6 @@ impl<const D: usize> KdTree<D> {
         }
     }
 
-    /// [`KdTree::search`] over every point, skipping candidates already in `best` (which is full).
-    fn search_unique(&self, q: &[f64; D], lo: usize, hi: usize, best: &mut [(f64, usize)], found: &mut usize) {
-        let offer = |t: usize, best: &mut [(f64, usize)], found: &mut usize| {
-            let cand = (dist2(q, &self.points[t]), self.index[t]);
-            if lt(cand, best[best.len() - 1]) && best.iter().all(|&(_, j)| j != cand.1) {
-                Self::offer(best, found, cand);
-            }
-        };
-        if hi - lo <= LEAF {
-            for t in lo..hi {
-                offer(t, best, found);
-            }
-            return;
-        }
-        let mid = (lo + hi) / 2;
-        let a = self.axis[mid] as usize;
-        let delta = q[a] - self.points[mid][a];
-        let (near, far) = if delta < 0.0 { ((lo, mid), (mid + 1, hi)) } else { ((mid + 1, hi), (lo, mid)) };
-        self.search_unique(q, near.0, near.1, best, found);
-        offer(mid, best, found);
-        if delta * delta <= best[best.len() - 1].0 {
-            self.search_unique(q, far.0, far.1, best, found);
-        }
-    }
-
     /// Inserts `cand` into the sorted `best` (holding `found` entries) if it is among the `best.len()` best.
     pub(crate) fn offer(best: &mut [(f64, usize)], found: &mut usize, cand: (f64, usize)) {
         let k = best.len();
@@ -163,21 +138,34 @@ impl<const D: usize> KdTree<D> {
         *found = (*found + 1).min(k);
     }
 
+    /// Offers every point of the node `lo..hi` that `keep` accepts, visiting the far side of a split only when the
+    /// split plane is closer than the current k-th best. `seeded`: `best` starts with candidates of its own, so a
+    /// point already among them is not offered again.
+    #[allow(clippy::too_many_arguments)]
     fn search(
         &self,
         q: &[f64; D],
         keep: &impl Fn(usize) -> bool,
+        seeded: bool,
         lo: usize,
         hi: usize,
         best: &mut [(f64, usize)],
         found: &mut usize,
     ) {
+        let consider = |t: usize, best: &mut [(f64, usize)], found: &mut usize| {
+            let i = self.index[t];
+            if !keep(i) {
+                return;
+            }
+            let cand = (dist2(q, &self.points[t]), i);
+            let better = *found < best.len() || lt(cand, best[best.len() - 1]);
+            if better && !(seeded && best[..*found].iter().any(|&(_, j)| j == i)) {
+                Self::offer(best, found, cand);
+            }
+        };
         if hi - lo <= LEAF {
             for t in lo..hi {
-                let i = self.index[t];
-                if keep(i) {
-                    Self::offer(best, found, (dist2(q, &self.points[t]), i));
-                }
+                consider(t, best, found);
             }
             return;
         }
@@ -185,13 +173,10 @@ impl<const D: usize> KdTree<D> {
         let a = self.axis[mid] as usize;
         let delta = q[a] - self.points[mid][a];
         let (near, far) = if delta < 0.0 { ((lo, mid), (mid + 1, hi)) } else { ((mid + 1, hi), (lo, mid)) };
-        self.search(q, keep, near.0, near.1, best, found);
-        let i = self.index[mid];
-        if keep(i) {
-            Self::offer(best, found, (dist2(q, &self.points[mid]), i));
-        }
+        self.search(q, keep, seeded, near.0, near.1, best, found);
+        consider(mid, best, found);
         if *found < best.len() || delta * delta <= best[best.len() - 1].0 {
-            self.search(q, keep, far.0, far.1, best, found);
+            self.search(q, keep, seeded, far.0, far.1, best, found);
         }
     }
 }

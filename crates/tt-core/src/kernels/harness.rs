@@ -160,23 +160,14 @@ fn weighted_rows_match_the_reference_at_every_level() {
         let rows: Vec<f64> = (0..m * n).map(|k| ((k * 37 % 101) as f64 - 50.0) / 7.0).collect();
         let b: Vec<f64> = (0..n).map(|k| ((k * 13 % 29) as f64 - 14.0) / 3.0).collect();
         let start: Vec<f64> = (0..m).map(|r| r as f64 * 0.25).collect();
-        // The exact sums (all terms are small rationals, so f64 sums of them in any order agree to rounding).
-        let want: Vec<f64> = (0..m).map(|r| start[r] + (0..n).map(|k| b[k] * rows[k * m + r]).sum::<f64>()).collect();
-        // The f32 rows hold the same values (multiples of 1/7 rounded to f32): their exact sums.
+        // The f32 rows hold multiples of 1/7 rounded to f32; the f64 sums of their products (small rationals times
+        // f32 values, so sums in any order agree to rounding).
         let rows32: Vec<f32> = rows.iter().map(|&x| x as f32).collect();
         let want32: Vec<f64> =
             (0..m).map(|r| start[r] + (0..n).map(|k| b[k] * f64::from(rows32[k * m + r])).sum::<f64>()).collect();
         for isa in Isa::levels() {
-            let mut out = start.clone();
-            rows::weighted_rows_f64(isa, &rows, &b, &mut out);
             let mut out32 = start.clone();
             rows::weighted_rows_f32(isa, &rows32, &b, &mut out32);
-            for (r, (&o, &w)) in out.iter().zip(&want).enumerate() {
-                assert!(
-                    (o - w).abs() <= 1e-12 * (1.0 + w.abs()),
-                    "{isa:?}, m = {m}, n = {n}, out[{r}] = {o}, want {w}"
-                );
-            }
             for (r, (&o, &w)) in out32.iter().zip(&want32).enumerate() {
                 assert!(
                     (o - w).abs() <= 1e-12 * (1.0 + w.abs()),

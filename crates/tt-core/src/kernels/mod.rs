@@ -11,7 +11,7 @@
 //! - [`syrk`]: the lower-triangle SYRK of the Gram matrices, and its software prefetch;
 //! - [`dfmf`]: three low-rank channels decoded, colour-transformed and interleaved in one pass;
 //! - [`dot`]: the dot products of the eq. (8) contraction, f32 and f16;
-//! - [`rows`]: weighted sums of rows summed in f64 (the joint interpolant's distances and cardinal functions);
+//! - [`rows`]: f32 rows summed in f64, and distances (the joint interpolant's cardinal functions and kernel values);
 //! - [`transpose`]: f32 transposes between factor-major blocks and the texel-major basis;
 //! - [`view`]: the block view ([`view::BlockRef`]) and the 64-byte-aligned staging buffers they all read and write.
 //!

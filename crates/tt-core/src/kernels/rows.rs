@@ -3,88 +3,10 @@
 
 use super::isa::Isa;
 
-/// `out[r] += Σ_n b[n] · rows[n · m + r]` for `r < m = out.len()`, `n < b.len()`, at level `isa`: the AVX2 kernel
-/// from [`Isa::Avx2Fma`] on, else [`weighted_rows_plain`]. Panics when `rows` is shorter than `b.len() · m` (an
-/// internal invariant of the callers).
-pub(crate) fn weighted_rows_f64(isa: Isa, rows: &[f64], b: &[f64], out: &mut [f64]) {
-    let m = out.len();
-    assert!(rows.len() >= b.len() * m, "weighted_rows_f64: {} row values for {} rows of {m}", rows.len(), b.len());
-    #[cfg(target_arch = "x86_64")]
-    if isa.has_avx2() && isa.runs() {
-        // SAFETY: the CPU runs AVX2 and FMA (checked above); the bounds are asserted above.
-        unsafe { weighted_rows_avx2(rows, b, out) };
-        return;
-    }
-    let _ = isa;
-    weighted_rows_plain(rows, b, out);
-}
-
-/// The portable reference: for each row in order, a multiply and an add per value (without FMA hardware
-/// `mul_add` is a libm call).
-pub(crate) fn weighted_rows_plain(rows: &[f64], b: &[f64], out: &mut [f64]) {
-    let m = out.len();
-    for (row, &bn) in rows.chunks_exact(m.max(1)).zip(b) {
-        for (o, &x) in out.iter_mut().zip(row) {
-            *o += bn * x;
-        }
-    }
-}
-
-/// AVX2: 16 outputs at a time held in four ymm accumulators across all rows (each row's values loaded once), then
-/// 4 at a time, then the last < 4 with scalar multiply-adds.
-///
-/// # Safety
-/// The CPU must support AVX2 and FMA, and `rows` must hold `b.len() · out.len()` values.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
-unsafe fn weighted_rows_avx2(rows: &[f64], b: &[f64], out: &mut [f64]) {
-    use std::arch::x86_64::*;
-    let (m, n) = (out.len(), b.len());
-    let (pr, po) = (rows.as_ptr(), out.as_mut_ptr());
-    let mut c = 0;
-    // SAFETY (every access below): c + lanes <= m, so out[c..c + lanes] and rows[k·m + c..][..lanes] (k < n) are in
-    // bounds (the caller guarantees rows.len() >= n·m).
-    while c + 16 <= m {
-        unsafe {
-            let mut acc = [
-                _mm256_loadu_pd(po.add(c)),
-                _mm256_loadu_pd(po.add(c + 4)),
-                _mm256_loadu_pd(po.add(c + 8)),
-                _mm256_loadu_pd(po.add(c + 12)),
-            ];
-            for (k, &bk) in b.iter().enumerate() {
-                let (w, p) = (_mm256_set1_pd(bk), pr.add(k * m + c));
-                for (t, a) in acc.iter_mut().enumerate() {
-                    *a = _mm256_fmadd_pd(w, _mm256_loadu_pd(p.add(4 * t)), *a);
-                }
-            }
-            for (t, a) in acc.iter().enumerate() {
-                _mm256_storeu_pd(po.add(c + 4 * t), *a);
-            }
-        }
-        c += 16;
-    }
-    while c + 4 <= m {
-        unsafe {
-            let mut a = _mm256_loadu_pd(po.add(c));
-            for (k, &bk) in b.iter().enumerate() {
-                a = _mm256_fmadd_pd(_mm256_set1_pd(bk), _mm256_loadu_pd(pr.add(k * m + c)), a);
-            }
-            _mm256_storeu_pd(po.add(c), a);
-        }
-        c += 4;
-    }
-    for r in c..m {
-        let mut s = out[r];
-        for k in 0..n {
-            s = b[k].mul_add(rows[k * m + r], s);
-        }
-        out[r] = s;
-    }
-}
-
-/// [`weighted_rows_f64`] for f32 rows (half the bytes to read), each value widened to f64 before its multiply-add:
-/// the AVX2 kernel from [`Isa::Avx2Fma`] on, else [`weighted_rows_f32_plain`].
+/// `out[r] += Σ_n b[n] · rows[n · m + r]` for `r < m = out.len()`, `n < b.len()`, from f32 rows (half the bytes to
+/// read), each value widened to f64 before its multiply-add: the AVX2 kernel from [`Isa::Avx2Fma`] on, else
+/// [`weighted_rows_f32_plain`]. Panics when `rows` is shorter than `b.len() · m` (an internal invariant of the
+/// callers).
 pub(crate) fn weighted_rows_f32(isa: Isa, rows: &[f32], b: &[f64], out: &mut [f64]) {
     let m = out.len();
     assert!(rows.len() >= b.len() * m, "weighted_rows_f32: {} row values for {} rows of {m}", rows.len(), b.len());
@@ -98,7 +20,8 @@ pub(crate) fn weighted_rows_f32(isa: Isa, rows: &[f32], b: &[f64], out: &mut [f6
     weighted_rows_f32_plain(rows, b, out);
 }
 
-/// The portable reference of [`weighted_rows_f32`].
+/// The portable reference of [`weighted_rows_f32`]: for each row in order, a multiply and an add per value (without
+/// FMA hardware `mul_add` is a libm call).
 pub(crate) fn weighted_rows_f32_plain(rows: &[f32], b: &[f64], out: &mut [f64]) {
     let m = out.len();
     for (row, &bn) in rows.chunks_exact(m.max(1)).zip(b) {
@@ -108,7 +31,8 @@ pub(crate) fn weighted_rows_f32_plain(rows: &[f32], b: &[f64], out: &mut [f64]) 
     }
 }
 
-/// AVX2 for f32 rows: as [`weighted_rows_avx2`], each 4 f32 values widened to a ymm of f64.
+/// AVX2 for f32 rows: 16 outputs at a time held in four ymm accumulators across all rows (each row's values loaded
+/// once, 4 f32 widened to a ymm of f64), then 4 at a time, then the last < 4 with scalar multiply-adds.
 ///
 /// # Safety
 /// The CPU must support AVX2 and FMA, and `rows` must hold `b.len() · out.len()` values.
