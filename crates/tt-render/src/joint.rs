@@ -18,10 +18,12 @@
 //!   and has no shape parameter; its cardinal functions sum to 1 and are exact at their m pairs;
 //! - a query x blends the local interpolants of its k nearest pairs with Franke–Nielson's weights
 //!   ψ_s(x) = ((R − d_s)₊ / (R d_s))², d_s = |x − e_s|, R the distance to the (k+1)-th nearest pair:
-//!   w(x) = Σ_s ψ_s a_s(x) / Σ_s ψ_s.
+//!   w(x) = Σ_s ψ̃_s a_s(x), where the shares ψ_s / Σ ψ are tapered, ψ̃_s ∝ (ψ_s / Σ ψ − τ)₊ with τ = 1 % and
+//!   Σ ψ̃ = 1, so that the nodes of a negligible share are not evaluated.
 //!
 //! Hence: w sums to 1; at a sampled pair ψ_s → ∞ and a_s is exact there, so the pair is reproduced with weight
-//! exactly 1; w is continuous everywhere (C⁰: a pair entering or leaving the k nearest has d_s = R, weight 0); it is
+//! exactly 1; w is continuous everywhere (C⁰: a pair entering or leaving the k nearest has d_s = R, share 0, and the
+//! taper is continuous in the shares); it is
 //! defined for every query (queries outside a mode's sampled hull are first moved onto it, as for the separable
 //! interpolants); and the work per query is one k-d tree search plus k local evaluations of m terms, independent
 //! of the number of pairs. The free parameters (α, β, m, k) are chosen per model by cross-validation
@@ -34,6 +36,9 @@ use nalgebra::DMatrix;
 
 use crate::hemisphere::Weights;
 use crate::kdtree::KdTree;
+
+/// The share τ of the blend below which a node is tapered out (see [`blend`]; at most half of 1/k).
+const TAPER: f64 = 0.01;
 
 /// Dimension of the pair embedding [h; α·v; β·l].
 pub const DIM: usize = 9;
@@ -310,18 +315,25 @@ fn blend(nearest: &[(f64, usize)], nodes: &mut Vec<(usize, f64)>) -> Result<(), 
         let t = (r - d).max(0.0) / (r * d);
         t * t
     };
-    let mut total: f64 = blended.iter().map(|&(d2, _)| psi(d2)).sum();
+    let total: f64 = blended.iter().map(|&(d2, _)| psi(d2)).sum();
     // All blended nodes as far as the next one (a tie of measure zero): an equal blend.
-    let equal = !(total > 0.0 && total.is_finite());
-    if equal {
-        total = blended.len() as f64;
+    if !(total > 0.0 && total.is_finite()) {
+        nodes.extend(blended.iter().map(|&(_, s)| (s, 1.0 / blended.len() as f64)));
+        return Ok(());
     }
+    // The taper: each share less τ, cut at 0, renormalised. Continuous in x (a node fades out as its share falls
+    // to τ), still a partition of unity, and the nodes of small share are not evaluated. τ < 1/k ≤ the largest
+    // share, so something is kept.
+    let tau = TAPER.min(0.5 / blended.len() as f64);
+    let mut kept = 0.0;
     for &(d2, s) in blended {
-        let ps = if equal { 1.0 } else { psi(d2) };
-        if ps > 0.0 {
-            nodes.push((s, ps / total));
+        let share = psi(d2) / total - tau;
+        if share > 0.0 {
+            nodes.push((s, share));
+            kept += share;
         }
     }
+    nodes.iter_mut().for_each(|n| n.1 /= kept);
     Ok(())
 }
 

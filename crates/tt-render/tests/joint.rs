@@ -132,7 +132,7 @@ fn weights_are_continuous_along_a_fine_orbit() {
 }
 
 /// The interpolant's formula evaluated densely from scratch: brute-force nearest pairs, each local spline solved
-/// with a dense LU, Franke–Nielson's blend.
+/// with a dense LU, Franke–Nielson's blend with the shares tapered.
 fn dense_reference(p: &JointParams, lights: &[[f64; 3]], views: &[[f64; 3]], v: [f64; 3], l: [f64; 3]) -> Vec<f64> {
     let pts: Vec<[f64; DIM]> = lights.iter().flat_map(|&li| views.iter().map(move |&vj| embed(p, vj, li))).collect();
     let dist = |a: &[f64; DIM], b: &[f64; DIM]| a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum::<f64>().sqrt();
@@ -148,7 +148,10 @@ fn dense_reference(p: &JointParams, lights: &[[f64; 3]], views: &[[f64; 3]], v: 
     let mut w = vec![0f64; pts.len()];
     let psi: Vec<f64> = near[..p.blend].iter().map(|&(d, _)| ((r - d).max(0.0) / (r * d)).powi(2)).collect();
     let total: f64 = psi.iter().sum();
-    for (&(_, s), &ps) in near[..p.blend].iter().zip(&psi) {
+    // The taper: shares less τ = 1 %, cut at 0, renormalised.
+    let tapered: Vec<f64> = psi.iter().map(|&ps| (ps / total - 0.01).max(0.0)).collect();
+    let kept: f64 = tapered.iter().sum();
+    for (&(_, s), &share) in near[..p.blend].iter().zip(&tapered) {
         let idx: Vec<usize> = nearest(&pts[s], p.local).iter().map(|&(_, j)| j).collect();
         let m = idx.len();
         let a = DMatrix::from_fn(m + 1, m + 1, |r, c| match (r < m, c < m) {
@@ -159,7 +162,7 @@ fn dense_reference(p: &JointParams, lights: &[[f64; 3]], views: &[[f64; 3]], v: 
         let b = DVector::from_fn(m + 1, |r, _| if r < m { dist(&x, &pts[idx[r]]) } else { 1.0 });
         let y = a.lu().solve(&b).unwrap();
         for (k, &j) in idx.iter().enumerate() {
-            w[j] += ps / total * y[k];
+            w[j] += share / kept * y[k];
         }
     }
     w
