@@ -6,7 +6,8 @@
 //! channel (`k` multiply-adds deep, broadcasting U from the packed row groups, loading the block's SxV packed
 //! k-major per strip), leaves the three tiles in L1, and applies the transform, the scale and the interleave to
 //! them there (8 pixels at a time: eˣ as [`crate::dfmf::exp_fast`], 8 lanes), so that no decoded value goes
-//! through memory before its texel row. The interleaved vectors are stored straight into the output rows.
+//! through memory before its texel row. The interleaved vectors are stored straight into the output rows, whose
+//! lines, like the next row groups' packed U, are prefetched while the group before them is decoded.
 //! [`Isa::Scalar`] runs [`decode_scalar`], the reference: the same sums, one value at a time.
 
 use super::isa::Isa;
@@ -242,11 +243,35 @@ mod avx2 {
                 };
             }
             let scales: [f32; SG * MR] = std::array::from_fn(|r| job.scale.map_or(1.0, |s| s[(r0 + r).min(rows - 1)]));
+            // The next SG groups' output lines and packed U, prefetched a share per tile: the stores would
+            // otherwise wait on their lines' reads, and the widening on U's.
+            let next = ((r0 + SG * MR) * b).min(last);
+            let out_lines = (((r0 + 2 * SG * MR) * b).min(last) - next).div_ceil(16);
+            let (u_next, u_bytes) = match &job.rows.data {
+                Packed::F32(d) => {
+                    let at = ((g0 + SG) * group_floats).min(d.len());
+                    (d.as_ptr().wrapping_add(at).cast::<i8>(), 4 * (d.len() - at).min(SG * group_floats))
+                }
+                Packed::F16(d) => {
+                    let at = ((g0 + SG) * group_floats).min(d.len());
+                    (d.as_ptr().wrapping_add(at).cast::<i8>(), 2 * (d.len() - at).min(SG * group_floats))
+                }
+            };
+            let u_lines = u_bytes.div_ceil(64);
+            let (out_per, u_per) = (out_lines.div_ceil(strips * ng), u_lines.div_ceil(strips * ng));
+            let mut it = 0usize;
             // Strip by strip, each over the SG groups (so that a strip's packed SxV stays in L1 while they use it),
             // right to left, so that a row's last vectors, which may run past its end into the next row's first
             // texels, are overwritten by that row's own values later.
             for j in (0..strips).rev() {
                 for (sg, &gp) in gps.iter().enumerate().take(ng) {
+                    for l in it * out_per..((it + 1) * out_per).min(out_lines) {
+                        _mm_prefetch::<_MM_HINT_T0>(ob.wrapping_add(next + l * 16).cast::<i8>());
+                    }
+                    for l in it * u_per..((it + 1) * u_per).min(u_lines) {
+                        _mm_prefetch::<_MM_HINT_T1>(u_next.wrapping_add(l * 64));
+                    }
+                    it += 1;
                     for c in 0..3 {
                         tile6x16(gp.add(coff[c]), k[c], pk.add(off[c] + j * k[c] * NR), tp[c]);
                     }
