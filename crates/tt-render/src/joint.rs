@@ -22,11 +22,10 @@
 //!   Σ ψ̃ = 1, so that the nodes of a negligible share are not evaluated.
 //!
 //! Hence: w sums to 1; at a sampled pair ψ_s → ∞ and a_s is exact there, so the pair is reproduced with weight
-//! exactly 1; w is continuous everywhere (C⁰: a pair entering or leaving the k nearest has d_s = R, share 0, and the
-//! taper is continuous in the shares); it is
-//! defined for every query (queries outside a mode's sampled hull are first moved onto it, as for the separable
-//! interpolants); and the work per query is one k-d tree search plus k local evaluations of m terms, independent
-//! of the number of pairs. The free parameters (α, β, m, k) are chosen per model by cross-validation
+//! exactly 1; w is continuous everywhere (C⁰: a pair entering or leaving the k nearest has d_s = R, share 0, and
+//! the taper is continuous in the shares); it is defined for every query (queries outside a mode's sampled hull
+//! are first moved onto it, as for the separable interpolants); and the work per query is one k-d tree search plus
+//! at most k local evaluations of m terms, independent of the number of pairs. The free parameters (α, β, m, k) are chosen per model by cross-validation
 //! ([`crate::choose`]).
 
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -299,9 +298,9 @@ fn by_coordinate<'a>(points: &'a [[f64; DIM]], idx: &'a [usize]) -> impl Iterato
     (0..DIM).flat_map(move |d| idx.iter().map(move |&j| points[j][d]))
 }
 
-/// The blend of the module docs, Σ_s ψ_s a_s(x) / Σ_s ψ_s: from the k + 1 nearest nodes (squared distance, pair),
-/// either the pair the query sits on (`Err(s)`: weight 1 there, also when only one pair is accepted), or the
-/// blended nodes with their normalised weights ψ_s / Σ ψ into `nodes` (those of weight 0 left out).
+/// The blend of the module docs, Σ_s ψ̃_s a_s(x): from the k + 1 nearest nodes (squared distance, pair), either
+/// the pair the query sits on (`Err(s)`: weight 1 there, also when only one pair is accepted), or the blended nodes
+/// with their tapered shares ψ̃_s into `nodes` (those tapered to 0 left out).
 fn blend(nearest: &[(f64, usize)], nodes: &mut Vec<(usize, f64)>) -> Result<(), usize> {
     nodes.clear();
     let Some(&(d0, s0)) = nearest.first() else { return Ok(()) };
