@@ -219,7 +219,7 @@ pub fn fit_pca(
 /// The PCA with `k` basis images of the images a stored model represents, as a one-joint-mode model, without the
 /// original images (`tt compress --method pca`).
 ///
-/// The model's image (i_1, …, i_N) is T · x with x = Û_1[i_1] ⊗ ⋯ ⊗ Û_N[i_N], so its images are T Xᵀ with
+/// The model's image (i_1, …, i_N) is T · x with x = Û_1\[i_1\] ⊗ ⋯ ⊗ Û_N\[i_N\], so its images are T Xᵀ with
 /// ‖D − T Vᵀ‖² (eq. 3 for one factor mode) of a one-mode source D (`texels × images`), its mode matrix V
 /// (`images × k`) and basis T (`texels × k`), summed in f64 over texel blocks.
 ///

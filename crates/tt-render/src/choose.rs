@@ -6,7 +6,7 @@
 //! is interpolation), each candidate predicts the image of pair (i, j) from the pairs of the *other* lights and
 //! views only — a separable candidate from the light hemisphere without light i and the view hemisphere without
 //! view j, the joint one from the pairs (i′, j′) with i′ ≠ i and j′ ≠ j. The error is measured on the model's own
-//! reconstructions d̂_ij = T ×₂ Û_illum[i] ×₃ Û_view[j] (for a PCA model T c_ij) at an evenly strided subsample of
+//! reconstructions d̂_ij = T ×₂ Û_illum\[i\] ×₃ Û_view\[j\] (for a PCA model T c_ij) at an evenly strided subsample of
 //! the texel values, ‖Σ_p w_p d̂_p − d̂_ij‖² summed over the held-out pairs; the candidate with the least error
 //! wins. No image is needed, and the cost is bounded: at most [`MAX_HELD_OUT`] held-out pairs and about
 //! 2²¹ reconstructed values in all.

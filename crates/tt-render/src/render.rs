@@ -385,7 +385,7 @@ impl<'a> Renderer<'a> {
     }
 
     /// The contraction weights of eq. (8) for a (view, light) pair, in the model's mode order: w = l ⊗ v for a
-    /// separable interpolant, W = Σ_ij w_ij Û_illum[i] ⊗ Û_view[j] for the joint one; for a PCA model the blend
+    /// separable interpolant, W = Σ_ij w_ij Û_illum\[i\] ⊗ Û_view\[j\] for the joint one; for a PCA model the blend
     /// Σ_ij w_ij C[row(i, j)] of its coefficient vectors.
     pub fn contraction_weights(&self, view: Direction, light: Direction, interp: Interp) -> Vec<f32> {
         let mut s = self.scratch();

@@ -18,6 +18,9 @@ pub enum Interp {
     /// sample's representation vector is predicted from the others, and the interpolant with the least
     /// σ²-weighted error wins. Resolved by [`crate::Renderer::new`]; a bare [`Hemisphere`] lookup, which has no
     /// coefficients to score, uses the thin plate. The default (docs/interpolation.md has the measurements).
+    ///
+    /// [`Hemisphere`]: crate::hemisphere::Hemisphere
+    /// [`Hemisphere::choose`]: crate::hemisphere::Hemisphere::choose
     #[default]
     Auto,
     /// The thin-plate cardinal functions with their negative lobes cut off and the rest renormalised to sum 1:
@@ -26,6 +29,8 @@ pub enum Interp {
     /// The joint (view, light) interpolant over the sampled pairs in half-vector space ([`crate::joint`]), its
     /// parameters chosen by cross-validation on the model ([`crate::choose`]). Not separable: resolved by
     /// [`crate::Renderer`]; a bare [`Hemisphere`] lookup, which sees one mode only, uses the thin plate.
+    ///
+    /// [`Hemisphere`]: crate::hemisphere::Hemisphere
     HalfVector,
 }
 

@@ -7,14 +7,15 @@
 //! - TensorTextures at ranks (r_i, r_v) uses w = (u_l Û_i Û_iᵀ) ⊗ (u_v Û_v Û_vᵀ), with Û_n the HOOI factors of T
 //!   (eq. 3), which is what the compressed model `U_n Û_n`, `T ×_n Û_nᵀ` renders;
 //! - PCA with k eigentextures uses w = V_k c, with c = V_kᵀ x the image's coefficients in the image Gram's
-//!   eigenvectors V ([`Pca::weights`]).
+//!   eigenvectors V ([`tt_core::pca::Pca::weights`]).
 //!
 //! At a novel direction, TensorTextures blends the mode rows (paper §4) and PCA blends the sampled coefficient
 //! vectors ([`pca_coefficients`]) with the same interpolation weights over the sampled pairs.
 //!
 //! The files: the experiment ([`table`]: the rows of the comparison), the rows' types (`types`), the comparison's
 //! design (`design`: rank pairs, training subset, model sizes), the held-out folder it reads (`heldout`), the
-//! sheet's sample and pictures ([`sheet`]), and the report's writers ([`write`]: Markdown, JSON, the folder).
+//! sheet's sample and pictures ([`sheet`]), and the report's writers ([`write`](mod@write): Markdown, JSON,
+//! the folder).
 
 mod design;
 mod heldout;

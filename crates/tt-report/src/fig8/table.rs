@@ -154,6 +154,8 @@ impl Inputs<'_> {
 /// images at novel directions (in the input's encoding and geometry), adds the held-out figures, both methods
 /// blending with the hemisphere weights of its `interp` ([`HELDOUT_INTERP`] unless the user chose), its images
 /// decoded under its budget.
+///
+/// [`pca_of_basis`]: tt_core::pca::pca_of_basis
 pub fn fig8_table(
     input: &TensorTexture,
     compressed: &TensorTexture,

@@ -1,5 +1,5 @@
 //! The basis streamed into the model file as it is computed, the end of every fit path (in memory, the on-disk
-//! cache, a `.btf` file): [`fit_to_file`], and [`Timed`], the block producer that counts its read time.
+//! cache, a `.btf` file): [`fit_to_file`], and `Timed`, the block producer that counts its read time.
 
 use std::path::Path;
 use std::sync::atomic::{AtomicU64, Ordering};
