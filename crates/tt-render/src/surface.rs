@@ -39,6 +39,7 @@ use rayon::prelude::*;
 use tt_core::contract::texel_value;
 use tt_core::{Direction, TensorTexture};
 
+use crate::choose::Resolved;
 use crate::error::{RenderError, Result};
 use crate::hemisphere::Interp;
 use crate::render::{Renderer, Scratch};
@@ -516,62 +517,102 @@ impl Renderer<'_> {
             }
         }
         let ri = self.illum_mode().rank();
-        const CHUNK: usize = 256;
-        out.par_chunks_mut(CHUNK * tc1).enumerate().for_each(|(c, out_chunk)| {
-            let mut s: Scratch = self.scratch();
-            let mut last: Option<([f64; 3], [f64; 3])> = None;
-            for (j, px) in out_chunk.chunks_exact_mut(tc1).enumerate() {
-                let k = c * CHUNK + j;
-                let (l, v) = (wi[k], wo[k]);
-                px.iter_mut().for_each(|x| *x = 0.0);
-                if !above(k) {
-                    continue;
-                }
-                if let Some(plane) = planes.get(&key(k)) {
-                    let taps = bilinear_taps(uv[k][0], uv[k][1], tw, th);
-                    for (ch, value) in px.iter_mut().enumerate() {
-                        let mut acc = 0.0f64;
-                        for &(c, r, bw) in &taps {
-                            if bw != 0.0 {
-                                acc += bw * f64::from(plane[(r * tw + c) * tc + ch]);
-                            }
-                        }
-                        *value = acc as f32;
-                    }
-                    continue;
-                }
-                let Some(ld) = Direction::from_vector(l) else {
-                    continue;
-                };
-                if let Some((p, il)) = views.get(&vkey(k)) {
-                    self.light_vector_into(ld, *il, &mut s);
-                    let taps = bilinear_taps(uv[k][0], uv[k][1], tw, th);
-                    for (ch, value) in px.iter_mut().enumerate() {
-                        let mut acc = 0.0f64;
-                        for &(c, r, bw) in &taps {
-                            if bw != 0.0 {
-                                let t = (r * tw + c) * tc + ch;
-                                acc += bw * f64::from(tt_core::contract::dot_f32(&p[t * ri..(t + 1) * ri], &s.l));
-                            }
-                        }
-                        *value = acc as f32;
-                    }
-                    last = None;
-                    continue;
-                }
-                let Some(vd) = Direction::from_vector(v) else {
-                    continue;
-                };
-                if last != Some((v, l)) {
-                    self.weights_into(vd, ld, interp, &mut s);
-                    last = Some((v, l));
-                }
+        // One query into its pixel `px`, with `last` the pair whose weights `s` holds.
+        let eval_one = |k: usize, px: &mut [f32], s: &mut Scratch, last: &mut Option<([f64; 3], [f64; 3])>| {
+            let (l, v) = (wi[k], wo[k]);
+            px.iter_mut().for_each(|x| *x = 0.0);
+            if !above(k) {
+                return;
+            }
+            if let Some(plane) = planes.get(&key(k)) {
                 let taps = bilinear_taps(uv[k][0], uv[k][1], tw, th);
-                blend_taps(basis, &taps, (tw, tc), &mut s, px);
+                for (ch, value) in px.iter_mut().enumerate() {
+                    let mut acc = 0.0f64;
+                    for &(c, r, bw) in &taps {
+                        if bw != 0.0 {
+                            acc += bw * f64::from(plane[(r * tw + c) * tc + ch]);
+                        }
+                    }
+                    *value = acc as f32;
+                }
+                return;
+            }
+            let Some(ld) = Direction::from_vector(l) else {
+                return;
+            };
+            if let Some((p, il)) = views.get(&vkey(k)) {
+                self.light_vector_into(ld, *il, s);
+                let taps = bilinear_taps(uv[k][0], uv[k][1], tw, th);
+                for (ch, value) in px.iter_mut().enumerate() {
+                    let mut acc = 0.0f64;
+                    for &(c, r, bw) in &taps {
+                        if bw != 0.0 {
+                            let t = (r * tw + c) * tc + ch;
+                            acc += bw * f64::from(tt_core::contract::dot_f32(&p[t * ri..(t + 1) * ri], &s.l));
+                        }
+                    }
+                    *value = acc as f32;
+                }
+                *last = None;
+                return;
+            }
+            let Some(vd) = Direction::from_vector(v) else {
+                return;
+            };
+            if *last != Some((v, l)) {
+                self.weights_into(vd, ld, interp, s);
+                *last = Some((v, l));
+            }
+            let taps = bilinear_taps(uv[k][0], uv[k][1], tw, th);
+            blend_taps(basis, &taps, (tw, tc), s, px);
+        };
+        const CHUNK: usize = 256;
+        // The joint interpolant is fastest on queries that follow each other closely (its shells and local fits
+        // stay in cache): a batch of scattered pairs (a renderer's random rays) is evaluated in the order of a
+        // Morton code of its directions, then scattered back. The values do not depend on the order.
+        if matches!(self.resolve(interp), Resolved::Joint(_)) && n > CHUNK && tc > 0 {
+            let mut order: Vec<(u32, u32)> = (0..n).map(|k| (direction_cell(wi[k], wo[k]), k as u32)).collect();
+            order.sort_unstable();
+            let mut sorted = vec![0.0f32; n * tc1];
+            sorted.par_chunks_mut(CHUNK * tc1).zip(order.par_chunks(CHUNK)).for_each(|(chunk, ks)| {
+                let (mut s, mut last) = (self.scratch(), None);
+                for (px, &(_, k)) in chunk.chunks_exact_mut(tc1).zip(ks) {
+                    eval_one(k as usize, px, &mut s, &mut last);
+                }
+            });
+            for (px, &(_, k)) in sorted.chunks_exact(tc1).zip(&order) {
+                let k = k as usize;
+                out[k * tc1..(k + 1) * tc1].copy_from_slice(px);
+            }
+            return Ok(());
+        }
+        out.par_chunks_mut(CHUNK * tc1).enumerate().for_each(|(c, out_chunk)| {
+            let (mut s, mut last) = (self.scratch(), None);
+            for (j, px) in out_chunk.chunks_exact_mut(tc1).enumerate() {
+                eval_one(c * CHUNK + j, px, &mut s, &mut last);
             }
         });
         Ok(())
     }
+}
+
+/// A 20-bit Morton code of a query's light and view (the x and y of each unit vector on a 32 × 32 grid), so that
+/// queries sorted by it follow each other closely in (light, view).
+fn direction_cell(l: [f64; 3], v: [f64; 3]) -> u32 {
+    let cell = |d: [f64; 3], axis: usize| {
+        let n = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+        let x = if n > 0.0 { d[axis] / n } else { 0.0 };
+        // NaN casts to 0; the queries are checked finite before this.
+        (((x + 1.0) * 16.0) as u32).min(31)
+    };
+    let coords = [cell(l, 0), cell(l, 1), cell(v, 0), cell(v, 1)];
+    let mut code = 0u32;
+    for bit in 0..5 {
+        for (j, &c) in coords.iter().enumerate() {
+            code |= ((c >> bit) & 1) << (4 * bit + j);
+        }
+    }
+    code
 }
 
 /// The keys shared by at least `min` queries (worth a contraction), each with its count and first query. A batch

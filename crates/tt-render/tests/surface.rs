@@ -7,8 +7,9 @@ use std::f64::consts::PI;
 
 use common::{deg, model};
 use tt_core::Direction;
+use tt_render::choose::JOINT_CANDIDATES;
 use tt_render::surface::pixel_ray;
-use tt_render::{Interp, RenderError, RenderImage, Renderer, Surface, SurfaceRender};
+use tt_render::{Interp, RenderError, RenderImage, Renderer, Resolved, Surface, SurfaceRender};
 
 /// Bilinear sample of a planar render (w × h × c, row 0 on top) at texture coordinate (u, v), wrapping; texel
 /// (col, row) is centred at (col + 0.5, h - row - 0.5).
@@ -313,6 +314,32 @@ fn eval_into_mixed_batches_match_single_queries() {
     for k in (0..n).step_by(11) {
         for (a, b) in one(uv[k], wi[k], wo[k]).iter().zip(&out[k * c..]) {
             assert!((a - b).abs() <= 1e-5 * a.abs().max(1.0), "query {k}: {a} vs {b}");
+        }
+    }
+}
+
+/// With the joint interpolant a batch of scattered pairs is evaluated in another order (sorted by its directions)
+/// and scattered back: each query's value is its value evaluated alone, bit for bit, and queries below the horizon
+/// stay 0 wherever they sit in the batch.
+#[test]
+fn eval_into_joint_batches_match_single_queries() {
+    let (m, _) = model(7, 5, 2);
+    let r = Renderer::with_resolved(&m, Resolved::Joint(JOINT_CANDIDATES[1])).unwrap();
+    let c = m.format.channels;
+    let n = 1500;
+    let uv: Vec<[f64; 2]> = (0..n).map(|k| [(k as f64 * 0.37).sin() * 2.0, (k as f64 * 0.113).cos()]).collect();
+    let wi: Vec<[f64; 3]> = (0..n)
+        .map(|k| if k % 97 == 5 { [0.2, 0.1, -0.3] } else { deg(3.0 + (k % 80) as f64, 11.7 * k as f64).to_unit() })
+        .collect();
+    let wo: Vec<[f64; 3]> = (0..n).map(|k| deg(1.0 + (k * 7 % 60) as f64, 5.1 * k as f64).to_unit()).collect();
+    let mut out = vec![-1.0f32; n * c];
+    r.eval_into(&uv, &wi, &wo, Interp::Auto, &mut out).unwrap();
+    for k in 0..n {
+        let mut one = vec![0.0f32; c];
+        r.eval_into(&uv[k..k + 1], &wi[k..k + 1], &wo[k..k + 1], Interp::Auto, &mut one).unwrap();
+        assert_eq!(one[..], out[k * c..(k + 1) * c], "query {k}");
+        if k % 97 == 5 {
+            assert!(one.iter().all(|&x| x == 0.0), "query {k} is below the horizon: {one:?}");
         }
     }
 }
