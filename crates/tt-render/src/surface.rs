@@ -568,12 +568,24 @@ impl Renderer<'_> {
         };
         const CHUNK: usize = 256;
         // The joint interpolant is fastest on queries that follow each other closely (its shells and local fits
-        // stay in cache): a batch of scattered pairs (a renderer's random rays) is evaluated in the order of a
-        // Morton code of its directions, then scattered back. The values do not depend on the order.
-        if matches!(self.resolve(interp), Resolved::Joint(_)) && n > CHUNK && tc > 0 {
-            let mut order: Vec<(u32, u32)> = (0..n).map(|k| (direction_cell(wi[k], wo[k]), k as u32)).collect();
+        // stay in cache): its per-query lookups (a renderer's random rays) are deferred, evaluated in the order of
+        // a Morton code of their directions, and scattered back. The values do not depend on the order.
+        let sort = matches!(self.resolve(interp), Resolved::Joint(_)) && tc > 0;
+        let deferred = |k: usize| sort && above(k) && planes.get(&key(k)).is_none();
+        out.par_chunks_mut(CHUNK * tc1).enumerate().for_each(|(c, out_chunk)| {
+            let (mut s, mut last) = (self.scratch(), None);
+            for (j, px) in out_chunk.chunks_exact_mut(tc1).enumerate() {
+                let k = c * CHUNK + j;
+                if !deferred(k) {
+                    eval_one(k, px, &mut s, &mut last);
+                }
+            }
+        });
+        if sort {
+            let mut order: Vec<(u32, u32)> =
+                (0..n).filter(|&k| deferred(k)).map(|k| (direction_cell(wi[k], wo[k]), k as u32)).collect();
             order.sort_unstable();
-            let mut sorted = vec![0.0f32; n * tc1];
+            let mut sorted = vec![0.0f32; order.len() * tc1];
             sorted.par_chunks_mut(CHUNK * tc1).zip(order.par_chunks(CHUNK)).for_each(|(chunk, ks)| {
                 let (mut s, mut last) = (self.scratch(), None);
                 for (px, &(_, k)) in chunk.chunks_exact_mut(tc1).zip(ks) {
@@ -584,14 +596,7 @@ impl Renderer<'_> {
                 let k = k as usize;
                 out[k * tc1..(k + 1) * tc1].copy_from_slice(px);
             }
-            return Ok(());
         }
-        out.par_chunks_mut(CHUNK * tc1).enumerate().for_each(|(c, out_chunk)| {
-            let (mut s, mut last) = (self.scratch(), None);
-            for (j, px) in out_chunk.chunks_exact_mut(tc1).enumerate() {
-                eval_one(c * CHUNK + j, px, &mut s, &mut last);
-            }
-        });
         Ok(())
     }
 }

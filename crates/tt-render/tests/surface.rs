@@ -319,8 +319,8 @@ fn eval_into_mixed_batches_match_single_queries() {
 }
 
 /// With the joint interpolant a batch of scattered pairs is evaluated in another order (sorted by its directions)
-/// and scattered back: each query's value is its value evaluated alone, bit for bit, and queries below the horizon
-/// stay 0 wherever they sit in the batch.
+/// and scattered back, beside a shared pair's queries (contracted once, in place): each query's value is its value
+/// evaluated alone, bit for bit, and queries below the horizon stay 0 wherever they sit in the batch.
 #[test]
 fn eval_into_joint_batches_match_single_queries() {
     let (m, _) = model(7, 5, 2);
@@ -328,10 +328,17 @@ fn eval_into_joint_batches_match_single_queries() {
     let c = m.format.channels;
     let n = 1500;
     let uv: Vec<[f64; 2]> = (0..n).map(|k| [(k as f64 * 0.37).sin() * 2.0, (k as f64 * 0.113).cos()]).collect();
+    let shared = (deg(35.0, 80.0).to_unit(), deg(20.0, 250.0).to_unit());
     let wi: Vec<[f64; 3]> = (0..n)
-        .map(|k| if k % 97 == 5 { [0.2, 0.1, -0.3] } else { deg(3.0 + (k % 80) as f64, 11.7 * k as f64).to_unit() })
+        .map(|k| match k {
+            _ if k % 97 == 5 => [0.2, 0.1, -0.3],
+            _ if k % 3 == 0 => shared.0,
+            _ => deg(3.0 + (k % 80) as f64, 11.7 * k as f64).to_unit(),
+        })
         .collect();
-    let wo: Vec<[f64; 3]> = (0..n).map(|k| deg(1.0 + (k * 7 % 60) as f64, 5.1 * k as f64).to_unit()).collect();
+    let wo: Vec<[f64; 3]> = (0..n)
+        .map(|k| if k % 3 == 0 { shared.1 } else { deg(1.0 + (k * 7 % 60) as f64, 5.1 * k as f64).to_unit() })
+        .collect();
     let mut out = vec![-1.0f32; n * c];
     r.eval_into(&uv, &wi, &wo, Interp::Auto, &mut out).unwrap();
     for k in 0..n {
