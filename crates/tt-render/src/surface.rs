@@ -582,18 +582,17 @@ impl Renderer<'_> {
             }
         });
         if sort {
-            let mut order: Vec<(u32, u32)> =
-                (0..n).filter(|&k| deferred(k)).map(|k| (direction_cell(wi[k], wo[k]), k as u32)).collect();
+            let mut order: Vec<(u32, usize)> =
+                (0..n).filter(|&k| deferred(k)).map(|k| (direction_cell(wi[k], wo[k]), k)).collect();
             order.sort_unstable();
             let mut sorted = vec![0.0f32; order.len() * tc1];
             sorted.par_chunks_mut(CHUNK * tc1).zip(order.par_chunks(CHUNK)).for_each(|(chunk, ks)| {
                 let (mut s, mut last) = (self.scratch(), None);
                 for (px, &(_, k)) in chunk.chunks_exact_mut(tc1).zip(ks) {
-                    eval_one(k as usize, px, &mut s, &mut last);
+                    eval_one(k, px, &mut s, &mut last);
                 }
             });
             for (px, &(_, k)) in sorted.chunks_exact(tc1).zip(&order) {
-                let k = k as usize;
                 out[k * tc1..(k + 1) * tc1].copy_from_slice(px);
             }
         }
