@@ -25,8 +25,8 @@
 //! exactly 1; w is continuous everywhere (C⁰: a pair entering or leaving the k nearest has d_s = R, share 0, and
 //! the taper is continuous in the shares); it is defined for every query (queries outside a mode's sampled hull
 //! are first moved onto it, as for the separable interpolants); and the work per query is one k-d tree search plus
-//! at most k local evaluations of m terms, independent of the number of pairs. The free parameters (α, β, m, k) are chosen per model by cross-validation
-//! ([`crate::choose`]).
+//! at most k local evaluations of m terms, independent of the number of pairs. The free parameters (α, β, m, k)
+//! are chosen per model by cross-validation ([`crate::choose`]).
 
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::OnceLock;
@@ -480,9 +480,9 @@ impl PairSpace {
             let sum = tt_core::contract::distances_f64(&shell.coords, &shell.norms, x, d);
             debug_assert!(sum.is_ok(), "the shell's coordinates follow its members: {sum:?}");
             let mut found = 0;
-            for ((&approx, &j), p) in d.iter().zip(&shell.members).zip(&shell.points) {
+            for (&approx, &j) in d.iter().zip(&shell.members) {
                 if found < k || approx * approx <= best[k - 1].0 + 1e-12 * (1.0 + x2) {
-                    KdTree::<DIM>::offer(best, &mut found, (crate::kdtree::dist2(x, p), j));
+                    KdTree::<DIM>::offer(best, &mut found, (crate::kdtree::dist2(x, &self.points[j]), j));
                 }
             }
             if found == k && best[k - 1].0.sqrt() + delta <= shell.radius * (1.0 - 1e-9) {
@@ -512,8 +512,6 @@ impl PairSpace {
         let radius = 2.0 * best[found - 1].0.sqrt();
         shell.members.clear();
         self.tree.within(x, radius * radius, &mut shell.members);
-        shell.points.clear();
-        shell.points.extend(shell.members.iter().map(|&j| self.points[j]));
         shell.coords.clear();
         shell.coords.extend(by_coordinate(&self.points, &shell.members));
         shell.norms.clear();
@@ -588,9 +586,8 @@ struct Shell {
     space: u64,
     anchor: [f64; DIM],
     radius: f64,
-    /// The pairs, and their embedded points (also by coordinate, with their squared norms).
+    /// The pairs, and their embedded points by coordinate, with their squared norms.
     members: Vec<usize>,
-    points: Vec<[f64; DIM]>,
     coords: Vec<f64>,
     norms: Vec<f64>,
     /// A query's distances to the members.

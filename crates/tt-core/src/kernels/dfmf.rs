@@ -247,17 +247,13 @@ mod avx2 {
             // otherwise wait on their lines' reads, and the widening on U's.
             let next = ((r0 + SG * MR) * b).min(last);
             let out_lines = (((r0 + 2 * SG * MR) * b).min(last) - next).div_ceil(16);
-            let (u_next, u_bytes) = match &job.rows.data {
-                Packed::F32(d) => {
-                    let at = ((g0 + SG) * group_floats).min(d.len());
-                    (d.as_ptr().wrapping_add(at).cast::<i8>(), 4 * (d.len() - at).min(SG * group_floats))
-                }
-                Packed::F16(d) => {
-                    let at = ((g0 + SG) * group_floats).min(d.len());
-                    (d.as_ptr().wrapping_add(at).cast::<i8>(), 2 * (d.len() - at).min(SG * group_floats))
-                }
+            let (u_base, u_len, u_size) = match &job.rows.data {
+                Packed::F32(d) => (d.as_ptr().cast::<i8>(), d.len(), 4),
+                Packed::F16(d) => (d.as_ptr().cast::<i8>(), d.len(), 2),
             };
-            let u_lines = u_bytes.div_ceil(64);
+            let u_at = ((g0 + SG) * group_floats).min(u_len);
+            let u_next = u_base.wrapping_add(u_at * u_size);
+            let u_lines = (u_size * (u_len - u_at).min(SG * group_floats)).div_ceil(64);
             let (out_per, u_per) = (out_lines.div_ceil(strips * ng), u_lines.div_ceil(strips * ng));
             let mut it = 0usize;
             // Strip by strip, each over the SG groups (so that a strip's packed SxV stays in L1 while they use it),

@@ -29,8 +29,9 @@
 //!   vertex); the thin-plate spline is evaluated at the moved point.
 //!
 //! The files: the interpolants' names ([`Interp`]), the stereographic plane and its triangle geometry
-//! ([`plane`]), the grid of triangles behind the barycentric lookup (`grid`), the thin-plate system (`tps`), and the leave-one-out choice of [`Interp::Auto`] (`loo`); the
-//! triangulated [`Hemisphere`] and its lookups (`triangulation`), and the weights they return (`weights`).
+//! ([`plane`]), the grid of triangles behind the barycentric lookup (`grid`), the thin-plate system (`tps`), and
+//! the leave-one-out choice of [`Interp::Auto`] (`loo`); the triangulated [`Hemisphere`] and its lookups
+//! (`triangulation`), and the weights they return (`weights`).
 
 #[cfg(test)]
 mod fixtures;
